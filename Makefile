@@ -1,0 +1,52 @@
+# ARDS: `make demo` runs a full simulated drilling trial with a report; `make test` runs every test.
+# Both do their own set-up (scripts/setup.sh) and are fast the second time.
+
+VENV      := .venv
+PY        := $(VENV)/bin/python
+BUILD_DIR := build/py
+# Rebuild the compiled parts when any of their sources change; Python is installed editable.
+CPP_SOURCES := $(shell find CMakeLists.txt pyproject.toml lcm_types firmware_proto host_cpp tests/cpp \
+                 -type f \( -name '*.txt' -o -name '*.toml' -o -name '*.lcm' -o -name '*.csv' \
+                 -o -name '*.in' -o -name '*.c' -o -name '*.h' -o -name '*.cpp' -o -name '*.hpp' -o -name '*.json' \) 2>/dev/null)
+PIP_EXTRAS ?= host,dev
+PYTEST_ARGS ?=
+DEMO_ARGS ?= --scenario near-complete-attached --seed 1 --out out/demo
+
+.PHONY: setup build demo test test-cpp test-py lint format clean
+
+setup: $(VENV)/.ards-setup
+$(VENV)/.ards-setup: scripts/setup.sh pyproject.toml
+	bash scripts/setup.sh
+	touch $@
+
+build: $(VENV)/.ards-built
+$(VENV)/.ards-built: $(VENV)/.ards-setup $(CPP_SOURCES)
+	bash scripts/setup.sh >/dev/null  # cheap: re-checks the multicast route and packages
+	$(PY) -m pip install -q --no-build-isolation -e ".[$(PIP_EXTRAS)]" \
+	  -Cbuild-dir=$(BUILD_DIR) -Ceditable.mode=redirect -Ccmake.define.ARDS_BUILD_TESTS=ON
+	touch $@
+
+demo: build
+	bash scripts/demo.sh $(DEMO_ARGS)
+
+lint: build
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	git ls-files -- '*.c' '*.h' '*.cpp' '*.hpp' | xargs -r $(VENV)/bin/clang-format --dry-run -Werror
+
+format: build
+	$(VENV)/bin/ruff check --fix .
+	$(VENV)/bin/ruff format .
+	git ls-files -- '*.c' '*.h' '*.cpp' '*.hpp' | xargs -r $(VENV)/bin/clang-format -i
+
+test: lint test-cpp test-py
+
+test-cpp: build
+	ctest --test-dir $(BUILD_DIR) --output-on-failure
+
+test-py: build
+	bash scripts/setup.sh >/dev/null
+	$(VENV)/bin/pytest $(PYTEST_ARGS)
+
+clean:
+	rm -rf build out $(VENV)

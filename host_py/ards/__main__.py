@@ -1,0 +1,5 @@
+from __future__ import annotations
+
+from ards.cli import main
+
+main()

@@ -1,0 +1,124 @@
+"""TOML -> dataclass configs, with errors that name the bad field and its value.
+
+Every config in ARDS is a (possibly nested) dataclass with defaults. ``load_toml(Cls, path)``
+reads a TOML file over those defaults; unknown keys, wrong types and values outside a field's
+declared range are refused with ``ConfigError("section.field = value: reason")``.
+
+A field may declare bounds in its metadata: ``field(default=0.4, metadata={"min": 0.0})``,
+``{"max": ...}``, ``{"choices": (...)}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A config value is missing, unknown, of the wrong type or out of range."""
+
+
+def _type_ok(value: Any, tp: Any) -> tuple[bool, Any]:
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return True, value
+    if origin in (typing.Union, types.UnionType):
+        for arg in typing.get_args(tp):
+            ok, v = _type_ok(value, arg)
+            if ok:
+                return True, v
+        return False, value
+    if tp is type(None):
+        return value is None, value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return False, value
+        return True, float(value)
+    if tp is int:
+        return isinstance(value, int) and not isinstance(value, bool), value
+    if tp in (str, bool):
+        return isinstance(value, tp), value
+    if origin in (list, tuple):
+        if not isinstance(value, list | tuple):
+            return False, value
+        args = typing.get_args(tp)
+        item_tp = args[0] if args else Any
+        out = []
+        for item in value:
+            ok, v = _type_ok(item, item_tp)
+            if not ok:
+                return False, value
+            out.append(v)
+        return True, tuple(out) if origin is tuple else out
+    if origin is dict:
+        return isinstance(value, dict), value
+    return isinstance(value, tp), value
+
+
+def from_mapping(cls: type[T], data: dict[str, Any], where: str = "") -> T:
+    """Build dataclass ``cls`` from ``data``; fields absent from ``data`` keep their defaults."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where or 'config'} = {data!r}: expected a table")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        key = f"{where}.{unknown[0]}" if where else unknown[0]
+        raise ConfigError(
+            f"{key} = {data[unknown[0]]!r}: unknown setting (known: {', '.join(fields)})"
+        )
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        key = f"{where}.{name}" if where else name
+        tp = hints[name]
+        if dataclasses.is_dataclass(tp):
+            kwargs[name] = from_mapping(tp, value, key)  # type: ignore[arg-type]
+            continue
+        ok, converted = _type_ok(value, tp)
+        if not ok:
+            raise ConfigError(f"{key} = {value!r}: expected {getattr(tp, '__name__', tp)}")
+        meta = fields[name].metadata
+        if "min" in meta and converted < meta["min"]:
+            raise ConfigError(f"{key} = {value!r}: must be >= {meta['min']}")
+        if "max" in meta and converted > meta["max"]:
+            raise ConfigError(f"{key} = {value!r}: must be <= {meta['max']}")
+        if "choices" in meta and converted not in meta["choices"]:
+            raise ConfigError(
+                f"{key} = {value!r}: must be one of {', '.join(map(str, meta['choices']))}"
+            )
+        kwargs[name] = converted
+    obj = cls(**kwargs)
+    check = getattr(obj, "validate", None)
+    if callable(check):
+        check()
+    return obj
+
+
+def load_toml(cls: type[T], path: str | Path | None, section: str | None = None) -> T:
+    """Load ``cls`` from a TOML file (or its defaults when ``path`` is None)."""
+    if path is None:
+        return cls()
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {p} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    if section is not None:
+        data = data.get(section, {})
+    try:
+        return from_mapping(cls, data, section or "")
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+
+
+def to_mapping(obj: Any) -> dict[str, Any]:
+    """The dataclass as plain data (for reports and --json)."""
+    return dataclasses.asdict(obj)
