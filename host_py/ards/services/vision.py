@@ -1,0 +1,149 @@
+"""The vision service: cameras -> Deflection Detector -> DEFLECTION.
+
+Reads stereo frames from a camera source (the simulated MSCS, or real cameras), runs the
+detector at a configurable rate, publishes one ``deflection_t`` per processed frame, captures the
+initial (baseline) pair on VISION_COMMAND, and counts dropped and stale frames.
+
+It is stepped: ``step()`` processes the next frame that is due and returns. The lockstep runtime
+calls it from its loop with a simulated clock; the rig runtime calls ``run()``, which loops on the
+camera's own pacing. Images never go on the bus (DESIGN.md section 2).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from ards import channels
+from ards.lcm_bus import Bus
+
+log = logging.getLogger(__name__)
+
+deflection_t = channels.message_class("deflection_t")
+vision_command_t = channels.message_class("vision_command_t")
+
+
+class StereoFrame(Protocol):
+    utime: int
+    seq: int
+    left: Any
+    right: Any
+
+
+class StereoSource(Protocol):
+    def read(self) -> StereoFrame | None: ...
+
+
+class Detector(Protocol):
+    def set_baseline(self, left: Any, right: Any) -> None: ...
+    def process(self, left: Any, right: Any) -> Any: ...
+
+
+@dataclass
+class VisionStats:
+    frames_read: int = 0
+    frames_processed: int = 0
+    frames_dropped: int = 0  # gaps in the camera's frame counter
+    frames_stale: int = 0  # the same frame again (a frozen camera)
+    frames_skipped: int = 0  # read but not processed because of the rate limit
+    no_baseline: int = 0  # frames that came before a baseline was captured
+
+
+class VisionService:
+    def __init__(
+        self,
+        bus: Bus,
+        source: StereoSource,
+        detector: Detector,
+        clock: Callable[[], float],
+        rate_hz: float = 20.0,
+        stale_after_s: float = 0.5,
+    ) -> None:
+        self.bus = bus
+        self.source = source
+        self.detector = detector
+        self.clock = clock
+        self.rate_hz = rate_hz
+        self.stale_after_s = stale_after_s
+        self.stats = VisionStats()
+        self.has_baseline = False
+        self._want_baseline = False
+        self._last_seq: int | None = None
+        self._last_processed_t = -1e18
+        self._last_new_frame_t: float | None = None
+        bus.subscribe(channels.VISION_COMMAND, self._on_command)
+
+    def set_rate(self, rate_hz: float) -> None:
+        """Frames per second to process (the lockstep runtime lowers it while drilling)."""
+        self.rate_hz = rate_hz
+
+    def _on_command(self, msg: Any) -> None:
+        if msg.command == vision_command_t.COMMAND_CAPTURE_BASELINE:
+            self._want_baseline = True
+
+    @property
+    def camera_stale(self) -> bool:
+        """No new frame for ``stale_after_s``: the camera froze or stopped."""
+        if self._last_new_frame_t is None:
+            return False
+        return self.clock() - self._last_new_frame_t > self.stale_after_s
+
+    def step(self) -> bool:
+        """Read one frame; capture the baseline or run the detector on it. True if published."""
+        frame = self.source.read()
+        if frame is None:
+            return False
+        now = self.clock()
+        self.stats.frames_read += 1
+        if self._last_seq is not None:
+            if frame.seq == self._last_seq:
+                self.stats.frames_stale += 1
+                return False
+            if frame.seq > self._last_seq + 1:
+                self.stats.frames_dropped += frame.seq - self._last_seq - 1
+        self._last_seq = frame.seq
+        self._last_new_frame_t = now
+        if self._want_baseline:
+            self.detector.set_baseline(frame.left, frame.right)
+            self.has_baseline = True
+            self._want_baseline = False
+            log.info("baseline captured from frame %d", frame.seq)
+            return False
+        if not self.has_baseline:
+            self.stats.no_baseline += 1
+            return False
+        if self.rate_hz <= 0 or now - self._last_processed_t < 1.0 / self.rate_hz - 1e-9:
+            self.stats.frames_skipped += 1
+            return False
+        self._last_processed_t = now
+        result = self.detector.process(frame.left, frame.right)
+        self.bus.publish(channels.DEFLECTION, to_message(result, frame, self.bus.now_utime()))
+        self.stats.frames_processed += 1
+        return True
+
+
+_FIELDS = (
+    "inner_mean_mm",
+    "outer_mean_mm",
+    "d_mean_mm",
+    "threshold_mm",
+    "inner_px",
+    "outer_px",
+    "valid_fraction",
+    "processing_ms",
+)
+
+
+def to_message(result: Any, frame: StereoFrame, utime: int) -> Any:
+    """A detector result (any object with the deflection_t field names) as a deflection_t."""
+    msg = deflection_t()
+    msg.utime = utime
+    msg.utime_frame = frame.utime
+    msg.frame_seq = frame.seq
+    msg.state = int(result.state)
+    for name in _FIELDS:
+        value = getattr(result, name)
+        setattr(msg, name, type(getattr(msg, name))(value))
+    return msg
