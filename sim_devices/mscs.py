@@ -1,0 +1,635 @@
+"""The simulated MSCS (microscopic stereo camera system): calibration and a fast stereo renderer.
+
+The rig (``MscsRigSpec``, defaults chosen for ARDS and stated here once):
+
+* two 960 x 540 cameras, focal length 16000 px (a 30 x 16.9 mm field at 500 mm, 0.031 mm/px);
+* baseline 120 mm, both cameras converged on the task origin from 500 mm above it, so one pixel
+  of disparity is about 0.13 mm of depth (Z^2 / (f B));
+* small, deliberate imperfections (focal lengths, principal points, lens distortion and a
+  fraction of a degree of relative rotation differ between the cameras), so that rectification
+  does real work.
+
+The calibration (``MscsCalibration``) is what a real rig's ``ards calibrate`` writes: an OpenCV
+FileStorage YAML with K1, D1, K2, D2, R, T (x2 = R x1 + T, mm), image_width, image_height and
+T_task_cam (4x4, maps left-camera coordinates to the task frame). The renderer derives both
+cameras from that object alone, so the images are consistent with the file by construction.
+
+The scene lives on a task-frame grid (``TaskGrid``: mm, z up, origin at the drilling circle's
+centre): a height map (float32 mm) and a colour map (uint8 BGR, the shell as seen from above).
+Both may change every frame. ``StereoRenderer`` precomputes, once per calibration and base
+surface, every pixel's ray and where it meets the base surface; a frame then refines each ray's
+hit against the current height map with two fixed-point steps (each one ``cv2.remap``) and samples
+the colour map with one more ``cv2.remap`` per image. The drill bit (a vertical cylinder ending at
+the tip) and its shadow are drawn exactly (ray-cylinder and shadow-ray tests) inside their
+bounding boxes only. Then lighting gain, optical blur and sensor noise.
+
+Colour map guidance for scene authors: keep it band-limited (no detail sharper than about two
+image pixels, 0.06 mm) as a real lens would; sharper detail aliases and costs depth precision.
+``shell_texture`` makes a suitable one. Colours the default detector config expects (OpenCV HSV,
+H 0..180): shell H 8..30, S >= 60, V >= 110; groove (exposed membrane) and drill bit have low
+saturation (S < 50); the drill's shadow has V < 110.
+
+Typical use::
+
+    calib = simulated_calibration()
+    calib.write_yaml("mscs.yaml")
+    grid = TaskGrid.covering(calib)
+    base = np.zeros(grid.shape, np.float32)
+    renderer = StereoRenderer(calib, grid, base, seed=1)
+    colour = shell_texture(grid, seed=1)
+    left, right = renderer.render(height=base, colour=colour, noise_sigma=1.5)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+IMAGE_WIDTH = 960
+IMAGE_HEIGHT = 540
+
+
+# ---------------------------------------------------------------------------------------------
+# Rig and calibration
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MscsRigSpec:
+    """Geometry of the simulated MSCS. Defaults: the ARDS rig (see the module docstring)."""
+
+    width: int = IMAGE_WIDTH
+    height: int = IMAGE_HEIGHT
+    focal_px: float = 16000.0
+    baseline_mm: float = 120.0
+    working_distance_mm: float = 500.0  # height of the rig's centre above the task origin
+    # Imperfections of the right camera relative to the left (realistic, small).
+    focal2_ratio: float = 1.0025
+    principal1_offset_px: tuple[float, float] = (3.0, -2.0)
+    principal2_offset_px: tuple[float, float] = (-4.0, 3.5)
+    dist1: tuple[float, float, float, float, float] = (1.5, 0.0, 0.0, 0.0, 0.0)
+    dist2: tuple[float, float, float, float, float] = (-1.0, 0.0, 0.0, 0.0, 0.0)
+    rot_error_deg: tuple[float, float, float] = (0.06, -0.05, 0.12)  # right camera, about x, y, z
+    rig_yaw_deg: float = 0.0  # rotation of the whole rig about the task z axis
+
+
+def _rot(axis: str, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    if axis == "x":
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    if axis == "y":
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+@dataclass
+class MscsCalibration:
+    """A stereo calibration, as stored in the YAML the vision core reads."""
+
+    K1: np.ndarray
+    D1: np.ndarray
+    K2: np.ndarray
+    D2: np.ndarray
+    R: np.ndarray  # x2 = R x1 + T
+    T: np.ndarray  # mm, shape (3, 1)
+    image_size: tuple[int, int]  # (width, height)
+    T_task_cam: np.ndarray  # 4x4: task <- left camera
+
+    @property
+    def baseline_mm(self) -> float:
+        return float(np.linalg.norm(self.T))
+
+    def camera_pose(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """(R_task_cam, centre_task) of camera 0 (left) or 1 (right)."""
+        r1 = self.T_task_cam[:3, :3]
+        c1 = self.T_task_cam[:3, 3]
+        if index == 0:
+            return r1.copy(), c1.copy()
+        # x1 = R^T (x2 - T): camera 2's centre is x1 = -R^T T, its axes R^T.
+        r_c1_c2 = self.R.T
+        c2_in_1 = (-self.R.T @ self.T).ravel()
+        return r1 @ r_c1_c2, r1 @ c2_in_1 + c1
+
+    def intrinsics(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        return (self.K1, self.D1) if index == 0 else (self.K2, self.D2)
+
+    def project(self, index: int, points_task: np.ndarray) -> np.ndarray:
+        """Pixel positions (N, 2) of task-frame points (N, 3) in camera ``index`` (distorted)."""
+        r_tc, c = self.camera_pose(index)
+        r_ct = r_tc.T
+        rvec, _ = cv2.Rodrigues(r_ct)
+        tvec = -r_ct @ c
+        k, d = self.intrinsics(index)
+        px, _ = cv2.projectPoints(
+            np.asarray(points_task, np.float64).reshape(-1, 1, 3), rvec, tvec, k, d
+        )
+        return px.reshape(-1, 2)
+
+    def write_yaml(self, path: str | Path) -> Path:
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_WRITE)
+        try:
+            for name in ("K1", "D1", "K2", "D2", "R"):
+                fs.write(name, np.asarray(getattr(self, name), np.float64))
+            fs.write("T", np.asarray(self.T, np.float64).reshape(3, 1))
+            fs.write("image_width", int(self.image_size[0]))
+            fs.write("image_height", int(self.image_size[1]))
+            fs.write("T_task_cam", np.asarray(self.T_task_cam, np.float64))
+        finally:
+            fs.release()
+        return p
+
+    @classmethod
+    def read_yaml(cls, path: str | Path) -> MscsCalibration:
+        p = Path(path)
+        if not p.exists():
+            raise FileNotFoundError(f"calibration file {p} does not exist")
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+        try:
+
+            def mat(name: str) -> np.ndarray:
+                node = fs.getNode(name)
+                if node.empty():
+                    raise ValueError(f"{p}: calibration has no {name}")
+                return node.mat()
+
+            return cls(
+                K1=mat("K1"),
+                D1=mat("D1").reshape(1, -1),
+                K2=mat("K2"),
+                D2=mat("D2").reshape(1, -1),
+                R=mat("R"),
+                T=mat("T").reshape(3, 1),
+                image_size=(
+                    int(fs.getNode("image_width").real()),
+                    int(fs.getNode("image_height").real()),
+                ),
+                T_task_cam=mat("T_task_cam"),
+            )
+        finally:
+            fs.release()
+
+
+def simulated_calibration(spec: MscsRigSpec | None = None) -> MscsCalibration:
+    """The calibration of the simulated MSCS (the ground truth a perfect calibration recovers)."""
+    s = spec or MscsRigSpec()
+    f = s.focal_px
+    cx, cy = (s.width - 1) / 2.0, (s.height - 1) / 2.0
+    k1 = np.array(
+        [
+            [f, 0, cx + s.principal1_offset_px[0]],
+            [0, f, cy + s.principal1_offset_px[1]],
+            [0, 0, 1],
+        ]
+    )
+    f2 = f * s.focal2_ratio
+    k2 = np.array(
+        [
+            [f2, 0, cx + s.principal2_offset_px[0]],
+            [0, f2, cy + s.principal2_offset_px[1]],
+            [0, 0, 1],
+        ]
+    )
+    # Rig frame: x along the baseline (task x), y = -task y, z looking down (-task z).
+    half = s.baseline_mm / 2.0
+    toe = math.atan2(half, s.working_distance_mm)
+    r_rig_c1 = _rot("y", toe)  # left camera turned towards +x, at rig x = -B/2
+    err = [math.radians(a) for a in s.rot_error_deg]
+    r_rig_c2 = _rot("y", -toe) @ _rot("x", err[0]) @ _rot("y", err[1]) @ _rot("z", err[2])
+    c1_rig = np.array([-half, 0.0, 0.0])
+    c2_rig = np.array([half, 0.0, 0.0])
+    r_c2_c1 = r_rig_c2.T @ r_rig_c1
+    t = r_rig_c2.T @ (c1_rig - c2_rig)
+    r_task_rig = _rot("z", math.radians(s.rig_yaw_deg)) @ np.diag([1.0, -1.0, -1.0])
+    t_task_cam = np.eye(4)
+    t_task_cam[:3, :3] = r_task_rig @ r_rig_c1
+    t_task_cam[:3, 3] = r_task_rig @ c1_rig + np.array([0.0, 0.0, s.working_distance_mm])
+    return MscsCalibration(
+        K1=k1,
+        D1=np.array([s.dist1], np.float64),
+        K2=k2,
+        D2=np.array([s.dist2], np.float64),
+        R=r_c2_c1,
+        T=t.reshape(3, 1),
+        image_size=(s.width, s.height),
+        T_task_cam=t_task_cam,
+    )
+
+
+def write_simulated_calibration(path: str | Path, spec: MscsRigSpec | None = None) -> Path:
+    """Write the simulated rig's calibration YAML (what ``ards depth --calib`` reads)."""
+    return simulated_calibration(spec).write_yaml(path)
+
+
+# ---------------------------------------------------------------------------------------------
+# Scene grid and textures
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TaskGrid:
+    """A regular task-frame grid: cell (row i, column j) is at x = x0 + j res, y = y0 + i res."""
+
+    x0_mm: float
+    y0_mm: float
+    res_mm: float
+    shape: tuple[int, int]  # (rows, cols)
+
+    @classmethod
+    def covering(
+        cls, calib: MscsCalibration, res_mm: float = 0.02, margin_mm: float = 2.0
+    ) -> TaskGrid:
+        """A grid covering what both cameras see of the plane z = 0, plus a margin."""
+        w, h = calib.image_size
+        corners = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1]], np.float64)
+        pts = []
+        for cam in (0, 1):
+            origin, dirs = _pixel_rays(calib, cam, corners)
+            t = -origin[2] / dirs[:, 2]
+            pts.append(origin[None, :2] + t[:, None] * dirs[:, :2])
+        xy = np.concatenate(pts)
+        lo = xy.min(axis=0) - margin_mm
+        hi = xy.max(axis=0) + margin_mm
+        cols = math.ceil((hi[0] - lo[0]) / res_mm) + 1
+        rows = math.ceil((hi[1] - lo[1]) / res_mm) + 1
+        return cls(float(lo[0]), float(lo[1]), res_mm, (rows, cols))
+
+    def coords(self) -> tuple[np.ndarray, np.ndarray]:
+        """x (1, cols) and y (rows, 1) of the cells, mm, for broadcasting."""
+        rows, cols = self.shape
+        x = (self.x0_mm + self.res_mm * np.arange(cols, dtype=np.float64))[None, :]
+        y = (self.y0_mm + self.res_mm * np.arange(rows, dtype=np.float64))[:, None]
+        return x, y
+
+
+def shell_texture(
+    grid: TaskGrid,
+    seed: int = 0,
+    base_bgr: tuple[int, int, int] = (120, 165, 210),
+    contrast: float = 0.22,
+    feature_mm: float = 0.09,
+) -> np.ndarray:
+    """A band-limited eggshell-like colour map (uint8 BGR on ``grid``): speckle at two scales."""
+    rng = np.random.default_rng(seed)
+    rows, cols = grid.shape
+    sig = max(feature_mm / grid.res_mm, 0.5)
+    fine = cv2.GaussianBlur(rng.standard_normal((rows, cols)).astype(np.float32), (0, 0), sig)
+    coarse = cv2.GaussianBlur(
+        rng.standard_normal((rows, cols)).astype(np.float32), (0, 0), 4.0 * sig
+    )
+    fine /= fine.std() + 1e-9
+    coarse /= coarse.std() + 1e-9
+    shade = 1.0 + contrast * (0.8 * fine + 0.6 * coarse)
+    hue = 0.04 * cv2.GaussianBlur(
+        rng.standard_normal((rows, cols)).astype(np.float32), (0, 0), 6.0 * sig
+    )
+    out = np.empty((rows, cols, 3), np.float32)
+    for c, b in enumerate(base_bgr):
+        out[..., c] = b * shade * (1.0 + (c - 1) * hue)
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
+# ---------------------------------------------------------------------------------------------
+# Rays
+# ---------------------------------------------------------------------------------------------
+
+
+def _pixel_rays(
+    calib: MscsCalibration, cam: int, pixels: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Task-frame ray origin (3,) and unit directions (N, 3) through distorted pixels (N, 2)."""
+    k, d = calib.intrinsics(cam)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+    norm = cv2.undistortPoints(
+        np.asarray(pixels, np.float64).reshape(-1, 1, 2), k, d, criteria=crit
+    ).reshape(-1, 2)
+    dirs_cam = np.concatenate([norm, np.ones((norm.shape[0], 1))], axis=1)
+    r_tc, c = calib.camera_pose(cam)
+    dirs = dirs_cam @ r_tc.T
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    return c, dirs
+
+
+@dataclass(frozen=True)
+class DrillBit:
+    """The drill bit: a vertical cylinder whose lower end is at ``tip_mm`` (task frame)."""
+
+    tip_mm: tuple[float, float, float]
+    radius_mm: float = 0.25
+    length_mm: float = 15.0  # visible length above the tip (the chuck is out of view)
+
+
+class _CameraPrecomp:
+    """Per-camera, per-pixel ray data in grid units, computed once per calibration and base."""
+
+    def __init__(self, calib: MscsCalibration, cam: int, grid: TaskGrid, base: np.ndarray):
+        w, h = calib.image_size
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        origin, dirs = _pixel_rays(calib, cam, np.stack([u.ravel(), v.ravel()], axis=1))
+        self.origin = origin
+        self.dirs = dirs.reshape(h, w, 3).astype(np.float32)
+        res = grid.res_mm
+        self.ax = np.float32((origin[0] - grid.x0_mm) / res)
+        self.ay = np.float32((origin[1] - grid.y0_mm) / res)
+        self.bx = (self.dirs[..., 0] / res).astype(np.float32)
+        self.by = (self.dirs[..., 1] / res).astype(np.float32)
+        self.cz = np.float32(origin[2])
+        self.inv_dz = (1.0 / self.dirs[..., 2]).astype(np.float32)
+        # Hit with the base surface: fixed point t = (h(p(t)) - Cz) / dz from the plane z = 0.
+        t = (-self.cz * self.inv_dz).astype(np.float32)
+        for _ in range(12):
+            gx, gy = self.grid_xy(t)
+            hz = cv2.remap(base, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            t_new = (hz - self.cz) * self.inv_dz
+            done = float(np.max(np.abs(t_new - t)))
+            t = t_new
+            if done < 1e-5:
+                break
+        self.t0 = t
+        self.gx0, self.gy0 = self.grid_xy(t)
+        rows, cols = grid.shape
+        if (
+            self.gx0.min() < 1
+            or self.gy0.min() < 1
+            or self.gx0.max() > cols - 2
+            or self.gy0.max() > rows - 2
+        ):
+            raise ValueError(
+                f"camera {cam}'s view of the base surface leaves the scene grid "
+                f"(grid columns 0..{cols - 1}, view {self.gx0.min():.0f}..{self.gx0.max():.0f}; "
+                f"rows 0..{rows - 1}, view {self.gy0.min():.0f}..{self.gy0.max():.0f}); "
+                "use TaskGrid.covering(calib)"
+            )
+
+    def grid_xy(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # cv2 arithmetic: threaded and about 3x faster than numpy temporaries at this size.
+        gx = cv2.add(cv2.multiply(t, self.bx), float(self.ax))
+        gy = cv2.add(cv2.multiply(t, self.by), float(self.ay))
+        return gx, gy
+
+
+class StereoRenderer:
+    """Renders left/right BGR images of a task-grid scene through an ``MscsCalibration``.
+
+    ``base_height`` (float32 mm on ``grid``) is the surface the per-pixel rays are precomputed
+    against; per-frame height maps may differ from it by anything a fixed point converges on
+    (flap deflection, a groove, a tilt of a few degrees). ``light_dir`` points towards the light
+    (task frame) and sets the drill bit's shading and shadow.
+    """
+
+    def __init__(
+        self,
+        calib: MscsCalibration,
+        grid: TaskGrid,
+        base_height: np.ndarray,
+        *,
+        light_dir: tuple[float, float, float] = (-0.35, 0.25, 1.0),
+        blur_sigma_px: float = 0.7,
+        shadow_gain: float = 0.4,
+        height_iterations: int = 2,
+        seed: int = 0,
+    ) -> None:
+        base = np.ascontiguousarray(base_height, np.float32)
+        if base.shape != grid.shape:
+            raise ValueError(f"base_height has shape {base.shape}, grid is {grid.shape}")
+        self.calib = calib
+        self.grid = grid
+        self.base = base
+        self.cams = [_CameraPrecomp(calib, i, grid, base) for i in (0, 1)]
+        light = np.asarray(light_dir, np.float64)
+        self.light = light / np.linalg.norm(light)
+        if self.light[2] <= 0.05:
+            raise ValueError("light_dir must point upwards (z > 0)")
+        self.blur_sigma_px = blur_sigma_px
+        self.shadow_gain = shadow_gain
+        self.height_iterations = height_iterations
+        self.rng = np.random.default_rng(seed)
+        self._noise: dict[float, np.ndarray] = {}
+
+    # -- public ---------------------------------------------------------------------------------
+
+    def reseed(self, seed: int) -> None:
+        """Restart the noise sequence (the same seed gives the same frames again)."""
+        self.rng = np.random.default_rng(seed)
+        self._noise.clear()
+
+    def render(
+        self,
+        colour: np.ndarray,
+        height: np.ndarray | None = None,
+        *,
+        drill: DrillBit | None = None,
+        gain: float = 1.0,
+        noise_sigma: float = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right images (H x W x 3 uint8 BGR) of the scene.
+
+        ``colour``: uint8 BGR on the grid; ``height``: float32 mm on the grid, None for the base
+        surface; ``gain``: lighting gain (1 = nominal); ``noise_sigma``: sensor noise, grey levels.
+        """
+        if colour.shape[:2] != self.grid.shape or colour.ndim != 3 or colour.dtype != np.uint8:
+            raise ValueError(f"colour must be uint8 {self.grid.shape} x 3, got {colour.shape}")
+        if height is not None:
+            height = np.ascontiguousarray(height, np.float32)
+            if height.shape != self.grid.shape:
+                raise ValueError(f"height has shape {height.shape}, grid is {self.grid.shape}")
+        return (
+            self._render_one(0, colour, height, drill, gain, noise_sigma),
+            self._render_one(1, colour, height, drill, gain, noise_sigma),
+        )
+
+    def surface_hits(
+        self, cam: int, height: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ray parameter t and grid coordinates of each pixel's hit with ``height`` (diagnostic)."""
+        c = self.cams[cam]
+        if height is None:
+            return c.t0, c.gx0, c.gy0
+        height = np.ascontiguousarray(height, np.float32)
+        gx, gy, t = c.gx0, c.gy0, c.t0
+        for _ in range(self.height_iterations):
+            hz = cv2.remap(height, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            t = cv2.multiply(cv2.subtract(hz, float(c.cz)), c.inv_dz)
+            gx, gy = c.grid_xy(t)
+        return t, gx, gy
+
+    # -- internals ------------------------------------------------------------------------------
+
+    def _render_one(
+        self,
+        cam: int,
+        colour: np.ndarray,
+        height: np.ndarray | None,
+        drill: DrillBit | None,
+        gain: float,
+        noise_sigma: float,
+    ) -> np.ndarray:
+        t, gx, gy = self.surface_hits(cam, height)
+        img = cv2.remap(colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        if drill is not None:
+            self._draw_shadow(cam, img, t, drill, height)
+            self._draw_drill(cam, img, t, drill)
+        if gain != 1.0:
+            img = cv2.convertScaleAbs(img, alpha=gain)
+        if self.blur_sigma_px > 0:
+            img = cv2.GaussianBlur(img, (0, 0), self.blur_sigma_px)
+        if noise_sigma > 0:
+            img = cv2.add(img, self._noise_view(noise_sigma, img.shape), dtype=cv2.CV_8U)
+        return img
+
+    def _noise_view(self, sigma: float, shape: tuple[int, ...]) -> np.ndarray:
+        """A window of a seeded noise bank: fresh noise per frame without drawing 1.5 M normals."""
+        bank = self._noise.get(sigma)
+        pad = 64
+        h, w = shape[0], shape[1]
+        if bank is None:
+            bank = np.rint(self.rng.normal(0.0, sigma, (4, h + pad, w + pad, 3))).astype(np.int16)
+            self._noise[sigma] = bank
+        k = int(self.rng.integers(bank.shape[0]))
+        oy, ox = (int(v) for v in self.rng.integers(0, pad, size=2))
+        return bank[k, oy : oy + h, ox : ox + w]
+
+    def _bbox(self, cam: int, pts: np.ndarray, pad: int) -> tuple[int, int, int, int] | None:
+        px = self.calib.project(cam, pts)
+        w, h = self.calib.image_size
+        x0 = max(math.floor(px[:, 0].min()) - pad, 0)
+        x1 = min(math.ceil(px[:, 0].max()) + pad + 1, w)
+        y0 = max(math.floor(px[:, 1].min()) - pad, 0)
+        y1 = min(math.ceil(px[:, 1].max()) + pad + 1, h)
+        if x0 >= x1 or y0 >= y1:
+            return None
+        return x0, x1, y0, y1
+
+    def _draw_drill(self, cam: int, img: np.ndarray, t_surf: np.ndarray, drill: DrillBit) -> None:
+        tx, ty, tz = drill.tip_mm
+        r = drill.radius_mm
+        ring = np.array(
+            [[tx + r * math.cos(a), ty + r * math.sin(a)] for a in np.linspace(0, 2 * math.pi, 9)]
+        )
+        pts = np.concatenate(
+            [
+                np.column_stack([ring, np.full(len(ring), tz)]),
+                np.column_stack([ring, np.full(len(ring), tz + drill.length_mm)]),
+            ]
+        )
+        box = self._bbox(cam, pts, 4)
+        if box is None:
+            return
+        x0, x1, y0, y1 = box
+        c = self.cams[cam]
+        d = c.dirs[y0:y1, x0:x1].astype(np.float64)
+        o = c.origin
+        # |o_xy + t d_xy - a_xy|^2 = r^2: the first root is where the ray enters the cylinder.
+        wx, wy = o[0] - tx, o[1] - ty
+        qa = d[..., 0] ** 2 + d[..., 1] ** 2
+        qb = 2.0 * (wx * d[..., 0] + wy * d[..., 1])
+        qc = wx * wx + wy * wy - r * r
+        disc = qb * qb - 4.0 * qa * qc
+        hit = disc > 0
+        sq = np.sqrt(np.where(hit, disc, 0.0))
+        t_in = (-qb - sq) / (2.0 * qa)
+        t_out = (-qb + sq) / (2.0 * qa)
+        z_in = o[2] + t_in * d[..., 2]
+        z_out = o[2] + t_out * d[..., 2]
+        top, bottom = tz + drill.length_mm, tz
+        # The ray (going down) meets the side between tip and top, or enters through the top.
+        side = hit & (z_in <= top) & (z_in >= bottom)
+        through_top = hit & (z_in > top) & (z_out <= top)
+        t_hit = np.where(side, t_in, (top - o[2]) / d[..., 2])
+        occl = (side | through_top) & (t_hit < t_surf[y0:y1, x0:x1])
+        if not occl.any():
+            return
+        # Steel: shading from the surface normal, flutes as a helical stripe for some texture.
+        p = o + t_hit[..., None] * d
+        nx, ny = (p[..., 0] - tx) / r, (p[..., 1] - ty) / r
+        lam = np.clip(nx * self.light[0] + ny * self.light[1], 0.0, 1.0) + 0.15
+        ang = np.arctan2(ny, nx)
+        flute = 0.75 + 0.25 * np.cos(3.0 * ang + (p[..., 2] - tz) * 8.0)
+        grey = np.clip(150.0 * lam * flute + 35.0, 0, 255)
+        patch = img[y0:y1, x0:x1]
+        val = np.stack([grey * 1.02, grey, grey * 0.97], axis=-1)
+        patch[occl] = np.clip(val[occl], 0, 255).astype(np.uint8)
+
+    def _draw_shadow(
+        self,
+        cam: int,
+        img: np.ndarray,
+        t_surf: np.ndarray,
+        drill: DrillBit,
+        height: np.ndarray | None,
+    ) -> None:
+        tx, ty, tz = drill.tip_mm
+        r = drill.radius_mm
+        lx, ly, lz = self.light
+        lh2 = lx * lx + ly * ly
+        top = tz + drill.length_mm
+        hmap = self.base if height is None else height
+        g = self.grid
+        i = min(max(round((ty - g.y0_mm) / g.res_mm), 0), g.shape[0] - 1)
+        j = min(max(round((tx - g.x0_mm) / g.res_mm), 0), g.shape[1] - 1)
+        zs = float(hmap[i, j])  # the surface under the tip, for the shadow's bounding box
+        # Where on the surface (near height zs) the axis' shadow falls, for the bounding box.
+        s_near = (tz - zs - 1.0) / lz
+        s_far = (top - zs + 1.0) / lz
+        ends = []
+        for s in (s_near, s_far):
+            for ox, oy in ((r, 0), (-r, 0), (0, r), (0, -r)):
+                ends.append([tx - s * lx + ox, ty - s * ly + oy, zs])
+        box = self._bbox(cam, np.array(ends), 6)
+        if box is None or lh2 < 1e-12:
+            return
+        x0, x1, y0, y1 = box
+        c = self.cams[cam]
+        d = c.dirs[y0:y1, x0:x1].astype(np.float64)
+        p = c.origin + t_surf[y0:y1, x0:x1, None].astype(np.float64) * d
+        wx, wy = tx - p[..., 0], ty - p[..., 1]
+        proj = wx * lx + wy * ly
+        s_star = proj / lh2
+        dist2 = wx * wx + wy * wy - proj * proj / lh2
+        z_star = p[..., 2] + s_star * lz
+        shadow = (dist2 < r * r) & (s_star > 0) & (z_star >= tz) & (z_star <= top)
+        if shadow.any():
+            patch = img[y0:y1, x0:x1]
+            patch[shadow] = (patch[shadow].astype(np.float32) * self.shadow_gain).astype(np.uint8)
+
+
+# ---------------------------------------------------------------------------------------------
+# Ground truth (tests and scorer only; host_py never imports this module)
+# ---------------------------------------------------------------------------------------------
+
+
+def true_depth_rectified(
+    renderer: StereoRenderer,
+    height: np.ndarray | None,
+    r_rect: np.ndarray,
+    p_rect: np.ndarray,
+    shape: tuple[int, int] | None = None,
+    iterations: int = 8,
+) -> np.ndarray:
+    """True depth (mm, Z in the left rectified camera) of each rectified left pixel.
+
+    ``r_rect`` (3x3) rotates left-camera coordinates into the rectified frame and ``p_rect``
+    (3x4) is the rectified projection, as ``cv2.stereoRectify`` returns them (R1, P1).
+    """
+    calib = renderer.calib
+    w, h = calib.image_size if shape is None else (shape[1], shape[0])
+    grid = renderer.grid
+    hmap = renderer.base if height is None else np.ascontiguousarray(height, np.float32)
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    fx, fy, cx, cy = p_rect[0, 0], p_rect[1, 1], p_rect[0, 2], p_rect[1, 2]
+    rays_rect = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], axis=-1)
+    r_tc, origin = calib.camera_pose(0)
+    r_task_rect = r_tc @ np.asarray(r_rect, np.float64).T
+    dirs = rays_rect @ r_task_rect.T  # not unit: t is then the rectified Z directly
+    t = -origin[2] / dirs[..., 2]
+    for _ in range(iterations):
+        gx = ((origin[0] + t * dirs[..., 0] - grid.x0_mm) / grid.res_mm).astype(np.float32)
+        gy = ((origin[1] + t * dirs[..., 1] - grid.y0_mm) / grid.res_mm).astype(np.float32)
+        hz = cv2.remap(hmap, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        t = (hz.astype(np.float64) - origin[2]) / dirs[..., 2]
+    return t.astype(np.float32)

@@ -1,0 +1,125 @@
+"""The simulated MSCS: calibration file, geometric consistency of the renderer, occluders, noise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim_devices import mscs
+
+
+@pytest.fixture(scope="module")
+def calib() -> mscs.MscsCalibration:
+    return mscs.simulated_calibration()
+
+
+@pytest.fixture(scope="module")
+def scene(calib):
+    grid = mscs.TaskGrid.covering(calib)
+    x, y = grid.coords()
+    # A curved, tilted shell: sphere of radius 25 mm, 0.1 slope along x.
+    base = (-(x**2 + y**2) / 50.0 + 0.1 * x + 0 * y).astype(np.float32)
+    renderer = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.0, seed=3)
+    return grid, base, renderer
+
+
+def test_rig_geometry_matches_the_stated_spec(calib):
+    spec = mscs.MscsRigSpec()
+    assert calib.baseline_mm == pytest.approx(spec.baseline_mm, rel=1e-9)
+    assert calib.image_size == (960, 540)
+    # The task origin is near the image centre of both cameras, ~500 mm away.
+    for cam in (0, 1):
+        px = calib.project(cam, np.zeros((1, 3)))[0]
+        assert abs(px[0] - 480) < 40 and abs(px[1] - 270) < 60
+        _, centre = calib.camera_pose(cam)
+        assert np.linalg.norm(centre) == pytest.approx(503.6, abs=0.5)
+    # Field of view at the working distance: about 30 mm across 960 px.
+    grid = mscs.TaskGrid.covering(calib, margin_mm=0.0)
+    width_mm = grid.shape[1] * grid.res_mm
+    assert 28.0 < width_mm < 36.0
+
+
+def test_yaml_round_trip(calib, tmp_path):
+    path = calib.write_yaml(tmp_path / "mscs.yaml")
+    text = path.read_text()
+    for key in ("K1", "D1", "K2", "D2", "R", "T", "image_width", "image_height", "T_task_cam"):
+        assert f"{key}:" in text
+    back = mscs.MscsCalibration.read_yaml(path)
+    for name in ("K1", "D1", "K2", "D2", "R", "T", "T_task_cam"):
+        np.testing.assert_allclose(getattr(back, name), getattr(calib, name), atol=1e-12)
+    assert back.image_size == calib.image_size
+
+
+def test_read_yaml_names_missing_key(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("%YAML:1.0\n---\nimage_width: 960\n")
+    with pytest.raises(ValueError, match="K1"):
+        mscs.MscsCalibration.read_yaml(bad)
+
+
+@pytest.mark.parametrize("point", [(0.0, 0.0), (5.0, 3.0), (-7.0, -4.0)])
+def test_rendered_dot_lands_where_the_calibration_projects_it(calib, scene, point):
+    grid, base, renderer = scene
+    x, y = grid.coords()
+    px, py = point
+    lift = 0.3  # render a changed height, not the base, to exercise the per-frame refinement
+    pz = -(px**2 + py**2) / 50.0 + 0.1 * px + lift
+    blob = np.exp(-((x - px) ** 2 + (y - py) ** 2) / (2 * 0.1**2))
+    colour = np.zeros((*grid.shape, 3), np.uint8)
+    colour[..., 1] = (blob * 255).astype(np.uint8)
+    images = renderer.render(colour, base + lift)
+    for cam, img in enumerate(images):
+        w = img[..., 1].astype(np.float64)
+        w[w < 20] = 0
+        yy, xx = np.mgrid[: w.shape[0], : w.shape[1]]
+        centroid = np.array([(w * xx).sum() / w.sum(), (w * yy).sum() / w.sum()])
+        expected = calib.project(cam, np.array([[px, py, pz]]))[0]
+        np.testing.assert_allclose(centroid, expected, atol=0.05)
+
+
+def test_drill_occludes_and_shadows(scene):
+    grid, base, renderer = scene
+    colour = mscs.shell_texture(grid, seed=2)
+    plain, _ = renderer.render(colour)
+    drill = mscs.DrillBit(tip_mm=(1.0, 0.5, float(-(1.0 + 0.25) / 50.0 + 0.1)))
+    with_bit, _ = renderer.render(colour, drill=drill)
+    changed = np.any(plain != with_bit, axis=2)
+    assert changed.sum() > 500  # the bit and its shadow are visible
+    # The tip's pixel shows grey steel (low saturation), not shell.
+    u, v = renderer.calib.project(0, np.array([drill.tip_mm]))[0] + np.array([0.0, -3.0])
+    b, g, r = with_bit[int(v), int(u)].astype(int)
+    assert max(b, g, r) - min(b, g, r) < 25
+    # The shadow is darker shell (same pixels got darker, never brighter, outside the bit).
+    darker = (with_bit.astype(int).sum(axis=2) < plain.astype(int).sum(axis=2) * 0.6) & changed
+    assert darker.sum() > 100
+    # Far from the bit nothing changes.
+    assert not changed[:, :100].any()
+
+
+def test_noise_is_seeded_and_has_the_requested_sigma(scene):
+    grid, _, r = scene
+    colour = np.full((*grid.shape, 3), 128, np.uint8)
+    frames = []
+    for _ in range(2):
+        r.reseed(11)
+        frames.append(r.render(colour, noise_sigma=3.0)[0])
+    np.testing.assert_array_equal(frames[0], frames[1])
+    assert frames[0].astype(float).std() == pytest.approx(3.0, rel=0.1)
+    assert np.any(r.render(colour, noise_sigma=3.0)[0] != frames[0])  # the next frame differs
+    # A lighting gain scales the image.
+    bright, _ = r.render(colour, gain=1.5)
+    assert abs(float(bright.mean()) - 192.0) < 1.0
+
+
+def test_grid_that_does_not_cover_the_view_is_refused(calib):
+    small = mscs.TaskGrid(-2.0, -2.0, 0.02, (200, 200))
+    with pytest.raises(ValueError, match="leaves the scene grid"):
+        mscs.StereoRenderer(calib, small, np.zeros(small.shape, np.float32))
+
+
+def test_colour_and_height_shapes_are_checked(scene):
+    grid, _, renderer = scene
+    with pytest.raises(ValueError, match="colour"):
+        renderer.render(np.zeros((10, 10, 3), np.uint8))
+    with pytest.raises(ValueError, match="height"):
+        renderer.render(np.zeros((*grid.shape, 3), np.uint8), np.zeros((5, 5), np.float32))
