@@ -14,6 +14,7 @@ APT_PACKAGES=(
   python3 python3-venv python3-dev
   libopencv-dev libeigen3-dev libgtest-dev libgmock-dev
   libglib2.0-0 iproute2
+  clang libclang-rt-14-dev
 )
 if [ "${ARDS_PROFILE:-host}" = "pi" ]; then
   APT_PACKAGES=(build-essential cmake ninja-build python3 python3-venv python3-dev libglib2.0-0 iproute2 i2c-tools)
