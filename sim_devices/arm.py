@@ -1,0 +1,262 @@
+"""The simulated arm: the drill tip in task space, driven by ARM_COMMAND, reporting ARM_STATE.
+
+Motion law (per physics step dt, all in the task frame):
+* a command takes effect ``latency + U(0, jitter)`` after it was received (10-14 ms);
+* MOVE_TO: desired velocity points at the target with magnitude
+  min(speed limit, sqrt(2 a_max d), d / dt) (trapezoidal profile, no overshoot), the speed limit
+  being the command's ``max_speed_mm_s`` (0 = default 5 mm/s) capped at the arm's 10 mm/s;
+* VELOCITY: the commanded velocity, its norm capped at the speed limit; it needs a fresh
+  command at least every ``velocity_timeout_s`` (0.5 s), else the arm stops with
+  FAULT_COMMAND_TIMEOUT (cleared by the next command);
+* STOP and HOLD: decelerate and hold; RETRACT: decelerate, then move straight up to the safe
+  height (z = 5 mm);
+* the actual velocity moves towards the desired one by at most a_max * dt (50 mm/s^2).
+A MOVE_TO target outside the workspace box is refused: the arm decelerates, holds and reports
+FAULT_WORKSPACE (cleared by the next valid command); velocity mode stops at the box's wall with
+the same fault. An injected drive fault brakes at once, drops the spindle and ignores commands
+until ``clear_fault()``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from sim_devices.params import ArmConfig
+
+try:  # the generated LCM types; the arm can still run without a bus when they are absent
+    from ards_msgs.arm_command_t import arm_command_t
+    from ards_msgs.arm_state_t import arm_state_t
+except ImportError:  # pragma: no cover - the project always builds them
+    arm_command_t = None  # type: ignore[assignment,misc]
+    arm_state_t = None  # type: ignore[assignment,misc]
+
+MODE_HOLD, MODE_MOVE_TO, MODE_VELOCITY, MODE_STOP, MODE_RETRACT = 0, 1, 2, 3, 4
+FAULT_NONE, FAULT_WORKSPACE, FAULT_DRIVE, FAULT_COMMAND_TIMEOUT = 0, 1, 2, 3
+
+
+class SimArm:
+    def __init__(
+        self,
+        config: ArmConfig | None = None,
+        clock: Callable[[], float] | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.cfg = config or ArmConfig()
+        self._clock = clock or (lambda: 0.0)
+        self._rng = np.random.default_rng([seed, 0xA53])
+        self.pos = [float(v) for v in self.cfg.start_mm]
+        self.vel = [0.0, 0.0, 0.0]
+        self.mode = MODE_HOLD
+        self.target = list(self.pos)
+        self.cmd_velocity = [0.0, 0.0, 0.0]
+        self.speed_limit = self.cfg.default_speed_mm_s
+        self.spindle_cmd = False
+        self.spindle = 0.0  # speed fraction 0..1
+        self.seq_ack = -1
+        self.fault = FAULT_NONE
+        self.fault_message = ""
+        self._drive_fault = False
+        self._retract_phase = 0
+        self._pending: deque[tuple[float, Any]] = deque()
+        self._last_apply = -math.inf
+        self._last_cmd_t = 0.0
+        self._bus: Any = None
+        self._next_publish = 0.0
+        self.published = 0
+
+    # --- LCM side ---------------------------------------------------------------------------
+    def attach(self, bus: Any) -> None:
+        """Subscribe to ARM_COMMAND and publish ARM_STATE on ``bus`` (an ards.lcm_bus.Bus)."""
+        from ards import channels
+
+        self._bus = bus
+        self._state_channel = channels.ARM_STATE
+        bus.subscribe(channels.ARM_COMMAND, self.on_command)
+
+    def on_command(self, msg: Any) -> None:
+        t = self._clock()
+        t_apply = t + self.cfg.latency_s + float(self._rng.uniform(0, self.cfg.latency_jitter_s))
+        t_apply = max(t_apply, self._last_apply)  # jitter never reorders commands
+        self._last_apply = t_apply
+        self._pending.append((t_apply, msg))
+
+    def state_message(self) -> Any:
+        m = arm_state_t()
+        m.utime = int(self._clock() * 1e6)
+        m.seq_ack = self.seq_ack
+        m.tip_mm = list(self.pos)
+        m.tip_velocity_mm_s = list(self.vel)
+        m.mode = self.mode
+        m.moving = self.moving
+        m.spindle_on = self.spindle_cmd
+        m.fault = self.fault
+        m.fault_message = self.fault_message
+        return m
+
+    # --- faults ---------------------------------------------------------------------------
+    def set_fault(self, code: int = FAULT_DRIVE, message: str = "drive fault (injected)") -> None:
+        self.fault, self.fault_message = code, message
+        if code == FAULT_DRIVE:
+            self._drive_fault = True
+            self.vel = [0.0, 0.0, 0.0]
+            self.spindle_cmd = False
+            self.mode = MODE_STOP
+            self.target = list(self.pos)
+
+    def clear_fault(self) -> None:
+        self._drive_fault = False
+        self.fault, self.fault_message = FAULT_NONE, ""
+
+    # --- kinematics -----------------------------------------------------------------------
+    @property
+    def moving(self) -> bool:
+        if any(abs(v) > 1e-9 for v in self.vel):
+            return True
+        if self.mode == MODE_MOVE_TO or (self.mode == MODE_RETRACT):
+            return _dist(self.pos, self.target) > self.cfg.position_tolerance_mm
+        return self.mode == MODE_VELOCITY and any(abs(v) > 0 for v in self.cmd_velocity)
+
+    def tip(self) -> tuple[float, float, float]:
+        return (self.pos[0], self.pos[1], self.pos[2])
+
+    def _apply(self, msg: Any) -> None:
+        if self._drive_fault:
+            return  # a faulted drive takes nothing
+        self.seq_ack = int(msg.seq)
+        self._last_cmd_t = self._clock()
+        self.spindle_cmd = bool(msg.spindle_on)
+        lim = float(msg.max_speed_mm_s) or self.cfg.default_speed_mm_s
+        self.speed_limit = min(max(lim, 0.0), self.cfg.max_speed_mm_s)
+        mode = int(msg.mode)
+        if self.fault in (FAULT_WORKSPACE, FAULT_COMMAND_TIMEOUT):
+            self.fault, self.fault_message = FAULT_NONE, ""
+        if mode == MODE_MOVE_TO:
+            tgt = [float(v) for v in msg.target_mm]
+            if not self._in_workspace(tgt):
+                self.fault = FAULT_WORKSPACE
+                lo, hi = self.cfg.workspace_min_mm, self.cfg.workspace_max_mm
+                shown = [round(v, 3) for v in tgt]
+                self.fault_message = f"target {shown} outside workspace {lo}..{hi}"
+                self.mode = MODE_STOP
+                return
+            self.target = tgt
+        elif mode == MODE_VELOCITY:
+            self.cmd_velocity = [float(v) for v in msg.velocity_mm_s]
+        elif mode == MODE_RETRACT:
+            self._retract_phase = 0
+        elif mode not in (MODE_HOLD, MODE_STOP):
+            self.fault_message = f"unknown mode {mode} ignored; holding"
+            mode = MODE_STOP
+        self.mode = mode
+
+    def _in_workspace(self, p: list[float]) -> bool:
+        lo, hi = self.cfg.workspace_min_mm, self.cfg.workspace_max_mm
+        return all(lo[k] <= p[k] <= hi[k] for k in range(3))
+
+    def advance(self, dt: float) -> None:
+        """Take due commands, move one step of ``dt`` and publish ARM_STATE when it is due."""
+        now = self._clock()
+        while self._pending and self._pending[0][0] <= now:
+            self._apply(self._pending.popleft()[1])
+        if (
+            self.mode == MODE_VELOCITY
+            and now - self._last_cmd_t > self.cfg.velocity_timeout_s
+            and not self._drive_fault
+        ):
+            self.mode = MODE_STOP
+            self.fault = FAULT_COMMAND_TIMEOUT
+            self.fault_message = f"no velocity command for {self.cfg.velocity_timeout_s} s"
+        self._spin(dt)
+        if not self._drive_fault:
+            self._move(dt)
+        if self._bus is not None and now + 1e-9 >= self._next_publish:
+            self._bus.publish(self._state_channel, self.state_message())
+            self.published += 1
+            period = 1.0 / self.cfg.publish_hz
+            self._next_publish = max(self._next_publish + period, now + 0.5 * period)
+
+    def _spin(self, dt: float) -> None:
+        goal = 1.0 if self.spindle_cmd else 0.0
+        self.spindle += (goal - self.spindle) * min(dt / 0.2, 1.0)
+        if abs(goal - self.spindle) < 1e-3:
+            self.spindle = goal
+
+    def _move(self, dt: float) -> None:
+        a_max = self.cfg.max_accel_mm_s2
+        mode = self.mode
+        if mode == MODE_RETRACT:
+            if self._retract_phase == 0:
+                if all(abs(v) < 1e-9 for v in self.vel):
+                    self._retract_phase = 1
+                    self.target = [self.pos[0], self.pos[1], self.cfg.safe_height_mm]
+                    self.speed_limit = self.cfg.default_speed_mm_s
+                desired = [0.0, 0.0, 0.0]
+            else:
+                desired = self._toward_target(dt, a_max)
+        elif mode == MODE_MOVE_TO:
+            desired = self._toward_target(dt, a_max)
+        elif mode == MODE_VELOCITY:
+            desired = list(self.cmd_velocity)
+            n = math.sqrt(sum(v * v for v in desired))
+            if n > self.speed_limit > 0 or (n > 0 and self.speed_limit <= 0):
+                s = self.speed_limit / n if n > 0 else 0.0
+                desired = [v * s for v in desired]
+        else:  # HOLD, STOP
+            desired = [0.0, 0.0, 0.0]
+        dv = [desired[k] - self.vel[k] for k in range(3)]
+        n = math.sqrt(sum(d * d for d in dv))
+        step = a_max * dt
+        if n > step:
+            dv = [d * step / n for d in dv]
+        self.vel = [self.vel[k] + dv[k] for k in range(3)]
+        new = [self.pos[k] + self.vel[k] * dt for k in range(3)]
+        if not self._in_workspace(new):
+            lo, hi = self.cfg.workspace_min_mm, self.cfg.workspace_max_mm
+            new = [min(max(new[k], lo[k]), hi[k]) for k in range(3)]
+            self.vel = [0.0, 0.0, 0.0]
+            self.mode = MODE_STOP
+            self.fault = FAULT_WORKSPACE
+            self.fault_message = "stopped at the workspace boundary"
+        self.pos = new
+        targeting = mode == MODE_MOVE_TO or (mode == MODE_RETRACT and self._retract_phase == 1)
+        if targeting and _dist(self.pos, self.target) < self.cfg.position_tolerance_mm:
+            speed = math.sqrt(sum(v * v for v in self.vel))
+            if speed <= step * 1.01:
+                self.pos, self.vel = list(self.target), [0.0, 0.0, 0.0]
+
+    def _toward_target(self, dt: float, a_max: float) -> list[float]:
+        d = [self.target[k] - self.pos[k] for k in range(3)]
+        dist = math.sqrt(sum(v * v for v in d))
+        if dist < 1e-9:
+            return [0.0, 0.0, 0.0]
+        speed = min(self.speed_limit, math.sqrt(2 * a_max * dist), dist / dt)
+        return [v / dist * speed for v in d]
+
+
+def _dist(a: list[float], b: list[float]) -> float:
+    return math.sqrt(sum((a[k] - b[k]) ** 2 for k in range(3)))
+
+
+def make_command(
+    mode: int,
+    *,
+    seq: int = 0,
+    target: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    max_speed: float = 0.0,
+    spindle: bool = False,
+    utime: int = 0,
+) -> Any:
+    """An arm_command_t (for tests, scripts and the standalone arm's self-check)."""
+    m = arm_command_t()
+    m.utime, m.seq, m.mode = utime, seq, mode
+    m.target_mm = list(target)
+    m.velocity_mm_s = list(velocity)
+    m.max_speed_mm_s = max_speed
+    m.spindle_on = spindle
+    return m

@@ -1,0 +1,242 @@
+"""Contact between the burr and the egg: drilling removal, shell flex and the contact force.
+
+The burr is a ball of radius R (0.25 mm) whose lowest point is the arm's tip. At each physics
+step, on the groove cells under the ball:
+
+* interference a_p = (depth of the ball's surface below the undrilled surface) - (groove depth);
+  bone is available down to the local thickness, cap_p = t - depth.
+* The egg yields to the burr by w (mm): the clamp and load cell, the thin floor under the burr
+  (k_floor = kappa * h^3, h = bone left under the contact, so thin residual bone bends away), the
+  flap side (share phi of the load, through the flap model's compliance) and the shell side.
+  F = k_eff * w, 1/k_eff = 1/k_clamp + 1/k_floor + phi^2 c_flap + (1 - phi)^2 / k_shell.
+* Removal follows a Preston law: bone volume removed per second = c_cut * s * F (s = spindle
+  speed fraction, c_cut per egg). The step solves V(w) = c_cut * s * k_eff * w * dt, where V(w) is
+  the bone above the ball raised by w, then cuts the cells down to the raised ball. A moving burr
+  therefore leaves a residual w each pass (larger for fast feed, thin floor, soft egg); later
+  passes at the same depth remove it geometrically, which is why Repeat Drilling works.
+* Bone thinner than h_bt (0.015-0.025 mm, per egg) under a spinning burr pushing harder than
+  0.02 N crumbles through. Cuts deeper than the inner surface go into the membrane (recorded).
+
+With the spindle stopped the same equation gives rigid contact (V(w) = 0: w = max interference),
+which is how palpation presses the flap. Off the groove grid the ball touches the undrilled
+surface at its lowest point (flap or outer shell); spinning there is recorded as off-path cutting
+but not modelled as removal.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_devices.egg import EggGeometry, EggParams
+from sim_devices.flap import FlapModel
+from sim_devices.groove import Groove
+from sim_devices.params import RING_BINS, DrillConfig
+
+REGION_NONE = 0
+REGION_FLAP = 1
+REGION_GROOVE = 2
+REGION_SHELL = 3
+
+
+@dataclass
+class ContactResult:
+    force_n: float = 0.0  # vertical contact force on the egg, + pressing
+    region: int = REGION_NONE
+    flap_load_n: float = 0.0  # share of the force carried by the flap
+    flap_x: float = 0.0
+    flap_y: float = 0.0
+    cutting: bool = False
+    removed_mm3: float = 0.0
+    yield_mm: float = 0.0  # how far the egg gave way under the burr
+
+
+class DrillContact:
+    def __init__(
+        self,
+        geometry: EggGeometry,
+        groove: Groove,
+        flap: FlapModel,
+        params: EggParams,
+        cfg: DrillConfig,
+    ) -> None:
+        self.geo = geometry
+        self.groove = groove
+        self.flap = flap
+        self.params = params
+        self.cfg = cfg
+        self.R = cfg.burr_radius_mm
+        self.cut_coeff = cfg.cut_coeff_mm3_per_ns * params.cut_coeff_scale
+        self._w_prev = 0.0
+        self.off_path_cut_s = 0.0
+        self.surface_max_z = (
+            float(max(np.max(groove.cell_surface_z), geometry.surface_z_scalar(0.0, 0.0)))
+            + abs(params.slope_x) * 5
+            + abs(params.slope_y) * 5
+        )
+        half = groove.u[-1]
+        self._u_lo, self._u_hi = groove.u[0], half
+
+    # ------------------------------------------------------------------------------------
+    def step(self, tip: tuple[float, float, float], spindle: float, dt: float) -> ContactResult:
+        x, y, z = tip
+        if z > self.surface_max_z + 0.01:
+            self._w_prev = 0.0
+            return ContactResult()
+        rho = math.hypot(x, y)
+        u_c = rho - self.groove.r
+        if u_c - self.R >= self._u_lo and u_c + self.R <= self._u_hi:
+            return self._groove_contact(x, y, z, rho, u_c, spindle, dt)
+        # Off the grid: the undrilled flap or outer shell under the ball's lowest point.
+        region = REGION_FLAP if u_c < 0 else REGION_SHELL
+        zs = self.geo.surface_z_scalar(x, y)
+        if region == REGION_FLAP:
+            q = self.flap.q_set
+            zs -= q[0] + q[1] * x + q[2] * y
+        pen = zs - z
+        if pen <= 0:
+            self._w_prev = 0.0
+            return ContactResult()
+        c = 1.0 / self.params.clamp_n_mm + 1.0 / self.cfg.shell_k_n_mm
+        if region == REGION_FLAP:
+            c += self.flap.compliance_at(x, y)
+        f = pen / c
+        if spindle > 0.5:
+            self.off_path_cut_s += dt
+        res = ContactResult(force_n=f, region=region, yield_mm=pen)
+        if region == REGION_FLAP:
+            res.flap_load_n, res.flap_x, res.flap_y = f, x, y
+        return res
+
+    # ------------------------------------------------------------------------------------
+    def _groove_contact(
+        self, x: float, y: float, z: float, rho: float, u_c: float, spindle: float, dt: float
+    ) -> ContactResult:
+        g = self.groove
+        R = self.R
+        theta = math.atan2(y, x)
+        half_ang = R / max(rho - R, 0.5)
+        n = int(half_ang / g.dtheta) + 1
+        i_c = int((theta % (2 * math.pi)) / g.dtheta)
+        bins: np.ndarray | slice
+        if i_c - n >= 0 and i_c + n + 1 <= RING_BINS:
+            bins = slice(i_c - n, i_c + n + 1)  # views, no copies (the common case)
+        else:
+            bins = np.arange(i_c - n, i_c + n + 1) % RING_BINS
+        j0 = max(math.floor((u_c - R - g.u[0]) / (g.u[1] - g.u[0])), 0)
+        j1 = min(math.ceil((u_c + R - g.u[0]) / (g.u[1] - g.u[0])) + 1, len(g.u))
+        cx = g.cell_x[bins, j0:j1]
+        cy = g.cell_y[bins, j0:j1]
+        d2 = (cx - x) ** 2 + (cy - y) ** 2
+        inside = d2 < R * R
+        if not inside.any():
+            return ContactResult()
+        zc = z + R
+        ball_z = zc - np.sqrt(np.where(inside, R * R - d2, 0.0))
+        ball_depth = g.cell_surface_z[bins, j0:j1] - ball_z
+        depth = g.depth[bins, j0:j1]
+        a = np.where(inside, ball_depth - depth, -1.0)
+        cap = np.maximum(g.thickness[bins][:, None] - depth, 0.0)
+        bone = (a > 0) & (cap > 0)
+        if not bone.any():
+            # Only membrane (or air) under the ball: no resistance, but a spinning burr cuts.
+            if spindle > 0.1:
+                self._cut(bins, j0, j1, inside, ball_depth, depth, 0.0)
+            self._w_prev = 0.0
+            return ContactResult(region=REGION_GROOVE)
+        w_rigid = float(a[bone].max())
+        h_floor = float(cap[bone].min())
+        # Load share of the flap: all of it inside the groove's inner edge, none outside it.
+        phi = min(max(0.5 - u_c / self.flap.L, 0.0), 1.0)
+        k_floor = min(self.cfg.floor_kappa_n_per_mm4 * h_floor**3, self.cfg.floor_k_max_n_mm)
+        k_floor = max(k_floor, 1e-6)
+        a_fl = self.flap.radius
+        fx, fy = a_fl * math.cos(theta), a_fl * math.sin(theta)
+        c = 1.0 / self.params.clamp_n_mm + 1.0 / k_floor + (1 - phi) ** 2 / self.cfg.shell_k_n_mm
+        if phi > 0:
+            c += phi * phi * self.flap.compliance_at(fx, fy)
+        k_eff = 1.0 / c
+        cc = self.cut_coeff * spindle * k_eff * dt / g.cell_area  # per cell-area units
+        if cc <= 0:
+            w = w_rigid
+        else:
+            w = self._solve_yield(a, np.where(bone | (a > 0), cap, 0.0), cc, w_rigid)
+        force = k_eff * w
+        removed = 0.0
+        if spindle > 0.1:
+            removed = self._cut(bins, j0, j1, inside, ball_depth, depth, w)
+            self._breakthrough(bins, force, spindle)
+        self._w_prev = w
+        return ContactResult(
+            force_n=force,
+            region=REGION_GROOVE,
+            flap_load_n=phi * force,
+            flap_x=fx,
+            flap_y=fy,
+            cutting=removed > 0,
+            removed_mm3=removed,
+            yield_mm=w,
+        )
+
+    def _solve_yield(self, a: np.ndarray, cap: np.ndarray, cc: float, w_hi: float) -> float:
+        """w in [0, w_hi] with sum(clip(a - w, 0, cap)) = cc * w (safeguarded Newton)."""
+        lo, hi = 0.0, w_hi
+        w = min(max(self._w_prev, 0.0), w_hi)
+        for _ in range(6):
+            e = a - w
+            g = float(np.clip(e, 0.0, cap).sum()) - cc * w
+            if abs(g) < 1e-12:
+                break
+            if g > 0:
+                lo = w
+            else:
+                hi = w
+            slope = -float(((e > 0) & (e < cap)).sum()) - cc
+            w_new = w - g / slope
+            if not (lo < w_new < hi):
+                w_new = 0.5 * (lo + hi)
+            if abs(w_new - w) < 1e-7:
+                w = w_new
+                break
+            w = w_new
+        return w
+
+    def _cut(
+        self,
+        bins: np.ndarray | slice,
+        j0: int,
+        j1: int,
+        inside: np.ndarray,
+        ball_depth: np.ndarray,
+        depth: np.ndarray,
+        w: float,
+    ) -> float:
+        g = self.groove
+        new = np.where(inside, np.maximum(depth, ball_depth - w), depth)
+        if not (new > depth).any():
+            return 0.0
+        t = g.thickness[bins][:, None]
+        removed = float(
+            (np.minimum(new, t) - np.minimum(depth, t)).clip(min=0.0).sum() * g.cell_area
+        )
+        g.depth[bins, j0:j1] = new
+        g.refresh_floor(bins)
+        pen = g.floor[bins] - g.thickness[bins]
+        g.membrane_cut[bins] = np.maximum(g.membrane_cut[bins], pen)
+        return removed
+
+    def _breakthrough(self, bins: np.ndarray | slice, force: float, spindle: float) -> None:
+        if force < self.cfg.breakthrough_force_n or spindle < 0.5:
+            return
+        g = self.groove
+        h = g.thickness[bins] - g.floor[bins]
+        thin = (h > 0) & (h < self.params.breakthrough_mm)
+        if not thin.any():
+            return
+        idx = np.arange(RING_BINS)[bins] if isinstance(bins, slice) else bins
+        for i in idx[thin]:
+            j = int(np.argmax(g.depth[i]))
+            g.depth[i, j] = g.thickness[i]
+        g.refresh_floor(bins)

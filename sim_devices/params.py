@@ -1,0 +1,97 @@
+"""Constants and ranges of the simulated world, as TOML-loadable dataclasses.
+
+One place for every number the physics uses; sim_devices/README.md explains the laws they enter.
+Load overrides with ``ards.config.load_toml(WorldConfig, path)``; every field has a default.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+# Angular resolution of the groove state: 1024 bins on the r = 4 mm path are 24.5 um apart,
+# twenty per 0.5 mm burr diameter.
+RING_BINS = 1024
+PATH_RADIUS_MM = 4.0
+
+
+@dataclass
+class EggPopulation:
+    """Ranges that seeded eggs are drawn from (uniform unless stated)."""
+
+    thickness_mean_mm: tuple[float, float] = (0.32, 0.38)
+    thickness_min_mm: float = 0.30  # thickness around the path stays in [min, max]
+    thickness_max_mm: float = 0.40
+    curvature_radius_minor_mm: tuple[float, float] = (19.0, 24.0)  # across the egg
+    curvature_radius_major_mm: tuple[float, float] = (26.0, 34.0)  # along the egg
+    tilt_deg: tuple[float, float] = (0.5, 3.0)  # slope of the surface at the circle's centre
+    surface_offset_sd_mm: float = 0.03  # true surface at the origin vs the task-frame estimate
+    membrane_heave_n_mm: tuple[float, float] = (1.2, 2.4)  # free flap on membrane, heave
+    membrane_tilt_ratio: tuple[float, float] = (1.0, 1.5)  # tilt vs a Winkler foundation
+    clamp_n_mm: tuple[float, float] = (30.0, 80.0)  # egg + clamp + load cell in series
+    cut_coeff_scale: tuple[float, float] = (0.8, 1.25)  # egg-to-egg hardness of the bone
+    breakthrough_mm: tuple[float, float] = (0.025, 0.040)
+    strength_mpa: tuple[float, float] = (30.0, 45.0)
+    flaw_probability: float = field(default=0.08, metadata={"min": 0.0, "max": 1.0})
+    flaw_force_n: tuple[float, float] = (0.15, 0.40)  # thrust that opens a latent flaw
+    flaw_completion: tuple[float, float] = (0.5, 0.8)  # ... once the groove is this deep
+    crack_drop_mm: tuple[float, float] = (0.12, 0.30)  # set of the flap on the crack side
+    crack_arc_deg: tuple[float, float] = (40.0, 120.0)  # arc of ligaments the crack breaks
+
+
+@dataclass
+class DrillConfig:
+    burr_radius_mm: float = field(default=0.25, metadata={"min": 0.05})
+    # Preston-type removal: bone volume per second = cut_coeff * thrust (spindle at speed).
+    cut_coeff_mm3_per_ns: float = field(default=0.012, metadata={"min": 0.0})
+    # Thin residual bone under the burr bends away: k_floor = floor_kappa * h^3 (h in mm).
+    floor_kappa_n_per_mm4: float = 160_000.0
+    floor_k_max_n_mm: float = 2000.0
+    shell_k_n_mm: float = 300.0  # outer shell around the groove, locally
+    breakthrough_force_n: float = 0.02  # thrust above which bone thinner than h_bt crumbles
+    spindle_spinup_s: float = 0.2
+    chatter_fraction: float = 0.08  # sd of the vertical cutting-force ripple / thrust
+    slope_friction: float = 0.3  # friction coefficient coupling feed drag into Fz on slopes
+    overload_n: float = 4.0  # contact force that crushes the shell
+
+
+@dataclass
+class FlapConfig:
+    young_mpa: float = 30_000.0  # eggshell calcite (published 15-35 GPa)
+    ligament_length_mm: float = 0.5  # groove width a bridge spans
+    membrane_tear_mm: float = 1.0  # flap pushed this far into the egg tears the membrane
+    membrane_tolerance_mm: float = 0.05  # burr deeper than this past the inner surface: damage
+    tweezer_force_n: float = 1.0  # load of forcible removal (scorer)
+
+
+@dataclass
+class ArmConfig:
+    max_speed_mm_s: float = field(default=10.0, metadata={"min": 0.0})
+    default_speed_mm_s: float = 5.0
+    max_accel_mm_s2: float = field(default=50.0, metadata={"min": 1e-3})
+    latency_s: float = field(default=0.010, metadata={"min": 0.0})
+    latency_jitter_s: float = field(default=0.004, metadata={"min": 0.0})
+    publish_hz: float = field(default=100.0, metadata={"min": 1.0})
+    velocity_timeout_s: float = 0.5  # velocity mode needs a fresh command this often
+    position_tolerance_mm: float = 0.0005
+    workspace_min_mm: tuple[float, float, float] = (-15.0, -15.0, -3.0)
+    workspace_max_mm: tuple[float, float, float] = (15.0, 15.0, 30.0)
+    safe_height_mm: float = 5.0
+    start_mm: tuple[float, float, float] = (0.0, 0.0, 5.0)
+
+
+@dataclass
+class CameraConfig:
+    stereo_noise_sd: float = 2.0  # grey levels
+    overview_noise_sd: float = 2.0
+    lighting_drift_sd: float = 0.01  # random walk of the lighting gain per frame
+    lighting_range: tuple[float, float] = (0.94, 1.06)
+
+
+@dataclass
+class WorldConfig:
+    physics_hz: float = field(default=100.0, metadata={"min": 10.0})
+    eggs: EggPopulation = field(default_factory=EggPopulation)
+    drill: DrillConfig = field(default_factory=DrillConfig)
+    flap: FlapConfig = field(default_factory=FlapConfig)
+    arm: ArmConfig = field(default_factory=ArmConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)

@@ -1,0 +1,263 @@
+"""The simulated world: one egg, the drill on the sim arm, the contact force, stepped in time.
+
+``World(scenario, seed)`` builds the egg and its pre-drilled state from a scenario name (see
+scenarios.py); ``step(dt)`` advances the physics on the world's own clock (``world.clock``), in
+sub-steps of 1/physics_hz (100 Hz: the burr moves ~10 um per step at a 1 mm/s feed). The world
+exposes device-boundary objects only:
+
+* ``world.arm``: the sim arm; ``world.attach_bus(bus)`` puts it on ARM_COMMAND / ARM_STATE;
+* ``world.force_input_n(t)``: the vertical force on the load cell at time t (contact force plus
+  cutting ripple, with force faults applied), which drives the load-cell model -> ADS1115 or CAN
+  node (``world.ads1115()``, ``world.can_node(...)``);
+* ``world.stereo_camera()`` and ``world.overview_camera()``: camera sources.
+
+Ground truth (remaining bone, membrane damage, detachability) is read only through
+``sim_devices.scorer``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sim_devices.arm import SimArm
+from sim_devices.drilling import REGION_NONE, ContactResult, DrillContact
+from sim_devices.egg import EggGeometry
+from sim_devices.faults import FaultSchedule, FaultSpec
+from sim_devices.flap import FlapModel
+from sim_devices.groove import Groove
+from sim_devices.params import WorldConfig
+from sim_devices.scenarios import Scenario, build_scenario
+
+
+@dataclass
+class WorldEvent:
+    t: float
+    kind: str  # crack, overload, membrane_tear, fracture
+    detail: str
+
+
+@dataclass
+class _Truth:
+    events: list[WorldEvent] = field(default_factory=list)
+    cracked: bool = False
+    crushed: bool = False
+    membrane_torn: bool = False
+    max_force_n: float = 0.0
+    palpation_failures: int = 0
+
+
+class World:
+    def __init__(
+        self,
+        scenario: str | Scenario = "fresh",
+        seed: int = 0,
+        *,
+        config: WorldConfig | None = None,
+        bus: Any = None,
+    ) -> None:
+        self.config = config or WorldConfig()
+        self.scenario = (
+            scenario
+            if isinstance(scenario, Scenario)
+            else build_scenario(scenario, seed, self.config.eggs)
+        )
+        self.seed = seed
+        self.t = 0.0
+        self._dt = 1.0 / self.config.physics_hz
+        self._acc = 0.0
+        self._rng = np.random.default_rng([seed, 0x3D])
+        p = self.scenario.egg
+        self._geo = EggGeometry(p, self.config.eggs)
+        self._groove = Groove(self._geo)
+        self.scenario.apply_groove(self._groove, self.config.drill.burr_radius_mm)
+        self._flap = FlapModel(
+            self._groove,
+            self.config.flap,
+            p.membrane_heave_n_mm,
+            p.membrane_tilt_ratio,
+            p.strength_mpa,
+        )
+        self._contact = DrillContact(self._geo, self._groove, self._flap, p, self.config.drill)
+        self._truth = _Truth()
+        self._q = np.zeros(3)  # flap displacement now (for cameras)
+        self._last = ContactResult()
+        self._f_prev = (0.0, 0.0)  # (t, force) at the previous physics step
+        self._f_now = (0.0, 0.0)
+        self.faults = FaultSchedule(list(self.scenario.faults))
+        self.arm = SimArm(self.config.arm, clock=self.clock, seed=seed)
+        self._arm_fault_applied: set[int] = set()
+        self._arm_fault_done: set[int] = set()
+        self._stuck_value: float | None = None
+        if bus is not None:
+            self.attach_bus(bus)
+
+    # --- time -----------------------------------------------------------------------------
+    def clock(self) -> float:
+        return self.t
+
+    def attach_bus(self, bus: Any) -> None:
+        self.arm.attach(bus)
+
+    def make_bus(self, url: str = "memq://", suffix: str = "") -> Any:
+        """A Bus on the world's clock (memq:// for lockstep) with the arm attached."""
+        from ards.lcm_bus import Bus
+
+        bus = Bus(url, suffix, clock=self.clock)
+        self.attach_bus(bus)
+        return bus
+
+    def step(self, dt: float) -> None:
+        """Advance by ``dt`` seconds in physics sub-steps (a remainder carries to the next call)."""
+        self._acc += dt
+        h = self._dt
+        while self._acc >= h - 1e-12:
+            self._acc -= h
+            self._substep(h)
+
+    def run_until(self, t_end: float) -> None:
+        self.step(max(t_end - (self.t + self._acc), 0.0))
+
+    def inject(self, fault: FaultSpec | str, **kwargs: Any) -> FaultSpec:
+        """Schedule a fault by name (see faults.py); starts now unless ``start_s`` is given."""
+        spec = fault if isinstance(fault, FaultSpec) else FaultSpec(fault, **kwargs)
+        if spec.start_s is None:
+            spec = FaultSpec(spec.name, self.t, spec.duration_s, spec.magnitude)
+        self.faults.add(spec)
+        return spec
+
+    # --- physics --------------------------------------------------------------------------
+    def _substep(self, h: float) -> None:
+        self.t += h
+        for idx, spec in enumerate(self.faults.specs):
+            if spec.name != "arm_fault" or idx in self._arm_fault_done:
+                continue
+            if spec.active(self.t) and idx not in self._arm_fault_applied:
+                self._arm_fault_applied.add(idx)
+                self.arm.set_fault(message=f"drive fault (injected at {spec.start_s:.3f} s)")
+            elif idx in self._arm_fault_applied and not spec.active(self.t):
+                self._arm_fault_done.add(idx)
+                self.arm.clear_fault()
+        self.arm.advance(h)
+        res = self._contact.step(self.arm.tip(), self.arm.spindle, h)
+        self._last = res
+        self._f_prev = self._f_now
+        self._f_now = (self.t, res.force_n)
+        if res.region == REGION_NONE:
+            self._q = self._flap.q_set.copy()
+            return
+        tr = self._truth
+        tr.max_force_n = max(tr.max_force_n, res.force_n)
+        if res.force_n > self.config.drill.overload_n and not tr.crushed:
+            tr.crushed = True
+            tr.events.append(
+                WorldEvent(self.t, "overload", f"{res.force_n:.2f} N crushed the shell")
+            )
+        if res.flap_load_n > 1e-4:
+            q, failures = self._flap.load(res.flap_load_n, res.flap_x, res.flap_y)
+            if failures:
+                tr.palpation_failures += failures
+                tr.events.append(
+                    WorldEvent(self.t, "fracture", f"{failures} ligament bins failed under load")
+                )
+            self._q = q
+            edge = abs(q[0]) + math.hypot(q[1], q[2]) * self._flap.radius
+            if edge > self.config.flap.membrane_tear_mm and not tr.membrane_torn:
+                tr.membrane_torn = True
+                tr.events.append(WorldEvent(self.t, "membrane_tear", f"flap edge at {edge:.2f} mm"))
+        else:
+            self._q = self._flap.q_set.copy()
+        if res.cutting:
+            self._maybe_crack(res)
+
+    def _maybe_crack(self, res: ContactResult) -> None:
+        flaw = self.scenario.egg.flaw
+        if flaw is None or self._truth.cracked or res.force_n < flaw.force_n:
+            return
+        if float(self._groove.completion().mean()) < flaw.completion:
+            return
+        self._crack(flaw.angle_rad, flaw.arc_rad, flaw.drop_mm)
+
+    def _crack(self, angle: float, arc: float, drop: float) -> None:
+        """A crack runs along the groove: ligaments over ``arc`` break, the flap sets by ``drop``
+        on that side (pivoting about the opposite edge)."""
+        self._groove.fracture(self._groove.bins_near(angle, arc / 2))
+        a = self._flap.radius
+        self._flap.q_set = self._flap.q_set + np.array(
+            [drop / 2, drop / (2 * a) * math.cos(angle), drop / (2 * a) * math.sin(angle)]
+        )
+        self._truth.cracked = True
+        self._truth.events.append(
+            WorldEvent(
+                self.t,
+                "crack",
+                f"crack at {math.degrees(angle):.0f} deg over {math.degrees(arc):.0f} deg, "
+                f"flap set {drop:.2f} mm",
+            )
+        )
+
+    # --- device boundary: force -----------------------------------------------------------
+    def contact_force_n(self, t: float | None = None) -> float:
+        """Vertical contact force at time t (interpolated between physics steps), + pressing."""
+        t = self.t if t is None else t
+        (t0, f0), (t1, f1) = self._f_prev, self._f_now
+        if t >= t1 or t1 <= t0:
+            f = f1
+        elif t <= t0:
+            f = f0
+        else:
+            f = f0 + (f1 - f0) * (t - t0) / (t1 - t0)
+        if f > 0 and self._last.cutting and self.arm.spindle > 0.1:
+            f *= 1.0 + self.config.drill.chatter_fraction * float(self._rng.standard_normal())
+        return f
+
+    def force_input_n(self, t: float | None = None) -> float:
+        """The force the load cell sees at t: contact force with force faults applied."""
+        t = self.t if t is None else t
+        f = self.contact_force_n(t)
+        if self.faults.active("stuck_sensor", t):
+            if self._stuck_value is None:
+                self._stuck_value = f
+            return self._stuck_value
+        self._stuck_value = None
+        for spec in self.faults.active_specs("force_spike", t):
+            f += spec.magnitude if spec.magnitude is not None else 1.5
+        return f
+
+    def sensor_dropout(self, t: float | None = None) -> bool:
+        """True while the force sensor is not answering (the sensor_dropout fault)."""
+        return self.faults.active("sensor_dropout", self.t if t is None else t)
+
+    def ads1115(self, **kwargs: Any) -> Any:
+        """An SMBus-like ADS1115 emulator reading the load cell under this egg (see devices.py)."""
+        from sim_devices.devices import make_ads1115
+
+        return make_ads1115(self, **kwargs)
+
+    def can_node(self, bus: Any, **kwargs: Any) -> Any:
+        """The CAN sensor node under this egg, sending on the python-can ``bus``."""
+        from sim_devices.devices import make_can_node
+
+        return make_can_node(self, bus, **kwargs)
+
+    # --- device boundary: cameras ---------------------------------------------------------
+    def stereo_camera(self, **kwargs: Any) -> Any:
+        from sim_devices.cameras import StereoCameraSource
+
+        return StereoCameraSource(self, **kwargs)
+
+    def overview_camera(self, **kwargs: Any) -> Any:
+        from sim_devices.cameras import OverviewCameraSource
+
+        return OverviewCameraSource(self, **kwargs)
+
+    # --- for the renderers (sim_devices only) ---------------------------------------------
+    def _flap_q(self) -> np.ndarray:
+        return self._q
+
+    def _clamp_shift_mm(self) -> float:
+        """How far the whole egg sits lower on its clamp under the current contact force."""
+        return self._f_now[1] / self.scenario.egg.clamp_n_mm
