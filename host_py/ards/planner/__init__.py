@@ -1,0 +1,30 @@
+"""Trajectory planner: sample points, the multimodal velocity damper, Kruger's closed spline."""
+
+from __future__ import annotations
+
+from ards.planner.damper import DamperConfig, DamperMode, ModeGains, descend, modes
+from ards.planner.spline import ClosedConstrainedSpline, kruger_slopes
+from ards.planner.trajectory import (
+    Path,
+    PlannerConfig,
+    TrajectoryPlanner,
+    point_index_at,
+    sample_angles,
+    sample_points,
+)
+
+__all__ = [
+    "ClosedConstrainedSpline",
+    "DamperConfig",
+    "DamperMode",
+    "ModeGains",
+    "Path",
+    "PlannerConfig",
+    "TrajectoryPlanner",
+    "descend",
+    "kruger_slopes",
+    "modes",
+    "point_index_at",
+    "sample_angles",
+    "sample_points",
+]

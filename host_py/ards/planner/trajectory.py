@@ -1,0 +1,146 @@
+"""The trajectory planner: 32 sample points on the circle, their z lowered per cycle by the
+multimodal velocity damper, joined by Kruger's closed constrained spline into the drilling path.
+
+Task frame (DESIGN.md section 4): mm, z up, origin at the circle's centre on the estimated
+surface. Sample point k is at angle 2*pi*k/n, counter-clockwise from +x.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ards.config import ConfigError
+from ards.planner.damper import DamperConfig, descend
+from ards.planner.spline import TAU, ClosedConstrainedSpline
+
+
+@dataclass
+class PlannerConfig:
+    radius_mm: float = field(default=4.0, metadata={"min": 0.5})
+    num_points: int = field(default=32, metadata={"min": 4})
+    # Dense path resolution: points per interval between two sample points.
+    path_points_per_segment: int = field(default=8, metadata={"min": 1})
+    # The floor under each point is its estimated surface minus (maximum thickness + margin):
+    # deep enough to cut through the thickest shell, no deeper.
+    thickness_nominal_mm: float = field(default=0.35, metadata={"min": 0.0})
+    thickness_max_mm: float = field(default=0.40, metadata={"min": 0.0})
+    floor_margin_mm: float = field(default=0.05, metadata={"min": 0.0})
+    # A specimen rated before the first cycle (already partly drilled) starts from a path at a
+    # uniform depth below the surface: the level of its best-cut points (the seed_quantile of the
+    # ratings) times seed_thickness_mm, the thinnest shell (so a groove rated complete is never
+    # followed past a thin shell's inner surface). Points rated higher start deeper. The low
+    # spots of the groove (bridges) are then below the path and the next passes cut them.
+    seed_thickness_mm: float = field(default=0.30, metadata={"min": 0.0})
+    seed_quantile: float = field(default=0.75, metadata={"min": 0.0, "max": 1.0})
+    damper: DamperConfig = field(default_factory=DamperConfig)
+
+    def validate(self) -> None:
+        if self.thickness_nominal_mm > self.thickness_max_mm:
+            raise ConfigError(
+                f"planner.thickness_nominal_mm = {self.thickness_nominal_mm}: "
+                f"must be <= thickness_max_mm ({self.thickness_max_mm})"
+            )
+
+    @property
+    def floor_depth_mm(self) -> float:
+        return self.thickness_max_mm + self.floor_margin_mm
+
+
+def sample_angles(n: int) -> NDArray[np.float64]:
+    return TAU * np.arange(n) / n
+
+
+def sample_points(radius_mm: float, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    a = sample_angles(n)
+    return radius_mm * np.cos(a), radius_mm * np.sin(a)
+
+
+def point_index_at(x: float, y: float, n: int) -> int:
+    """The sample point at or before the angle of (x, y) (counter-clockwise)."""
+    theta = math.atan2(y, x) % TAU
+    return int(theta / (TAU / n)) % n
+
+
+@dataclass(frozen=True)
+class Path:
+    cycle: int
+    angles: NDArray[np.float64]
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    z: NDArray[np.float64]
+
+    def waypoints(self) -> NDArray[np.float64]:
+        """(N+1, 3) points once around the circle, the first repeated at the end."""
+        pts = np.column_stack([self.x, self.y, self.z])
+        return np.vstack([pts, pts[:1]])
+
+
+class TrajectoryPlanner:
+    """Holds the z of every sample point and turns completion levels into the next path."""
+
+    def __init__(self, cfg: PlannerConfig, surface_mm: ArrayLike) -> None:
+        surface = np.asarray(surface_mm, dtype=float)
+        if surface.shape != (cfg.num_points,) or not np.all(np.isfinite(surface)):
+            raise ValueError(f"need {cfg.num_points} finite surface heights, got {surface.shape}")
+        self.cfg = cfg
+        self.angles = sample_angles(cfg.num_points)
+        self.x, self.y = sample_points(cfg.radius_mm, cfg.num_points)
+        self.surface = surface.copy()
+        self.floor = surface - cfg.floor_depth_mm
+        self.z = surface.copy()  # nothing drilled yet
+        self.levels = np.zeros(cfg.num_points)
+        self.modes = np.zeros(cfg.num_points, dtype=int)
+        self.cycle = 0
+
+    def seed(self, levels: ArrayLike) -> NDArray[np.float64]:
+        """Start from a specimen's rating before drilling (see ``seed_thickness_mm``); never
+        raises a point, never goes below the floor; no cycle is counted."""
+        c = np.clip(np.asarray(levels, dtype=float), 0.0, 1.0)
+        if c.shape != (self.cfg.num_points,):
+            raise ValueError(f"need {self.cfg.num_points} completion levels, got {c.shape}")
+        self.levels = c
+        level = np.maximum(c, float(np.quantile(c, self.cfg.seed_quantile)))
+        z = self.surface - level * self.cfg.seed_thickness_mm
+        self.z = np.maximum(np.minimum(self.z, z), self.floor)
+        return self.z.copy()
+
+    def update(self, levels: ArrayLike) -> NDArray[np.float64]:
+        """Apply one damper step for the given completion levels; returns the new z per point."""
+        c = np.asarray(levels, dtype=float)
+        if c.shape != (self.cfg.num_points,):
+            raise ValueError(f"need {self.cfg.num_points} completion levels, got {c.shape}")
+        self.levels = np.clip(c, 0.0, 1.0)
+        self.z, self.modes = descend(
+            self.z,
+            self.floor,
+            self.surface,
+            self.levels,
+            self.cfg.damper,
+            self.cfg.thickness_nominal_mm,
+        )
+        self.cycle += 1
+        return self.z.copy()
+
+    def spline(self) -> ClosedConstrainedSpline:
+        return ClosedConstrainedSpline(self.angles, self.z)
+
+    def path(self) -> Path:
+        n = self.cfg.num_points * self.cfg.path_points_per_segment
+        a = TAU * np.arange(n) / n
+        z = self.spline()(a)
+        r = self.cfg.radius_mm
+        return Path(self.cycle, a, r * np.cos(a), r * np.sin(a), z)
+
+    def floor_at(self, x: float, y: float) -> float:
+        """The floor at the angle of (x, y): the lower of the two neighbouring points' floors.
+
+        The path between two points stays within their z range (Kruger: no overshoot), and each
+        point's z is at or above its floor, so the path is at or above this everywhere.
+        """
+        n = self.cfg.num_points
+        i = point_index_at(x, y, n)
+        return float(min(self.floor[i], self.floor[(i + 1) % n]))

@@ -1,0 +1,170 @@
+"""The one workflow config: every parameter of a trial, with the paper's values as defaults.
+
+``default.toml`` next to this file spells out the same defaults with their reasons; a lab copies
+it and edits. ``load_config(None)`` is the defaults; ``load_config(path)`` reads a TOML file over
+them (unknown keys, wrong types and out-of-range values are refused naming the field).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from ards.config import ConfigError, load_toml
+from ards.planner import PlannerConfig
+
+POSITIVE = {"min": 1e-9}
+
+
+@dataclass
+class TouchOffConfig:
+    """Surface estimate: touch the shell with the still drill at a few points and fit a surface."""
+
+    ring_points: int = field(default=6, metadata={"min": 3})  # per ring, evenly spaced
+    # Ring radii beyond the drilling circle's radius: on the outer shell, clear of the groove.
+    ring_offsets_mm: list[float] = field(default_factory=lambda: [0.8, 1.6])
+    centre: bool = False  # also touch the circle's centre (the flap: only on an undrilled egg)
+    speed_mm_s: float = field(default=0.2, metadata=POSITIVE)
+    contact_force_n: float = field(default=0.05, metadata=POSITIVE)  # |Fz| that means contact
+    start_above_mm: float = field(default=0.5, metadata=POSITIVE)  # above the predicted surface
+    clearance_mm: float = field(default=1.0, metadata=POSITIVE)  # travel height between points
+    max_travel_mm: float = field(default=2.5, metadata=POSITIVE)  # give up below start - this
+    z_min_mm: float = -2.5  # nothing below this is commanded before the surface is known
+    max_residual_mm: float = field(default=0.05, metadata=POSITIVE)  # worse fit: abort
+
+    def validate(self) -> None:
+        if len(self.ring_offsets_mm) + int(self.centre) < 2 or any(
+            o <= 0 for o in self.ring_offsets_mm
+        ):
+            raise ConfigError(
+                f"touch_off.ring_offsets_mm = {self.ring_offsets_mm!r}: need two rings outside "
+                "the circle (positive offsets), or one and the centre, to fit the curvature"
+            )
+
+
+@dataclass
+class MotionConfig:
+    safe_z_mm: float = 3.0  # travel height above the task origin
+    # Where the tip waits while the vision baseline is taken: out of the stereo crop, so the bit
+    # is not part of the initial depth.
+    park_xy_mm: list[float] = field(default_factory=lambda: [0.0, -10.0])
+    travel_speed_mm_s: float = field(default=5.0, metadata=POSITIVE)
+    approach_speed_mm_s: float = field(default=1.0, metadata=POSITIVE)  # near the surface
+    position_tol_mm: float = field(default=0.01, metadata=POSITIVE)
+    settle_s: float = field(default=0.2, metadata={"min": 0.0})
+    move_timeout_s: float = field(default=5.0, metadata=POSITIVE)  # beyond distance / speed
+    guard_force_n: float = field(default=0.30, metadata=POSITIVE)  # unexpected contact on moves
+    keepalive_s: float = field(default=0.2, metadata=POSITIVE)  # re-send the last arm command
+
+    def validate(self) -> None:
+        if len(self.park_xy_mm) != 2:
+            raise ConfigError(f"motion.park_xy_mm = {self.park_xy_mm!r}: expected [x, y]")
+
+
+@dataclass
+class DrillingConfig:
+    feed_mm_s: float = field(default=2.0, metadata=POSITIVE)  # along the path, spindle on
+    plunge_mm_s: float = field(default=0.1, metadata=POSITIVE)  # down into the groove
+    lookahead_mm: float = field(default=0.3, metadata=POSITIVE)  # path follower carrot distance
+    # The CNN rates with the bit out of the way: lifted, over rate_xy_mm (the flap's centre is
+    # clear of all 32 points), lift_for_rating_mm above the surface there.
+    lift_for_rating_mm: float = field(default=0.5, metadata={"min": 0.0})
+    rate_xy_mm: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    # Rate the specimen once before the first cycle: a partly drilled one starts at its groove
+    # (planner.seed_thickness_mm) and goes straight to palpation if already past the gate.
+    rate_before_drilling: bool = True
+    completion_gate: float = field(default=0.80, metadata={"min": 0.0, "max": 1.0})
+    repeat_cycles: int = field(default=10, metadata={"min": 1})
+    cycle_timeout_s: float = field(default=120.0, metadata=POSITIVE)
+
+    def validate(self) -> None:
+        if len(self.rate_xy_mm) != 2:
+            raise ConfigError(f"drilling.rate_xy_mm = {self.rate_xy_mm!r}: expected [x, y]")
+
+
+@dataclass
+class PalpationConfig:
+    speed_mm_s: float = field(default=0.05, metadata=POSITIVE)  # |v_z| of the press
+    force_limit_n: float = field(default=0.40, metadata=POSITIVE)  # |Fz|_max
+    depth_threshold_mm: float = field(default=0.12, metadata=POSITIVE)  # |dD|_max
+    num_points: int = field(default=4, metadata={"min": 1})
+    min_detachable: int = field(default=3, metadata={"min": 1})  # 3 of 4: the flap is free
+    # lowest_completion: the circle is cut into num_points equal sectors (starting at
+    # sector_offset_deg); in each, the press goes to the sample point rated least complete,
+    # inset_mm inside the path, on the flap. fixed: the angles in fixed_angles_deg.
+    strategy: str = field(
+        default="lowest_completion", metadata={"choices": ("lowest_completion", "fixed")}
+    )
+    fixed_angles_deg: list[float] = field(default_factory=lambda: [45.0, 135.0, 225.0, 315.0])
+    sector_offset_deg: float = 0.0
+    inset_mm: float = field(default=0.8, metadata={"min": 0.0})
+    start_above_mm: float = field(default=0.3, metadata=POSITIVE)  # press starts this high
+    retract_mm: float = field(default=1.0, metadata=POSITIVE)  # lift between points
+    max_press_depth_mm: float = field(default=0.45, metadata=POSITIVE)  # below the surface
+    detachable_frames: int = field(default=2, metadata={"min": 1})  # consecutive, to decide
+    zero_window_s: float = field(default=0.25, metadata=POSITIVE)  # force zero before a press
+
+    def validate(self) -> None:
+        if self.min_detachable > self.num_points:
+            raise ConfigError(
+                f"palpation.min_detachable = {self.min_detachable}: "
+                f"more than num_points ({self.num_points})"
+            )
+        if self.strategy == "fixed" and len(self.fixed_angles_deg) != self.num_points:
+            raise ConfigError(
+                f"palpation.fixed_angles_deg = {self.fixed_angles_deg!r}: "
+                f"need num_points ({self.num_points}) angles"
+            )
+
+
+@dataclass
+class ExceptionConfig:
+    """Significant deflection while drilling (a crack or a flap that moved): stop for a check."""
+
+    enabled: bool = True
+    threshold_mm: float = field(default=0.12, metadata=POSITIVE)
+    consecutive_frames: int = field(default=3, metadata={"min": 1})
+
+
+@dataclass
+class SafetyConfig:
+    force_rate_hz: float = field(default=128.0, metadata=POSITIVE)
+    force_timeout_periods: float = field(default=3.0, metadata=POSITIVE)
+    hard_force_limit_n: float = field(default=2.0, metadata=POSITIVE)  # any phase
+    palpation_deflection_timeout_s: float = field(default=0.5, metadata=POSITIVE)
+    drilling_deflection_timeout_s: float = field(default=5.0, metadata={"min": 0.0})  # 0 = off
+    arm_state_timeout_s: float = field(default=0.25, metadata=POSITIVE)
+    startup_timeout_s: float = field(default=5.0, metadata=POSITIVE)  # devices to appear
+
+    @property
+    def force_timeout_s(self) -> float:
+        return self.force_timeout_periods / self.force_rate_hz
+
+
+@dataclass
+class LimitsConfig:
+    max_drilling_cycles: int = field(default=200, metadata={"min": 1})  # repeat cycles included
+    max_palpation_rounds: int = field(default=8, metadata={"min": 1})
+    max_trial_time_s: float = field(default=6000.0, metadata=POSITIVE)
+
+
+@dataclass
+class WorkflowConfig:
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    touch_off: TouchOffConfig = field(default_factory=TouchOffConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    drilling: DrillingConfig = field(default_factory=DrillingConfig)
+    palpation: PalpationConfig = field(default_factory=PalpationConfig)
+    exception: ExceptionConfig = field(default_factory=ExceptionConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    workflow_rate_hz: float = field(default=10.0, metadata=POSITIVE)
+
+
+def default_config_path() -> Path:
+    return Path(str(resources.files("ards.workflow").joinpath("default.toml")))
+
+
+def load_config(path: str | Path | None = None) -> WorkflowConfig:
+    return load_toml(WorkflowConfig, path)

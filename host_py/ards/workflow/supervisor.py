@@ -1,0 +1,659 @@
+"""The supervisor core: messages in, commands out, the workflow in between.
+
+It lives on an ``ards.lcm_bus.Bus`` with an injected clock and is driven by ``step()`` calls (the
+lockstep runtime calls it every tick, the rig runtime from its real-time loop); it subscribes to
+FORCE, DEFLECTION, ARM_STATE and SUPERVISOR_COMMAND and publishes ARM_COMMAND (only through
+``ArmLink``, which guards the floor), VISION_COMMAND, WORKFLOW, COMPLETION and TRAJECTORY. It
+cannot tell which runtime it runs in: it only sees decoded messages and the clock.
+
+Structure: the phase logic is the pure ``machine.transition``; each active phase runs an
+*activity*, a generator that commands the arm and yields whenever it waits. The activity is
+resumed after every message and every tick, so a wait ends on the message that ends it: the
+palpation press is stopped inside the handler of the FORCE sample that reached the limit, i.e.
+within one force sample period. An activity's return value is the event for the machine
+(BASELINE_DONE, CYCLE_DONE, PALPATION_DONE); its failure (a timeout, a refused target) is a
+safety trip.
+
+Phase activities:
+* BASELINE: wait for the force and arm streams, park the tip at the safe height, take the
+  vision baseline (VISION_COMMAND capture, confirmed by a valid DEFLECTION frame captured after
+  it), touch off the surface (``surface.py``), build the planner and switch the floor guard to it.
+* DRILLING: one cycle: the damper lowers the points from the latest ratings, the spline gives
+  the path (TRAJECTORY), the spindle runs, the tip plunges at point 0 and follows the path once
+  around at the feed speed (a carrot ``lookahead_mm`` ahead of the tip), lifts off the groove, and
+  the injected ``rate()`` gives the 32 completion levels (COMPLETION).
+* REPEAT_DRILLING: the same cycle on the latest path, without re-planning or rating.
+* PALPATION: one round at the strategic points (``strategic.py``); at each: lift, move above,
+  down to the start height, zero the force, descend at v_z watching FORCE and DEFLECTION.
+* PAUSED / EXCEPTION / DONE / ABORTED: the activity is cancelled and the arm retracted.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from collections.abc import Callable, Generator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ards import channels
+from ards.channels import message_class
+from ards.lcm_bus import Bus
+from ards.planner import Path, TrajectoryPlanner, sample_points
+from ards.workflow.arm import ArmLink, FloorViolation
+from ards.workflow.config import WorkflowConfig
+from ards.workflow.machine import (
+    ACTIVE,
+    DRILLING_PHASES,
+    STOPPED,
+    Event,
+    EventKind,
+    Phase,
+    Rules,
+    WorkflowState,
+    transition,
+)
+from ards.workflow.safety import SafetyMonitor
+from ards.workflow.strategic import StrategicPoint, strategic_points
+from ards.workflow.surface import SurfaceModel, touch_off_points
+
+log = logging.getLogger(__name__)
+
+WorkflowMsg = message_class("workflow_state_t")
+CompletionMsg = message_class("completion_t")
+TrajectoryMsg = message_class("trajectory_t")
+VisionCommand = message_class("vision_command_t")
+SupervisorCommand = message_class("supervisor_command_t")
+Deflection = message_class("deflection_t")
+
+PENDING = WorkflowMsg.RESULT_PENDING
+DETACHABLE = WorkflowMsg.RESULT_DETACHABLE
+NON_DETACHABLE = WorkflowMsg.RESULT_NON_DETACHABLE
+
+Activity = Generator[None, None, Any]
+RateFn = Callable[[], Sequence[float]]
+
+
+class ActivityError(RuntimeError):
+    """An activity cannot go on (a device did not answer in time, a move did not arrive)."""
+
+
+@dataclass(frozen=True)
+class PressResult:
+    round: int
+    point: StrategicPoint
+    result: int  # RESULT_DETACHABLE / RESULT_NON_DETACHABLE
+    force_n: float  # contact force when the press ended
+    d_mean_mm: float  # latest dD when the press ended
+    z_mm: float  # tip z when the press ended
+    reason: str
+
+
+def rules_from(cfg: WorkflowConfig) -> Rules:
+    return Rules(
+        completion_gate=cfg.drilling.completion_gate,
+        repeat_cycles=cfg.drilling.repeat_cycles,
+        num_palpation_points=cfg.palpation.num_points,
+        min_detachable=cfg.palpation.min_detachable,
+        max_drilling_cycles=cfg.limits.max_drilling_cycles,
+        max_palpation_rounds=cfg.limits.max_palpation_rounds,
+    )
+
+
+class Supervisor:
+    def __init__(
+        self,
+        bus: Bus,
+        cfg: WorkflowConfig,
+        rate: RateFn,
+        clock: Callable[[], float],
+    ) -> None:
+        self.bus = bus
+        self.cfg = cfg
+        self.rate_fn = rate
+        self.clock = clock
+        self.rules = rules_from(cfg)
+        self.state = WorkflowState()
+        self.safety = SafetyMonitor(cfg.safety)
+        self.arm = ArmLink(bus, clock, self._touch_off_floor, cfg.motion.keepalive_s)
+        n = cfg.planner.num_points
+        self.planner: TrajectoryPlanner | None = None
+        self.surface: SurfaceModel | None = None
+        self.levels = np.zeros(n)
+        self.path: Path | None = None
+        self.replan = True
+        self.force_n = 0.0
+        self._force_hist: deque[tuple[float, float]] = deque(maxlen=512)  # (time, force_n)
+        self._air_zero = 0.0
+        self.deflection: Any = None  # latest deflection_t
+        self._deflection_count = 0
+        self._exception_streak = 0
+        self.baseline_taken = False
+        self.palpation_results: list[int] = []
+        self.presses: list[PressResult] = []
+        self.detail = ""
+        self.trial_start: float | None = None
+        self.trip_reason = ""
+        self._activity: Activity | None = None
+        self._last_workflow = -math.inf
+        self._dirty = True
+        bus.subscribe(channels.FORCE, self._on_force)
+        bus.subscribe(channels.DEFLECTION, self._on_deflection)
+        bus.subscribe(channels.ARM_STATE, self._on_arm_state)
+        bus.subscribe(channels.SUPERVISOR_COMMAND, self._on_command)
+
+    # --- public -----------------------------------------------------------------------------
+    @property
+    def now(self) -> float:
+        return self.clock()
+
+    @property
+    def phase(self) -> Phase:
+        return self.state.phase
+
+    @property
+    def finished(self) -> bool:
+        return self.state.phase in STOPPED
+
+    @property
+    def outcome(self) -> str | None:
+        return self.state.outcome
+
+    def start(self) -> None:
+        self._dispatch(Event(EventKind.START))
+
+    def step(self) -> None:
+        """Time-driven work: watchdogs, the trial's time cap, keep-alive, WORKFLOW at 10 Hz."""
+        now = self.now
+        if self.state.phase not in STOPPED and self.state.phase is not Phase.IDLE:
+            reason = self.safety.check(now)
+            if reason:
+                self._trip(reason)
+            elif (
+                self.trial_start is not None
+                and now - self.trial_start > self.cfg.limits.max_trial_time_s
+            ):
+                self._dispatch(
+                    Event(
+                        EventKind.LIMIT,
+                        reason=f"trial time cap reached ({self.cfg.limits.max_trial_time_s:g} s)",
+                    )
+                )
+            else:
+                self._advance()
+        self.arm.keepalive()
+        if self._dirty or now - self._last_workflow >= 1.0 / self.cfg.workflow_rate_hz:
+            self._publish_workflow()
+
+    # --- message handlers -------------------------------------------------------------------
+    def _on_force(self, msg: Any) -> None:
+        now = self.now
+        self.force_n = float(msg.force_n)
+        self._force_hist.append((now, self.force_n))
+        reason = self.safety.on_force(msg, now)
+        if reason and self.state.phase not in STOPPED:
+            self._trip(reason)
+            return
+        self._advance()
+
+    def _on_arm_state(self, msg: Any) -> None:
+        self.arm.on_state(msg)
+        reason = self.safety.on_arm_state(msg, self.now)
+        if reason and self.state.phase not in STOPPED:
+            self._trip(reason)
+            return
+        self._advance()
+
+    def _on_deflection(self, msg: Any) -> None:
+        self.deflection = msg
+        self._deflection_count += 1
+        valid = msg.state != Deflection.STATE_INVALID
+        if valid:
+            self.safety.on_deflection(self.now)
+        if (
+            self.state.phase in DRILLING_PHASES
+            and self.cfg.exception.enabled
+            and self.baseline_taken
+        ):
+            significant = valid and abs(msg.d_mean_mm) > self.cfg.exception.threshold_mm
+            self._exception_streak = self._exception_streak + 1 if significant else 0
+            if self._exception_streak >= self.cfg.exception.consecutive_frames:
+                self._exception_streak = 0
+                self._dispatch(
+                    Event(
+                        EventKind.SIGNIFICANT_DEFLECTION,
+                        reason=(
+                            f"significant deflection while drilling (dD {msg.d_mean_mm:+.3f} mm "
+                            f"over {self.cfg.exception.consecutive_frames} frames): manual check"
+                        ),
+                    )
+                )
+                return
+        self._advance()
+
+    def _on_command(self, msg: Any) -> None:
+        kinds = {
+            SupervisorCommand.COMMAND_START: EventKind.START,
+            SupervisorCommand.COMMAND_PAUSE: EventKind.PAUSE,
+            SupervisorCommand.COMMAND_RESUME: EventKind.RESUME,
+            SupervisorCommand.COMMAND_STOP: EventKind.STOP,
+            SupervisorCommand.COMMAND_ACKNOWLEDGE: EventKind.ACKNOWLEDGE,
+        }
+        kind = kinds.get(msg.command)
+        if kind is None:
+            log.warning("SUPERVISOR_COMMAND %d ignored: unknown command", msg.command)
+            return
+        self._dispatch(Event(kind, reason=msg.arg))
+
+    # --- the machine and the activities -----------------------------------------------------
+    def _dispatch(self, event: Event) -> None:
+        old = self.state
+        new = transition(old, event, self.rules)
+        if new == old:
+            return
+        self.state = new
+        now = self.now
+        log.info("%s -> %s (%s): %s", old.phase.name, new.phase.name, event.kind.value, new.message)
+        self.safety.enter(new.phase, now)
+        self.detail = ""
+        self._dirty = True
+        if old.phase is Phase.IDLE and self.trial_start is None:
+            self.trial_start = now
+        self._cancel_activity()
+        if new.phase in ACTIVE:
+            self._activity = self._activity_for(new.phase)
+            self._advance()
+        elif old.phase in ACTIVE:
+            self.arm.retract()
+        self._publish_workflow()
+
+    def _activity_for(self, phase: Phase) -> Activity:
+        if phase is Phase.BASELINE:
+            return self._baseline()
+        if phase is Phase.DRILLING:
+            return self._drill_cycle(update=self.replan, rate=True)
+        if phase is Phase.REPEAT_DRILLING:
+            return self._drill_cycle(update=False, rate=False)
+        return self._palpation_round()
+
+    def _cancel_activity(self) -> None:
+        act, self._activity = self._activity, None
+        if act is not None:
+            act.close()
+
+    def _advance(self) -> None:
+        act = self._activity
+        if act is None:
+            return
+        try:
+            act.send(None)
+        except StopIteration as done:
+            if self._activity is act:
+                self._activity = None
+                if isinstance(done.value, Event):
+                    self._dispatch(done.value)
+        except (ActivityError, FloorViolation) as err:
+            if self._activity is act:
+                self._activity = None
+            self._trip(str(err))
+
+    def _trip(self, reason: str) -> None:
+        """Stop and retract at once, then end the trial as aborted with the reason."""
+        log.warning("safety stop: %s", reason)
+        self.trip_reason = reason
+        self._cancel_activity()
+        self.arm.retract()
+        self._dispatch(Event(EventKind.SAFETY_TRIP, reason=reason))
+        self._dirty = True
+
+    # --- waits ------------------------------------------------------------------------------
+    def _wait(self, cond: Callable[[], bool], timeout_s: float, what: str) -> Activity:
+        deadline = self.now + timeout_s
+        while not cond():
+            if self.now > deadline:
+                raise ActivityError(f"timed out after {timeout_s:.1f} s: {what}")
+            yield
+
+    def _sleep(self, seconds: float) -> Activity:
+        until = self.now + seconds
+        while self.now < until:
+            yield
+
+    def _move(
+        self,
+        target: Sequence[float],
+        speed: float,
+        *,
+        spindle: bool = False,
+        guard: bool = False,
+        what: str = "move",
+    ) -> Activity:
+        dist = self.arm.distance_to(target)
+        if not math.isfinite(dist):
+            dist = 50.0
+        self.arm.move_to(target, speed, spindle)
+        timeout = dist / speed * 1.5 + self.cfg.motion.move_timeout_s
+        deadline = self.now + timeout
+        tol = self.cfg.motion.position_tol_mm
+        while not self.arm.arrived(target, tol):
+            if guard:
+                f = self.force_n - self._air_zero
+                if abs(f) > self.cfg.motion.guard_force_n:
+                    self.arm.stop()
+                    raise ActivityError(f"{what}: unexpected contact ({f:+.3f} N)")
+            if self.now > deadline:
+                raise ActivityError(f"{what}: not at {_fmt(target)} after {timeout:.1f} s")
+            yield
+
+    def _wait_still(self, what: str) -> Activity:
+        yield from self._wait(
+            lambda: self.arm.acknowledged() and not self.arm.state.moving,
+            self.cfg.motion.move_timeout_s,
+            f"{what}: the arm did not come to rest",
+        )
+
+    def _force_zero(self, window_s: float) -> float:
+        since = self.now - window_s
+        vals = [f for t, f in self._force_hist if t >= since]
+        return float(np.mean(vals)) if vals else self.force_n
+
+    def _lift_and_travel(self, x: float, y: float, z: float, clearance_z: float) -> Activity:
+        """Straight up to clearance_z (if lower), across, then down to z."""
+        m = self.cfg.motion
+        tx, ty, tz = self.arm.tip
+        if tz < clearance_z - m.position_tol_mm:
+            yield from self._move((tx, ty, clearance_z), m.approach_speed_mm_s, what="lift")
+            tz = clearance_z
+        if math.hypot(x - tx, y - ty) > m.position_tol_mm:
+            yield from self._move((x, y, tz), m.travel_speed_mm_s, guard=True, what="travel")
+        yield from self._move((x, y, z), m.approach_speed_mm_s, guard=True, what="approach")
+
+    # --- BASELINE ---------------------------------------------------------------------------
+    def _touch_off_floor(self, x: float, y: float) -> float:
+        return self.cfg.touch_off.z_min_mm
+
+    def _baseline(self) -> Activity:
+        m, t = self.cfg.motion, self.cfg.touch_off
+        self.detail = "waiting for the force and arm streams"
+        yield from self._wait(
+            lambda: self.safety.last_force is not None and self.arm.state is not None,
+            self.cfg.safety.startup_timeout_s,
+            "no FORCE samples or ARM_STATE from the devices",
+        )
+        self.safety.arm_watchdogs()
+        self.detail = "parking at the safe height"
+        tx, ty, tz = self.arm.tip
+        if tz < m.safe_z_mm - m.position_tol_mm:
+            yield from self._move((tx, ty, m.safe_z_mm), m.approach_speed_mm_s, what="lift")
+        park = (m.park_xy_mm[0], m.park_xy_mm[1], m.safe_z_mm)
+        yield from self._move(park, m.travel_speed_mm_s, what="park")
+        yield from self._sleep(m.settle_s + self.cfg.palpation.zero_window_s)
+        self._air_zero = self._force_zero(self.cfg.palpation.zero_window_s)
+
+        self.detail = "taking the vision baseline"
+        asked = self.now
+        cmd = VisionCommand()
+        cmd.utime = int(asked * 1e6)
+        cmd.command = VisionCommand.COMMAND_CAPTURE_BASELINE
+        cmd.arg = ""
+        self.bus.publish(channels.VISION_COMMAND, cmd)
+        yield from self._wait(
+            lambda: (
+                self.deflection is not None
+                and self.deflection.utime_frame >= int(asked * 1e6)
+                and self.deflection.state != Deflection.STATE_INVALID
+            ),
+            self.cfg.safety.startup_timeout_s,
+            "no valid DEFLECTION after the vision baseline was requested",
+        )
+        self.baseline_taken = True
+
+        r = self.cfg.planner.radius_mm
+        pts = touch_off_points(t.ring_points, [r + o for o in t.ring_offsets_mm], t.centre)
+        contacts: list[tuple[float, float, float]] = []
+        for i, (x, y) in enumerate(pts):
+            self.detail = f"touch-off {i + 1}/{len(pts)}"
+            # Predict from what is known: the origin is on the surface; then a plane, a quadric.
+            predicted = (
+                SurfaceModel.fit(contacts).at(x, y)
+                if len(contacts) >= 3
+                else (contacts[-1][2] if contacts else 0.0)
+            )
+            z = yield from self._touch(x, y, predicted)
+            contacts.append((x, y, z))
+        surface = SurfaceModel.fit(contacts)
+        if surface.residual_rms_mm > t.max_residual_mm:
+            raise ActivityError(
+                f"touch-off surface fit residual {surface.residual_rms_mm:.3f} mm over "
+                f"{t.max_residual_mm:.3f} mm: the surface is not what the fit assumes"
+            )
+        self.surface = surface
+        px, py = sample_points(self.cfg.planner.radius_mm, self.cfg.planner.num_points)
+        planner = TrajectoryPlanner(self.cfg.planner, surface(px, py))
+        self.planner = planner
+        self.arm.floor = planner.floor_at
+        self.path = None
+        log.info(
+            "surface from %d touches: rms residual %.4f mm, z on the circle %.3f..%.3f mm",
+            len(contacts),
+            surface.residual_rms_mm,
+            float(planner.surface.min()),
+            float(planner.surface.max()),
+        )
+        if not self.cfg.drilling.rate_before_drilling:
+            return Event(EventKind.BASELINE_DONE)
+        self.detail = "rating the specimen before drilling"
+        avg = yield from self._rate(0)
+        planner.seed(self.levels)
+        return Event(EventKind.BASELINE_DONE, average=avg)
+
+    def _touch(self, x: float, y: float, predicted_z: float) -> Activity:
+        """Descend slowly until contact; returns the tip z at the first contact sample."""
+        t, m = self.cfg.touch_off, self.cfg.motion
+        start_z = predicted_z + t.start_above_mm
+        yield from self._lift_and_travel(x, y, start_z, predicted_z + t.clearance_mm)
+        yield from self._sleep(m.settle_s)
+        zero = self._force_zero(self.cfg.palpation.zero_window_s)
+        low = max(start_z - t.max_travel_mm, t.z_min_mm)
+        self.arm.move_to((x, y, low), t.speed_mm_s)
+        deadline = self.now + (start_z - low) / t.speed_mm_s * 1.5 + m.move_timeout_s
+        while abs(self.force_n - zero) < t.contact_force_n:
+            if self.arm.arrived((x, y, low), m.position_tol_mm) or self.now > deadline:
+                raise ActivityError(
+                    f"touch-off at ({x:.2f}, {y:.2f}) mm: no contact down to z = {low:.2f} mm"
+                )
+            yield
+        self.arm.stop()
+        z = self.arm.tip_now()[2]
+        yield from self._wait_still("touch-off")
+        yield from self._move((x, y, z + t.start_above_mm), m.approach_speed_mm_s, what="lift")
+        return z
+
+    # --- DRILLING / REPEAT_DRILLING ---------------------------------------------------------
+    def _drill_cycle(self, *, update: bool, rate: bool) -> Activity:
+        """One pass around the path; ``update``: lower the points by the damper first."""
+        assert self.planner is not None
+        d, m = self.cfg.drilling, self.cfg.motion
+        cycle = self.state.cycle + 1
+        if update:
+            self.planner.update(self.levels)
+            self.replan = False
+        if update or self.path is None:
+            self.path = self.planner.path()
+        self._publish_trajectory(cycle, self.path)
+        wps = self.path.waypoints()
+        start = tuple(wps[0])
+        s0 = float(self.planner.surface[0])
+        above = s0 + max(d.lift_for_rating_mm, m.position_tol_mm * 5)
+        self.detail = f"cycle {cycle}: to the start of the path"
+        if self.arm.distance_to(start) > d.lookahead_mm:
+            yield from self._lift_and_travel(
+                start[0], start[1], above, s0 + self.cfg.palpation.retract_mm
+            )
+            self.detail = f"cycle {cycle}: plunge"
+            yield from self._move(start, d.plunge_mm_s, spindle=True, what="plunge")
+        self.detail = f"cycle {cycle}: drilling"
+        k = 1
+        last = len(wps) - 1
+        self.arm.move_to(wps[k], d.feed_mm_s, spindle=True)
+        deadline = self.now + d.cycle_timeout_s
+        while True:
+            moved = False
+            while k < last and self.arm.distance_to(wps[k]) < d.lookahead_mm:
+                k += 1
+                moved = True
+            if moved:
+                self.arm.move_to(wps[k], d.feed_mm_s, spindle=True)
+            if k == last and self.arm.arrived(wps[k], m.position_tol_mm):
+                break
+            if self.now > deadline:
+                raise ActivityError(f"cycle {cycle} not finished after {d.cycle_timeout_s:g} s")
+            yield
+        if not rate:
+            return Event(EventKind.CYCLE_DONE, average=None)
+        yield from self._move(
+            (start[0], start[1], above), m.approach_speed_mm_s, spindle=True, what="lift"
+        )
+        self.detail = f"cycle {cycle}: rating"
+        avg = yield from self._rate(cycle)
+        self.replan = True
+        return Event(EventKind.CYCLE_DONE, average=avg)
+
+    def _rate(self, cycle: int) -> Activity:
+        """Bit out of the way, then the injected rater; publishes COMPLETION, returns the mean."""
+        assert self.planner is not None and self.surface is not None
+        d = self.cfg.drilling
+        x, y = d.rate_xy_mm
+        top = max(float(self.planner.surface.max()), self.surface.at(x, y))
+        z = self.surface.at(x, y) + d.lift_for_rating_mm
+        yield from self._lift_and_travel(x, y, z, top + d.lift_for_rating_mm)
+        levels = np.asarray(self.rate_fn(), dtype=float)
+        n = self.cfg.planner.num_points
+        if levels.shape != (n,) or not np.all(np.isfinite(levels)):
+            raise ActivityError(f"completion rater gave {levels.shape} levels, need {n} finite")
+        self.levels = np.clip(levels, 0.0, 1.0)
+        avg = float(self.levels.mean())
+        self._publish_completion(cycle, self.levels, avg)
+        return avg
+
+    # --- PALPATION --------------------------------------------------------------------------
+    def _palpation_round(self) -> Activity:
+        p = self.cfg.palpation
+        points = strategic_points(
+            self.levels,
+            radius_mm=self.cfg.planner.radius_mm,
+            num_points=p.num_points,
+            strategy=p.strategy,
+            inset_mm=p.inset_mm,
+            sector_offset_deg=p.sector_offset_deg,
+            fixed_angles_deg=p.fixed_angles_deg,
+        )
+        self.palpation_results = [PENDING] * len(points)
+        self._dirty = True
+        for j, sp in enumerate(points):
+            self.detail = (
+                f"palpation round {self.state.palpation_round}: point {j + 1}/{len(points)}"
+            )
+            res = yield from self._press(j, sp)
+            self.presses.append(res)
+            self.palpation_results[j] = res.result
+            self.detail = (
+                f"palpation round {self.state.palpation_round} point {j + 1}: "
+                f"{'detachable' if res.result == DETACHABLE else 'non-detachable'} ({res.reason})"
+            )
+            self._publish_workflow()
+        n = sum(r == DETACHABLE for r in self.palpation_results)
+        return Event(EventKind.PALPATION_DONE, detachable=n)
+
+    def is_detachable(self, msg: Any) -> bool:
+        return (
+            msg.state != Deflection.STATE_INVALID
+            and abs(msg.d_mean_mm) > self.cfg.palpation.depth_threshold_mm
+        )
+
+    def _press(self, j: int, sp: StrategicPoint) -> Activity:
+        assert self.surface is not None
+        p, m = self.cfg.palpation, self.cfg.motion
+        s = self.surface.at(sp.x_mm, sp.y_mm)
+        yield from self._lift_and_travel(sp.x_mm, sp.y_mm, s + p.start_above_mm, s + p.retract_mm)
+        yield from self._sleep(m.settle_s)
+        zero = self._force_zero(p.zero_window_s)
+        bottom_z = max(s - p.max_press_depth_mm, self.arm.floor(sp.x_mm, sp.y_mm))
+        bottom = (sp.x_mm, sp.y_mm, bottom_z)
+        began = self.now
+        seen = self._deflection_count
+        streak = 0
+        self.arm.move_to(bottom, p.speed_mm_s)
+        deadline = began + (s + p.start_above_mm - bottom_z) / p.speed_mm_s * 1.5 + 5.0
+        while True:
+            f = self.force_n - zero
+            if abs(f) >= p.force_limit_n:
+                self.arm.stop()  # on the FORCE sample that reached the limit
+                result, reason = NON_DETACHABLE, f"force limit: {f:+.3f} N"
+                break
+            d = self.deflection
+            if self._deflection_count != seen and d is not None:
+                seen = self._deflection_count
+                if d.utime_frame >= int(began * 1e6):
+                    streak = streak + 1 if self.is_detachable(d) else 0
+                    if streak >= p.detachable_frames:
+                        self.arm.stop()
+                        result, reason = DETACHABLE, f"dD {d.d_mean_mm:+.3f} mm at {f:+.3f} N"
+                        break
+            if self.arm.arrived(bottom, m.position_tol_mm):
+                result, reason = NON_DETACHABLE, "press floor reached without deflection"
+                break
+            if self.now > deadline:
+                raise ActivityError(f"palpation point {j + 1}: press did not end in time")
+            yield
+        z_end = self.arm.tip[2]
+        d_end = self.deflection.d_mean_mm if self.deflection is not None else math.nan
+        yield from self._wait_still("palpation")
+        yield from self._move((sp.x_mm, sp.y_mm, s + p.retract_mm), m.approach_speed_mm_s)
+        return PressResult(self.state.palpation_round, sp, result, f, d_end, z_end, reason)
+
+    # --- publishing -------------------------------------------------------------------------
+    def _publish_workflow(self) -> None:
+        s = self.state
+        msg = WorkflowMsg()
+        msg.utime = int(self.now * 1e6)
+        msg.phase = int(s.phase)
+        msg.cycle = s.cycle
+        msg.average_completion = float(s.average)
+        msg.palpation_round = s.palpation_round
+        msg.repeat_round = s.repeat_round
+        msg.num_palpation_points = len(self.palpation_results)
+        msg.palpation_result = list(self.palpation_results)
+        msg.force_n = float(self.force_n)
+        d = self.deflection
+        msg.d_mean_mm = float(d.d_mean_mm) if d is not None else 0.0
+        msg.message = self.detail or s.message
+        self.bus.publish(channels.WORKFLOW, msg)
+        self._last_workflow = self.now
+        self._dirty = False
+
+    def _publish_completion(self, cycle: int, levels: np.ndarray, avg: float) -> None:
+        msg = CompletionMsg()
+        msg.utime = int(self.now * 1e6)
+        msg.cycle = cycle
+        msg.num_points = int(levels.size)
+        msg.level = [float(v) for v in levels]
+        msg.average = avg
+        self.bus.publish(channels.COMPLETION, msg)
+
+    def _publish_trajectory(self, cycle: int, path: Path) -> None:
+        msg = TrajectoryMsg()
+        msg.utime = int(self.now * 1e6)
+        msg.cycle = cycle
+        msg.num_points = int(path.x.size)
+        msg.x_mm = [float(v) for v in path.x]
+        msg.y_mm = [float(v) for v in path.y]
+        msg.z_mm = [float(v) for v in path.z]
+        self.bus.publish(channels.TRAJECTORY, msg)
+
+
+def _fmt(p: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{v:.3f}" for v in p) + ") mm"
