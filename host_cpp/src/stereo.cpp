@@ -1,0 +1,360 @@
+#include "ards/stereo.hpp"
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace ards {
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+template <typename V>
+[[noreturn]] void bad(const std::string& field, V value, const std::string& why) {
+  std::ostringstream msg;
+  msg << field << " = " << value << ": " << why;
+  throw std::invalid_argument(msg.str());
+}
+
+// Median of the finite values of a CV_32F map (0 if none).
+float finite_median(const cv::Mat& m) {
+  std::vector<float> v;
+  v.reserve(m.total());
+  for (int y = 0; y < m.rows; ++y) {
+    const float* p = m.ptr<float>(y);
+    for (int x = 0; x < m.cols; ++x)
+      if (std::isfinite(p[x])) v.push_back(p[x]);
+  }
+  if (v.empty()) return 0.0f;
+  auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+// Horizontal central difference, (I(x+1) - I(x-1)) / 2, replicated at the borders.
+void grad_x(const cv::Mat& src, cv::Mat& dst) {
+  cv::Sobel(src, dst, CV_32F, 1, 0, 1, 0.5, 0.0, cv::BORDER_REPLICATE);
+}
+
+struct Level {
+  cv::Mat L, R;  // CV_32F, work-sized at this level
+  cv::Rect out;  // region of the disparity at this level, in this level's work coordinates
+};
+
+// Gauss-Newton on one level, inverse compositional: the gradient is the left image's, so the
+// window Hessian sum(Lx^2) is computed once per level and each step needs one warp of the right
+// image and one box filter. `d` (CV_32F, out-sized, finite) is updated in place. Steps use
+// bilinear warping except the last one at full resolution (`final_level`), which warps bicubically
+// (params.cubic) and also yields the quality maps: window SSD / window variance of the left image,
+// and that variance (`ratio`, `variance`; only filled when `final_level`).
+void refine_level(const Level& lv, cv::Mat& d, const RefineParams& p, bool final_level, cv::Mat& ratio,
+                  cv::Mat& variance) {
+  const cv::Size ksize(2 * p.window_radius + 1, 2 * p.window_radius + 1);
+  const cv::Mat Lo = lv.L(lv.out);
+  cv::Mat Lx, A;
+  grad_x(Lo, Lx);  // a ROI: the border pixels come from the surrounding work image
+  const int rows = lv.out.height, cols = lv.out.width;
+  cv::boxFilter(Lx.mul(Lx), A, CV_32F, ksize, cv::Point(-1, -1), true, cv::BORDER_REFLECT);
+  cv::Mat mapx(rows, cols, CV_32F), mapy(rows, cols, CV_32F);
+  for (int y = 0; y < rows; ++y) {
+    float* my = mapy.ptr<float>(y);
+    for (int x = 0; x < cols; ++x) my[x] = static_cast<float>(y + lv.out.y);
+  }
+  cv::Mat Rw, ge1(rows, cols, CV_32F), ge4, sums;
+  if (final_level) ge4.create(rows, cols, CV_32FC4);
+  for (int it = 0; it < p.iterations; ++it) {
+    const bool last = final_level && it == p.iterations - 1;
+    for (int y = 0; y < rows; ++y) {
+      const float* dp = d.ptr<float>(y);
+      float* mx = mapx.ptr<float>(y);
+      for (int x = 0; x < cols; ++x) mx[x] = static_cast<float>(x + lv.out.x) - dp[x];
+    }
+    cv::remap(lv.R, Rw, mapx, mapy, last && p.cubic ? cv::INTER_CUBIC : cv::INTER_LINEAR,
+              cv::BORDER_REPLICATE);
+    if (!last) {
+      for (int y = 0; y < rows; ++y) {
+        const float* l = Lo.ptr<float>(y);
+        const float* lx = Lx.ptr<float>(y);
+        const float* r = Rw.ptr<float>(y);
+        float* o = ge1.ptr<float>(y);
+        for (int x = 0; x < cols; ++x) o[x] = lx[x] * (l[x] - r[x]);
+      }
+    } else {
+      for (int y = 0; y < rows; ++y) {
+        const float* l = Lo.ptr<float>(y);
+        const float* lx = Lx.ptr<float>(y);
+        const float* r = Rw.ptr<float>(y);
+        cv::Vec4f* o = ge4.ptr<cv::Vec4f>(y);
+        for (int x = 0; x < cols; ++x) {
+          const float e = l[x] - r[x];
+          o[x] = cv::Vec4f(lx[x] * e, e * e, l[x], l[x] * l[x]);
+        }
+      }
+    }
+    cv::boxFilter(last ? ge4 : ge1, sums, CV_32F, ksize, cv::Point(-1, -1), true, cv::BORDER_REFLECT);
+    const int cn = sums.channels();
+    if (last) {
+      ratio.create(rows, cols, CV_32F);
+      variance.create(rows, cols, CV_32F);
+    }
+    for (int y = 0; y < rows; ++y) {
+      const float* s = sums.ptr<float>(y);
+      const float* a = A.ptr<float>(y);
+      float* dp = d.ptr<float>(y);
+      for (int x = 0; x < cols; ++x) {
+        const float* sx = s + x * cn;
+        // L(x + delta) ~ R(x - d)  =>  delta = -sum(Lx e) / sum(Lx^2), and d <- d + delta.
+        const float step = a[x] > 1e-6f ? std::clamp(-sx[0] / a[x], -1.0f, 1.0f) : 0.0f;
+        dp[x] += step;
+      }
+      if (last) {
+        float* rp = ratio.ptr<float>(y);
+        float* vp = variance.ptr<float>(y);
+        for (int x = 0; x < cols; ++x) {
+          const float* sx = s + x * cn;
+          const float var = std::max(sx[3] - sx[2] * sx[2], 0.0f);
+          vp[x] = var;
+          rp[x] = var > 1e-9f ? sx[1] / var : std::numeric_limits<float>::infinity();
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+
+void SgbmParams::validate() const {
+  if (mode < 0 || mode > 3) bad("stereo.sgbm.mode", mode, "must be 0 (sgbm), 1 (hh), 2 (3way) or 3 (hh4)");
+  if (block_size < 1 || block_size % 2 == 0 || block_size > 21)
+    bad("stereo.sgbm.block_size", block_size, "must be odd, 1..21");
+  if (num_disparities < 16 || num_disparities % 16 != 0)
+    bad("stereo.sgbm.num_disparities", num_disparities, "must be a positive multiple of 16");
+  if (p1 < 0) bad("stereo.sgbm.p1", p1, "must be >= 0");
+  if (p2 < 0 || (p2 > 0 && p2 <= p1)) bad("stereo.sgbm.p2", p2, "must be 0 (auto) or > p1");
+  if (uniqueness_ratio < 0 || uniqueness_ratio > 100)
+    bad("stereo.sgbm.uniqueness_ratio", uniqueness_ratio, "must be 0..100");
+  if (speckle_window_size < 0) bad("stereo.sgbm.speckle_window_size", speckle_window_size, "must be >= 0");
+  if (speckle_range < 0) bad("stereo.sgbm.speckle_range", speckle_range, "must be >= 0");
+  if (pre_filter_cap < 1 || pre_filter_cap > 63)
+    bad("stereo.sgbm.pre_filter_cap", pre_filter_cap, "must be 1..63");
+}
+
+void RefineParams::validate() const {
+  if (window_radius < 1 || window_radius > 15)
+    bad("stereo.refine.window_radius", window_radius, "must be 1..15");
+  if (iterations < 1 || iterations > 50) bad("stereo.refine.iterations", iterations, "must be 1..50");
+  if (pyramid_levels < 1 || pyramid_levels > 4)
+    bad("stereo.refine.pyramid_levels", pyramid_levels, "must be 1..4");
+  if (!(max_error_ratio > 0)) bad("stereo.refine.max_error_ratio", max_error_ratio, "must be > 0");
+  if (!(min_variance >= 0)) bad("stereo.refine.min_variance", min_variance, "must be >= 0");
+  if (!(max_change_px > 0)) bad("stereo.refine.max_change_px", max_change_px, "must be > 0");
+}
+
+MatchRegion plan_region(const cv::Rect& out, const cv::Size& image, int min_disparity, int num_disparities,
+                        int pad) {
+  const cv::Rect img(cv::Point(0, 0), image);
+  MatchRegion r;
+  r.out = out & img;
+  r.min_disparity = min_disparity;
+  r.num_disparities = num_disparities;
+  if (r.out.area() == 0) return r;
+  // Left pixel x matches right pixel x - d, d in [min, min + num): the right image is needed from
+  // x - (min + num - 1) to x - min; both images share the work rectangle (SGBM needs that).
+  const int left_margin = std::max(0, min_disparity + num_disparities - 1) + pad;
+  const int right_margin = std::max(0, -min_disparity) + pad;
+  cv::Rect w(r.out.x - left_margin, r.out.y - pad, r.out.width + left_margin + right_margin,
+             r.out.height + 2 * pad);
+  r.work = w & img;
+  return r;
+}
+
+void to_grey(const cv::Mat& img, cv::Mat& grey8) {
+  if (img.channels() == 3)
+    cv::cvtColor(img, grey8, cv::COLOR_BGR2GRAY);
+  else
+    grey8 = img;
+}
+
+cv::Mat sgbm_disparity(const cv::Mat& left_work, const cv::Mat& right_work, const MatchRegion& region,
+                       const SgbmParams& p) {
+  p.validate();
+  if (left_work.size() != region.work.size() || right_work.size() != region.work.size())
+    throw std::invalid_argument("sgbm_disparity: images do not match the work region");
+  const int cn = left_work.channels();
+  const int p1 = p.p1 > 0 ? p.p1 : 8 * cn * p.block_size * p.block_size;
+  const int p2 = p.p2 > 0 ? p.p2 : 32 * cn * p.block_size * p.block_size;
+  auto sgbm = cv::StereoSGBM::create(region.min_disparity, region.num_disparities, p.block_size, p1, p2,
+                                     p.disp12_max_diff, p.pre_filter_cap, p.uniqueness_ratio,
+                                     p.speckle_window_size, p.speckle_range, p.mode);
+  cv::Mat raw;
+  sgbm->compute(left_work, right_work, raw);
+  const cv::Rect o = region.out_in_work();
+  cv::Mat out(o.size(), CV_32F);
+  const int invalid = (region.min_disparity - 1) * 16;
+  for (int y = 0; y < o.height; ++y) {
+    const int16_t* s = raw.ptr<int16_t>(y + o.y) + o.x;
+    float* d = out.ptr<float>(y);
+    for (int x = 0; x < o.width; ++x) d[x] = s[x] <= invalid ? kNaN : static_cast<float>(s[x]) / 16.0f;
+  }
+  return out;
+}
+
+cv::Mat refine_disparity(const cv::Mat& left_work, const cv::Mat& right_work, const MatchRegion& region,
+                         const cv::Mat& init, const RefineParams& p, int levels) {
+  p.validate();
+  if (left_work.type() != CV_32F || right_work.type() != CV_32F)
+    throw std::invalid_argument("refine_disparity: images must be CV_32F grey");
+  if (left_work.size() != region.work.size() || right_work.size() != region.work.size())
+    throw std::invalid_argument("refine_disparity: images do not match the work region");
+  if (init.type() != CV_32F || init.size() != region.out.size())
+    throw std::invalid_argument("refine_disparity: the initial disparity does not match the region");
+  const int n_levels = levels > 0 ? levels : p.pyramid_levels;
+
+  // Start values: invalid pixels get the median so the whole map can be iterated; they are
+  // invalid again at the end.
+  const float fill = finite_median(init);
+  cv::Mat d0 = init.clone();
+  cv::Mat start_valid(init.size(), CV_8U);
+  for (int y = 0; y < d0.rows; ++y) {
+    float* dp = d0.ptr<float>(y);
+    uint8_t* v = start_valid.ptr<uint8_t>(y);
+    for (int x = 0; x < d0.cols; ++x) {
+      v[x] = std::isfinite(dp[x]) ? 255 : 0;
+      if (!v[x]) dp[x] = fill;
+    }
+  }
+
+  std::vector<Level> pyr(static_cast<size_t>(n_levels));
+  pyr[0].L = left_work;
+  pyr[0].R = right_work;
+  pyr[0].out = region.out_in_work();
+  for (int k = 1; k < n_levels; ++k) {
+    auto& lv = pyr[static_cast<size_t>(k)];
+    const auto& up = pyr[static_cast<size_t>(k - 1)];
+    cv::pyrDown(up.L, lv.L);
+    cv::pyrDown(up.R, lv.R);
+    const int x0 = up.out.x / 2, y0 = up.out.y / 2;
+    lv.out = cv::Rect(x0, y0, std::max(1, (up.out.x + up.out.width) / 2 - x0),
+                      std::max(1, (up.out.y + up.out.height) / 2 - y0)) &
+             cv::Rect(0, 0, lv.L.cols, lv.L.rows);
+  }
+
+  // Coarse to fine: refine the change from the start at the coarsest level, carry it up.
+  cv::Mat change;  // at the current level's out size, in that level's pixels
+  for (int k = n_levels - 1; k >= 0; --k) {
+    const auto& lv = pyr[static_cast<size_t>(k)];
+    const double scale = 1.0 / static_cast<double>(1 << k);
+    cv::Mat base;  // the start disparity at this level, in this level's pixels
+    if (k == 0) {
+      base = d0;
+    } else {
+      cv::resize(d0, base, lv.out.size(), 0, 0, cv::INTER_AREA);
+      base *= scale;
+    }
+    cv::Mat start = base.clone();
+    if (!change.empty()) {
+      cv::Mat up;
+      cv::resize(change, up, lv.out.size(), 0, 0, cv::INTER_LINEAR);
+      start += up * 2.0;
+    }
+    cv::Mat d = start.clone();
+    cv::Mat ratio, variance;
+    refine_level(lv, d, p, k == 0, ratio, variance);
+    if (k > 0) {
+      change = d - base;
+    } else {
+      const float max_ratio = static_cast<float>(p.max_error_ratio);
+      const float min_var = static_cast<float>(p.min_variance);
+      const float max_change = static_cast<float>(p.max_change_px);
+      for (int y = 0; y < d.rows; ++y) {
+        float* dp = d.ptr<float>(y);
+        const float* s = d0.ptr<float>(y);
+        const float* rp = ratio.ptr<float>(y);
+        const float* vp = variance.ptr<float>(y);
+        const uint8_t* v = start_valid.ptr<uint8_t>(y);
+        for (int x = 0; x < d.cols; ++x) {
+          const bool ok = v[x] && rp[x] <= max_ratio && vp[x] >= min_var &&
+                          std::abs(dp[x] - s[x]) <= max_change && std::isfinite(dp[x]);
+          if (!ok) dp[x] = kNaN;
+        }
+      }
+      return d;
+    }
+  }
+  return cv::Mat();  // not reached
+}
+
+cv::Mat disparity_to_depth(const cv::Mat& disparity, const Rectification& rect) {
+  CV_Assert(disparity.type() == CV_32F);
+  cv::Mat z(disparity.size(), CV_32F);
+  const double fb = rect.focal_px() * rect.baseline_mm();
+  const double dc = rect.disparity_offset();
+  for (int y = 0; y < z.rows; ++y) {
+    const float* d = disparity.ptr<float>(y);
+    float* o = z.ptr<float>(y);
+    for (int x = 0; x < z.cols; ++x) {
+      const double den = static_cast<double>(d[x]) - dc;
+      o[x] = (std::isfinite(d[x]) && den > 0) ? static_cast<float>(fb / den) : kNaN;
+    }
+  }
+  return z;
+}
+
+DepthEstimator::DepthEstimator(const StereoCalibration& calib, const SgbmParams& sgbm,
+                               const RefineParams& refine)
+    : DepthEstimator(Rectification(calib), sgbm, refine) {}
+
+DepthEstimator::DepthEstimator(const Rectification& rect, const SgbmParams& sgbm, const RefineParams& refine)
+    : rect_(rect), sgbm_(sgbm), refine_(refine) {
+  sgbm_.validate();
+  refine_.validate();
+}
+
+MatchRegion DepthEstimator::region_for(const cv::Rect& roi) const {
+  int min_d = sgbm_.min_disparity;
+  if (sgbm_.auto_min_disparity) {
+    const double z = rect_.task_to_rectified(cv::Vec3d(0, 0, 0))[2];
+    min_d = static_cast<int>(std::lround(rect_.disparity_from_depth(z))) - sgbm_.num_disparities / 2;
+  }
+  const int pad = refine_.enabled ? refine_.window_radius + 3 : 0;
+  return plan_region(roi, rect_.image_size(), min_d, sgbm_.num_disparities, pad);
+}
+
+cv::Mat DepthEstimator::disparity(const cv::Mat& left, const cv::Mat& right, cv::Rect roi) const {
+  rect_.check_image(left, "left");
+  rect_.check_image(right, "right");
+  if (roi.area() == 0) roi = cv::Rect(cv::Point(0, 0), rect_.image_size());
+  const MatchRegion region = region_for(roi);
+  if (region.out.area() == 0) throw std::invalid_argument("depth: the region lies outside the image");
+  cv::Mat l8, r8, lr, rr;
+  to_grey(left, l8);
+  to_grey(right, r8);
+  rect_.rectify_left(l8, region.work, lr);
+  rect_.rectify_right(r8, region.work, rr);
+  cv::Mat d = sgbm_disparity(lr, rr, region, sgbm_);
+  if (!refine_.enabled) return d;
+  cv::Mat lf, rf;
+  lr.convertTo(lf, CV_32F);
+  rr.convertTo(rf, CV_32F);
+  return refine_disparity(lf, rf, region, d, refine_, 1);
+}
+
+cv::Mat DepthEstimator::depth(const cv::Mat& left, const cv::Mat& right, cv::Rect roi) const {
+  if (roi.area() == 0) roi = cv::Rect(cv::Point(0, 0), rect_.image_size());
+  const cv::Mat d = disparity(left, right, roi);
+  const cv::Mat z_roi = disparity_to_depth(d, rect_);
+  const MatchRegion region = region_for(roi);
+  if (region.out == roi) return z_roi;
+  cv::Mat z(roi.size(), CV_32F, cv::Scalar(kNaN));
+  z_roi.copyTo(z(region.out - roi.tl()));
+  return z;
+}
+
+}  // namespace ards

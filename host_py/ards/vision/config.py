@@ -1,0 +1,147 @@
+"""Deflection Detector settings: dataclasses with the defaults, loaded from TOML by ards.config.
+
+The shipped ``detector.toml`` (next to this file) documents every setting with its default; a
+test keeps the two in step. ``load_detector_config(path)`` reads a file over these defaults and
+refuses unknown keys, wrong types and out-of-range values, naming the field and the value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ards.config import ConfigError, load_toml
+
+DEFAULT_CONFIG_PATH = Path(__file__).with_name("detector.toml")
+
+SGBM_MODES = {"sgbm": 0, "hh": 1, "3way": 2, "hh4": 3}
+
+
+@dataclass
+class PathConfig:
+    """Where the drilling circle lies: projected from the task frame, or given in the image."""
+
+    mode: str = field(default="task", metadata={"choices": ("task", "image")})
+    centre_task_mm: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    radius_mm: float = field(default=4.0, metadata={"min": 0.1})
+    centre_px: list[float] = field(default_factory=lambda: [480.0, 270.0])
+    radius_px: float = field(default=130.0, metadata={"min": 1.0})
+
+    def validate(self) -> None:
+        if len(self.centre_task_mm) != 3:
+            raise ConfigError(f"path.centre_task_mm = {self.centre_task_mm!r}: expected [x, y, z]")
+        if len(self.centre_px) != 2:
+            raise ConfigError(f"path.centre_px = {self.centre_px!r}: expected [x, y]")
+
+
+@dataclass
+class CropConfig:
+    """Preprocessing: a fixed square around the path centre (left rectified image)."""
+
+    half_size_mm: float = field(default=6.5, metadata={"min": 0.5})
+
+
+@dataclass
+class SgbmConfig:
+    mode: str = field(default="3way", metadata={"choices": tuple(SGBM_MODES)})
+    block_size: int = field(default=5, metadata={"min": 1, "max": 21})
+    num_disparities: int = field(default=64, metadata={"min": 16})
+    auto_range: bool = True  # centre the search on the path's expected disparity
+    min_disparity: int = 0  # used when auto_range is false
+    p1: int = field(default=0, metadata={"min": 0})  # 0: 8 * block_size^2
+    p2: int = field(default=0, metadata={"min": 0})  # 0: 32 * block_size^2
+    disp12_max_diff: int = 1
+    pre_filter_cap: int = field(default=31, metadata={"min": 1, "max": 63})
+    uniqueness_ratio: int = field(default=10, metadata={"min": 0, "max": 100})
+    speckle_window_size: int = field(default=100, metadata={"min": 0})
+    speckle_range: int = field(default=2, metadata={"min": 0})
+
+    def validate(self) -> None:
+        if self.block_size % 2 == 0:
+            raise ConfigError(f"stereo.sgbm.block_size = {self.block_size}: must be odd")
+        if self.num_disparities % 16:
+            raise ConfigError(
+                f"stereo.sgbm.num_disparities = {self.num_disparities}: must be a multiple of 16"
+            )
+        if self.p2 and self.p2 <= self.p1:
+            raise ConfigError(f"stereo.sgbm.p2 = {self.p2}: must be 0 (auto) or > p1")
+
+
+@dataclass
+class RefineConfig:
+    enabled: bool = True
+    window_radius: int = field(default=4, metadata={"min": 1, "max": 15})
+    iterations: int = field(default=4, metadata={"min": 1, "max": 50})
+    pyramid_levels: int = field(default=2, metadata={"min": 1, "max": 4})
+    cubic: bool = True
+    max_error_ratio: float = field(default=0.5, metadata={"min": 0.0})
+    min_variance: float = field(default=1.0, metadata={"min": 0.0})
+    max_change_px: float = field(default=8.0, metadata={"min": 0.1})
+
+
+@dataclass
+class StereoConfig:
+    sgbm: SgbmConfig = field(default_factory=SgbmConfig)
+    refine: RefineConfig = field(default_factory=RefineConfig)
+    restart_valid_ratio: float = field(default=0.7, metadata={"min": 0.0, "max": 1.0})
+
+
+def _check_hsv(where: str, value: list[int]) -> None:
+    if len(value) != 6:
+        raise ConfigError(f"{where} = {value!r}: expected [h_lo, s_lo, v_lo, h_hi, s_hi, v_hi]")
+    for i, (v, hi) in enumerate(zip(value, (180, 255, 255, 180, 255, 255))):
+        if not 0 <= v <= hi:
+            raise ConfigError(f"{where} = {value!r}: element {i} ({v}) outside 0..{hi}")
+    if value[1] > value[4] or value[2] > value[5]:
+        raise ConfigError(f"{where} = {value!r}: a low S or V bound is above its high bound")
+
+
+@dataclass
+class SegmentationConfig:
+    # OpenCV HSV (H 0..180): [h_lo, s_lo, v_lo, h_hi, s_hi, v_hi]; h_lo > h_hi wraps around red.
+    shell_hsv: list[int] = field(default_factory=lambda: [8, 60, 110, 30, 255, 255])
+    exclude_hsv: list[list[int]] = field(default_factory=list)
+    erode_px: int = field(default=5, metadata={"min": 0, "max": 50})
+    inner_margin_mm: float = field(default=0.8, metadata={"min": 0.0})
+    outer_margin_mm: float = field(default=0.8, metadata={"min": 0.0})
+    check_right_view: bool = True
+
+    def validate(self) -> None:
+        _check_hsv("segmentation.shell_hsv", self.shell_hsv)
+        for i, r in enumerate(self.exclude_hsv):
+            _check_hsv(f"segmentation.exclude_hsv[{i}]", r)
+
+
+@dataclass
+class ClassifierConfig:
+    threshold_mm: float = field(default=0.12, metadata={"min": 1e-6})
+    min_inner_px: int = field(default=1500, metadata={"min": 1})
+    min_outer_px: int = field(default=1500, metadata={"min": 1})
+    outlier_mm: float = field(default=1.0, metadata={"min": 0.0})
+
+
+@dataclass
+class DetectorConfig:
+    path: PathConfig = field(default_factory=PathConfig)
+    crop: CropConfig = field(default_factory=CropConfig)
+    stereo: StereoConfig = field(default_factory=StereoConfig)
+    segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
+    classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
+
+    def validate(self) -> None:
+        if self.crop.half_size_mm <= self.path.radius_mm + self.segmentation.outer_margin_mm:
+            reach = self.path.radius_mm + self.segmentation.outer_margin_mm
+            raise ConfigError(
+                f"crop.half_size_mm = {self.crop.half_size_mm}: must exceed path.radius_mm + "
+                f"segmentation.outer_margin_mm ({reach})"
+            )
+        if self.segmentation.inner_margin_mm >= self.path.radius_mm:
+            raise ConfigError(
+                f"segmentation.inner_margin_mm = {self.segmentation.inner_margin_mm}: "
+                "must be below path.radius_mm"
+            )
+
+
+def load_detector_config(path: str | Path | None = None) -> DetectorConfig:
+    """The detector settings from ``path`` over the defaults (the defaults when None)."""
+    return load_toml(DetectorConfig, path)
