@@ -17,6 +17,7 @@ from ards import __version__
 SUBCOMMANDS: list[str] = [
     "doctor",
     "lcm_check",
+    "sampler",
     "completion",
 ]
 

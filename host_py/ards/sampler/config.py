@@ -1,0 +1,56 @@
+"""The sampler's settings: one dataclass, from a TOML file (/etc/ards/sampler.toml on the Pi)
+and/or the command line, which uses the same names (``--i2c-bus`` is ``i2c_bus``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ards.config import ConfigError
+
+SOURCES = ("ads1115", "can", "sim")
+ADS1115_RATES = (8, 16, 32, 64, 128, 250, 475, 860)
+ADS1115_GAINS = (6.144, 4.096, 2.048, 1.024, 0.512, 0.256)
+ADS1115_INPUTS = (
+    "AIN0-AIN1", "AIN0-AIN3", "AIN1-AIN3", "AIN2-AIN3", "AIN0", "AIN1", "AIN2", "AIN3",
+)  # fmt: skip
+READY_MODES = ("rdy", "poll")
+
+
+@dataclass
+class SamplerConfig:
+    source: str = field(default="ads1115", metadata={"choices": SOURCES})
+    # ADS1115 on I2C
+    i2c_bus: int = field(default=1, metadata={"min": 0})
+    address: int = field(default=0x48, metadata={"min": 0x48, "max": 0x4B})
+    rate: float = field(default=128.0, metadata={"min": 1.0, "max": 1000.0})
+    input: str = field(default="AIN0-AIN1", metadata={"choices": ADS1115_INPUTS})
+    gain: float = field(default=4.096, metadata={"choices": ADS1115_GAINS})  # full scale, V
+    # Conversion-ready: "rdy" = continuous mode + ALERT/RDY on a GPIO line (exactly once);
+    # "poll" = single-shot with OS-bit polling (the fallback when ALERT/RDY is not wired).
+    ready: str = field(default="rdy", metadata={"choices": READY_MODES})
+    gpio_chip: str = "/dev/gpiochip0"
+    gpio_line: int = field(default=17, metadata={"min": 0})  # BCM number of ALERT/RDY
+    # Calibration: force_n = (volts - offset) / sensitivity - tare
+    sensitivity: float = 0.5  # V/N
+    offset: float = 0.2  # V at zero force
+    # CAN sensor node
+    can_interface: str = "socketcan"
+    can_channel: str = "can0"
+    can_node: int = field(default=1, metadata={"min": 1, "max": 127})
+    # Fault handling
+    stuck_seconds: float = field(default=2.0, metadata={"min": 0.0})  # 0 disables the check
+    tare_seconds: float = field(default=0.5, metadata={"min": 0.0})  # window averaged by tare
+    status_period_s: float = field(default=1.0, metadata={"min": 0.01})
+    # SCHED_FIFO priority for the sampler process (0 = normal scheduling). A late loop merges
+    # conversions, so on a busy machine real-time priority is what keeps exactly-once.
+    realtime_priority: int = field(default=0, metadata={"min": 0, "max": 99})
+
+    def validate(self) -> None:
+        if self.sensitivity == 0:
+            raise ConfigError(f"sensitivity = {self.sensitivity!r}: must not be 0")
+        if self.source in ("ads1115", "sim") and self.rate not in ADS1115_RATES:
+            raise ConfigError(
+                f"rate = {self.rate!r}: the ADS1115 converts at "
+                + ", ".join(str(r) for r in ADS1115_RATES)
+                + " samples/s"
+            )

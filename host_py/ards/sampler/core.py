@@ -1,0 +1,305 @@
+"""The sampler core: readings from a source -> FORCE per sample, SAMPLER_STATUS at 1 Hz, and
+SAMPLER_COMMAND obeyed. Runs stepped (``poll`` / ``step_until``, lockstep runtime with a
+simulated clock) or in its own real-time loop (``run``); the logic is the same."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from ards import channels
+from ards.lcm_bus import Bus
+from ards.sampler.config import SamplerConfig
+from ards.sampler.source import (
+    STATE_DEGRADED,
+    STATE_IDLE,
+    STATE_RUNNING,
+    STATE_STOPPED,
+    Reading,
+    Source,
+)
+
+RATE_WINDOW_S = 10.0
+
+STATUS_SATURATED = 1
+STATUS_DEGRADED = 2
+STATUS_GAP_BEFORE = 4
+COMMAND_TARE = 1
+COMMAND_START = 2
+COMMAND_STOP = 3
+COMMAND_SET_RATE = 4
+
+
+@dataclass
+class StallMonitor:
+    """When the real-time loop itself was not running on time (the OS or a hypervisor did not
+    schedule it): woke later than it asked, or one pass took too long. A conversion can only be
+    lost in such a stall, so tests compare losses with ``budget``: conversions that a stall of
+    that length could have cost."""
+
+    events: int = 0
+    max_s: float = 0.0
+    budget: int = 0  # sum over stalls of ceil(stall / period)
+
+    def _note(self, excess_s: float, rate_hz: float) -> None:
+        period = 1.0 / rate_hz
+        if excess_s > 0.5 * period:
+            self.events += 1
+            self.max_s = max(self.max_s, excess_s)
+            self.budget += math.ceil(excess_s / period)
+
+    def note_late(self, late_s: float, rate_hz: float) -> None:
+        self._note(late_s, rate_hz)
+
+    def note_busy(self, busy_s: float, rate_hz: float) -> None:
+        self._note(busy_s, rate_hz)
+
+
+@dataclass
+class SamplerCounters:
+    samples_total: int = 0
+    drops_total: int = 0
+    commands: int = 0
+    status_published: int = 0
+
+
+class Sampler:
+    def __init__(
+        self,
+        source: Source,
+        bus: Bus,
+        config: SamplerConfig | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.source = source
+        self.bus = bus
+        self.config = config or SamplerConfig()
+        self.clock = clock
+        self.counters = SamplerCounters()
+        self.stalls = StallMonitor()
+        self.tare_n = 0.0
+        self.message = ""
+        self._seq = -1
+        self._running = False
+        self._stopped_by_command = False
+        self._window: deque[tuple[float, int]] = deque()  # (t_read, seq) for the rate
+        self._recent: deque[tuple[float, float]] = deque()  # (t_read, untared force) for tare
+        self._next_status = clock()
+        self._force_cls = channels.channel(channels.FORCE).msg_class
+        self._status_cls = channels.channel(channels.SAMPLER_STATUS).msg_class
+        self._cmd_sub = bus.subscribe(channels.SAMPLER_COMMAND, self._on_command)
+
+    # ---- lifecycle -------------------------------------------------------------------------
+
+    def start(self) -> None:
+        self._running = True
+        self._stopped_by_command = False
+        self.source.start()
+
+    def stop(self) -> None:
+        if self._running:
+            self.source.stop()
+        self._running = False
+
+    def close(self) -> None:
+        self.stop()
+        self._stopped_by_command = True  # the last status says "stopped"
+        self.publish_status()
+        self.bus.unsubscribe(self._cmd_sub)
+        self.source.close()
+
+    # ---- stepping ----------------------------------------------------------------------------
+
+    def poll(self) -> int:
+        """Publish every reading the source has now, and the status when due. Returns the
+        number of FORCE messages published. Never blocks; does not handle the LCM bus (the
+        runtime does, which delivers SAMPLER_COMMAND to this sampler)."""
+        published = 0
+        if self._running:
+            for reading in self.source.poll():
+                self._publish(reading)
+                published += 1
+        if self.clock() >= self._next_status:
+            self.publish_status()
+        return published
+
+    def next_due(self) -> float:
+        """Clock time at which ``poll`` next has something to do."""
+        t = self._next_status
+        if self._running:
+            t_src = self.source.next_event_time()
+            if t_src is not None:
+                t = min(t, t_src)
+        return t
+
+    def step_until(self, t_end: float, set_clock: Callable[[float], None]) -> int:
+        """Lockstep: move the simulated clock (through ``set_clock``) from event to event up to
+        ``t_end``, polling at each, so no conversion waits for a coarse runtime tick."""
+        published = 0
+        last = -math.inf
+        while True:
+            t = max(self.next_due(), self.clock())
+            if t >= t_end:
+                break
+            if t <= last:  # no progress at this instant: move on a little
+                t = min(last + 1e-4, t_end)
+            set_clock(t)
+            last = t
+            published += self.poll()
+        set_clock(max(t_end, self.clock()))
+        return published + self.poll()
+
+    # ---- real time ---------------------------------------------------------------------------
+
+    def run(
+        self,
+        duration_s: float | None = None,
+        should_stop: Callable[[], bool] = lambda: False,
+        on_progress: Callable[[Sampler], None] | None = None,
+    ) -> None:
+        """The real-time loop: wait on the source, publish, handle commands, until
+        ``should_stop()`` or ``duration_s`` (clock seconds) has passed."""
+        t_start = self.clock()
+        t_end = math.inf if duration_s is None else t_start + duration_s
+        next_progress = t_start + 5.0
+        self.start()
+        while not should_stop():
+            now = self.clock()
+            if now >= t_end:
+                break
+            self.poll()
+            self.bus.drain()
+            if on_progress is not None and now >= next_progress:
+                on_progress(self)
+                next_progress += 5.0
+            # Wake for the next conversion, the status, or a command (at most 20 ms late).
+            t_poll_end = self.clock()
+            self.stalls.note_busy(t_poll_end - now, self.source.nominal_rate_hz)
+            wake = min(self.next_due(), t_end, t_poll_end + 0.02)
+            if wake > t_poll_end:
+                if self._running:
+                    self.source.wait(wake - t_poll_end)
+                else:
+                    self.bus.handle(wake - t_poll_end)
+                self.stalls.note_late(self.clock() - wake, self.source.nominal_rate_hz)
+        self.close()
+
+    # ---- publishing -------------------------------------------------------------------------
+
+    def _publish(self, r: Reading) -> None:
+        self._seq += 1 + r.lost_before
+        self.counters.drops_total += r.lost_before
+        self.counters.samples_total += 1
+        force_untared = (r.volts - self.config.offset) / self.config.sensitivity
+        status = 0
+        if r.saturated:
+            status |= STATUS_SATURATED
+        if r.degraded:
+            status |= STATUS_DEGRADED
+        if r.lost_before:
+            status |= STATUS_GAP_BEFORE
+        msg = self._force_cls()
+        msg.utime = int(self.clock() * 1e6)
+        msg.utime_sample = int(r.t_read * 1e6)
+        msg.seq = self._seq
+        msg.raw = r.raw
+        msg.volts = r.volts
+        msg.force_n = force_untared - self.tare_n
+        msg.status = status
+        self.bus.publish(channels.FORCE, msg)
+        self._window.append((r.t_read, self._seq))
+        while self._window and self._window[0][0] < r.t_read - RATE_WINDOW_S:
+            self._window.popleft()
+        self._recent.append((r.t_read, force_untared))
+        while self._recent and self._recent[0][0] < r.t_read - max(self.config.tare_seconds, 0):
+            self._recent.popleft()
+
+    def rate_measured_hz(self) -> float:
+        """Conversions per second (lost ones included) over the last RATE_WINDOW_S."""
+        if len(self._window) < 2:
+            return 0.0
+        (t0, s0), (t1, s1) = self._window[0], self._window[-1]
+        return (s1 - s0) / (t1 - t0) if t1 > t0 else 0.0
+
+    def state(self) -> tuple[int, str]:
+        if not self._running:
+            return (STATE_STOPPED if self._stopped_by_command else STATE_IDLE), self.message
+        state, why = self.source.health()
+        if self.message and state == STATE_RUNNING:
+            return state, self.message
+        return state, why
+
+    def publish_status(self) -> None:
+        now = self.clock()
+        state, why = self.state()
+        msg = self._status_cls()
+        msg.utime = int(now * 1e6)
+        msg.source = self.source.name
+        msg.rate_nominal_hz = float(self.source.nominal_rate_hz)
+        msg.rate_measured_hz = float(self.rate_measured_hz())
+        msg.samples_total = self.counters.samples_total
+        msg.drops_total = self.counters.drops_total
+        msg.errors_total = self.source.errors
+        msg.tare_n = float(self.tare_n)
+        msg.state = state
+        msg.message = why
+        if why == self.message:
+            self.message = ""  # a command's answer is reported once
+        self.bus.publish(channels.SAMPLER_STATUS, msg)
+        self.counters.status_published += 1
+        period = self.config.status_period_s
+        self._next_status = max(self._next_status + period, now + period * 0.5)
+
+    # ---- commands ------------------------------------------------------------------------------
+
+    def _on_command(self, msg: Any) -> None:
+        self.counters.commands += 1
+        self.message = ""
+        if msg.command == COMMAND_TARE:
+            if not self._recent:
+                self.message = "tare refused: no samples in the tare window"
+            else:
+                self.tare_n = sum(f for _, f in self._recent) / len(self._recent)
+                self.message = f"tared at {self.tare_n:.4f} N over {len(self._recent)} samples"
+        elif msg.command == COMMAND_START:
+            if not self._running:
+                self.start()
+        elif msg.command == COMMAND_STOP:
+            self.stop()
+            self._stopped_by_command = True
+        elif msg.command == COMMAND_SET_RATE:
+            try:
+                self.source.set_rate(float(msg.arg))
+            except ValueError as exc:
+                self.message = f"set_rate {msg.arg:g} refused: {exc}"
+            else:
+                self._window.clear()
+                self.message = f"rate set to {msg.arg:g} /s"
+        else:
+            self.message = f"unknown command {msg.command}"
+        self.publish_status()
+
+    def summary(self) -> dict[str, Any]:
+        state, why = self.state()
+        return {
+            "source": self.source.name,
+            "samples_total": self.counters.samples_total,
+            "drops_total": self.counters.drops_total,
+            "errors_total": self.source.errors,
+            "last_seq": self._seq,
+            "rate_nominal_hz": self.source.nominal_rate_hz,
+            "rate_measured_hz": self.rate_measured_hz(),
+            "tare_n": self.tare_n,
+            "state": state,
+            "message": why,
+            "loop_stalls": self.stalls.events,
+            "loop_stall_max_ms": self.stalls.max_s * 1e3,
+            "loop_stall_budget": self.stalls.budget,
+        }
+
+
+__all__ = ["STATE_DEGRADED", "Sampler"]
