@@ -1,0 +1,86 @@
+"""Write a trial's report directory: report.md (Table-1 layout, timeline, palpation, plots),
+summary.json, and the PNG plots."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from ards.report.plots import plot_all
+from ards.report.record import TrialRecord
+from ards.report.summary import TrialSummary, summarise, timeline
+from ards.report.table import trial_table
+
+
+def report_markdown(s: TrialSummary, plots: list[Path], notes: list[str] | None = None) -> str:
+    lines = [
+        f"# ARDS trial: {s.scenario} (seed {s.seed})",
+        "",
+        f"Outcome: **{s.outcome}**: {s.message}",
+        "",
+        trial_table([s]),
+        "",
+        f"Drilling cycles {s.drilling_cycles}, palpation rounds {s.palpation_rounds}, repeat "
+        f"drilling rounds {s.repeat_drilling_rounds}, final average completion "
+        f"{100 * s.average_completion:.0f} %, max |Fz| {s.max_force_n:.3f} N (in palpation "
+        f"{s.max_palpation_force_n:.3f} N), wall time {s.wall_time_s:.1f} s.",
+        "",
+        "## Phase timeline",
+        "",
+        "| phase | start (s) | end (s) | duration (s) | message |",
+        "|---|---:|---:|---:|---|",
+    ]
+    for p in s.timeline:
+        lines.append(
+            f"| {p.phase} | {p.start_s:.1f} | {p.end_s:.1f} | {p.duration_s:.1f} | {p.message} |"
+        )
+    if s.palpation:
+        lines += [
+            "",
+            "## Palpation",
+            "",
+            "| round | start (s) | results | detachable |",
+            "|---:|---:|---|---:|",
+        ]
+        for r in s.palpation:
+            lines.append(
+                f"| {r.round} | {r.start_s:.1f} | {', '.join(r.results)} | {r.detachable} |"
+            )
+    if notes:
+        lines += ["", "## Notes", ""] + [f"* {n}" for n in notes]
+    if plots:
+        lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(
+    log_path: str | Path,
+    out_dir: str | Path,
+    *,
+    scenario: str = "",
+    seed: int = 0,
+    verdict: dict[str, Any] | None = None,
+    wall_time_s: float = 0.0,
+    extra: dict[str, Any] | None = None,
+    notes: list[str] | None = None,
+    plots: bool = True,
+    suffix: str = "",
+    force_limit_n: float = 0.40,
+) -> TrialSummary:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rec = TrialRecord.load(log_path, suffix)
+    s = summarise(
+        rec, scenario=scenario, seed=seed, verdict=verdict, wall_time_s=wall_time_s, extra=extra
+    )
+    if verdict is not None:
+        s.extra.setdefault("verdict", verdict)
+    s.extra.setdefault("log_events", rec.counts)
+    pngs: list[Path] = []
+    if plots:
+        spans, t0, _ = timeline(rec)
+        pngs = plot_all(rec, spans, t0, out, force_limit_n=force_limit_n)
+    (out / "summary.json").write_text(json.dumps(s.to_dict(), indent=2, default=str) + "\n")
+    (out / "report.md").write_text(report_markdown(s, pngs, notes))
+    return s
