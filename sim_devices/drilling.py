@@ -14,8 +14,8 @@ step, on the groove cells under the ball:
   the bone above the ball raised by w, then cuts the cells down to the raised ball. A moving burr
   therefore leaves a residual w each pass (larger for fast feed, thin floor, soft egg); later
   passes at the same depth remove it geometrically, which is why Repeat Drilling works.
-* Bone thinner than h_bt (0.015-0.025 mm, per egg) under a spinning burr pushing harder than
-  0.02 N crumbles through. Cuts deeper than the inner surface go into the membrane (recorded).
+* Slivers of bone thinner than h_bt (0.025-0.040 mm, per egg) that the spinning burr touches
+  crumble through. Cuts deeper than the inner surface go into the membrane (recorded).
 
 With the spindle stopped the same equation gives rigid contact (V(w) = 0: w = max interference),
 which is how palpation presses the flap. Off the groove grid the ball touches the undrilled
@@ -46,6 +46,8 @@ class ContactResult:
     force_n: float = 0.0  # vertical contact force on the egg, + pressing
     region: int = REGION_NONE
     flap_load_n: float = 0.0  # share of the force carried by the flap
+    flap_share: float = 0.0  # phi: flap_load_n = phi * force_n
+    series_mm_n: float = 0.0  # compliance in series with the flap (clamp, floor, shell)
     flap_x: float = 0.0
     flap_y: float = 0.0
     cutting: bool = False
@@ -108,6 +110,8 @@ class DrillContact:
         res = ContactResult(force_n=f, region=region, yield_mm=pen)
         if region == REGION_FLAP:
             res.flap_load_n, res.flap_x, res.flap_y = f, x, y
+            res.flap_share = 1.0
+            res.series_mm_n = 1.0 / self.params.clamp_n_mm + 1.0 / self.cfg.shell_k_n_mm
         return res
 
     # ------------------------------------------------------------------------------------
@@ -138,23 +142,40 @@ class DrillContact:
         ball_depth = g.cell_surface_z[bins, j0:j1] - ball_z
         depth = g.depth[bins, j0:j1]
         a = np.where(inside, ball_depth - depth, -1.0)
-        cap = np.maximum(g.thickness[bins][:, None] - depth, 0.0)
-        bone = (a > 0) & (cap > 0)
+        t_cells = g.thickness[bins][:, None]
+        cap = np.maximum(t_cells - depth, 0.0)
+        if spindle > 0.5:
+            # Slivers of bone thinner than h_bt that the spinning burr touches crumble through.
+            thin = (a > 0) & (cap > 0) & (cap < self.params.breakthrough_mm)
+            if thin.any():
+                depth = np.where(thin, np.broadcast_to(t_cells, depth.shape), depth)
+                g.depth[bins, j0:j1] = depth
+                g.refresh_floor(bins)
+                a = np.where(inside, ball_depth - depth, -1.0)
+                cap = np.maximum(t_cells - depth, 0.0)
+        # Only bone under the ball's lower part resists vertically; the walls it grazes with its
+        # sides push sideways (in-plane, stiff) and are simply cut.
+        bone = (a > 0) & (cap > 0) & (d2 < 0.5 * R * R)
         if not bone.any():
             # Only membrane (or air) under the ball: no resistance, but a spinning burr cuts.
             if spindle > 0.1:
                 self._cut(bins, j0, j1, inside, ball_depth, depth, 0.0)
             self._w_prev = 0.0
             return ContactResult(region=REGION_GROOVE)
-        w_rigid = float(a[bone].max())
-        h_floor = float(cap[bone].min())
+        a_bone = np.where(bone, a, -1.0)
+        k_max = int(np.argmax(a_bone))
+        w_rigid = float(a_bone.flat[k_max])
+        h_floor = float(cap.flat[k_max])  # bone under the deepest contact: what bends away
         # Load share of the flap: all of it inside the groove's inner edge, none outside it.
         phi = min(max(0.5 - u_c / self.flap.L, 0.0), 1.0)
         k_floor = min(self.cfg.floor_kappa_n_per_mm4 * h_floor**3, self.cfg.floor_k_max_n_mm)
         k_floor = max(k_floor, 1e-6)
         a_fl = self.flap.radius
         fx, fy = a_fl * math.cos(theta), a_fl * math.sin(theta)
-        c = 1.0 / self.params.clamp_n_mm + 1.0 / k_floor + (1 - phi) ** 2 / self.cfg.shell_k_n_mm
+        c_other = (
+            1.0 / self.params.clamp_n_mm + 1.0 / k_floor + (1 - phi) ** 2 / self.cfg.shell_k_n_mm
+        )
+        c = c_other
         if phi > 0:
             c += phi * phi * self.flap.compliance_at(fx, fy)
         k_eff = 1.0 / c
@@ -162,17 +183,18 @@ class DrillContact:
         if cc <= 0:
             w = w_rigid
         else:
-            w = self._solve_yield(a, np.where(bone | (a > 0), cap, 0.0), cc, w_rigid)
+            w = self._solve_yield(a, np.where(bone, cap, 0.0), cc, w_rigid)
         force = k_eff * w
         removed = 0.0
         if spindle > 0.1:
             removed = self._cut(bins, j0, j1, inside, ball_depth, depth, w)
-            self._breakthrough(bins, force, spindle)
         self._w_prev = w
         return ContactResult(
             force_n=force,
             region=REGION_GROOVE,
             flap_load_n=phi * force,
+            flap_share=phi,
+            series_mm_n=c_other,
             flap_x=fx,
             flap_y=fy,
             cutting=removed > 0,
@@ -226,17 +248,3 @@ class DrillContact:
         pen = g.floor[bins] - g.thickness[bins]
         g.membrane_cut[bins] = np.maximum(g.membrane_cut[bins], pen)
         return removed
-
-    def _breakthrough(self, bins: np.ndarray | slice, force: float, spindle: float) -> None:
-        if force < self.cfg.breakthrough_force_n or spindle < 0.5:
-            return
-        g = self.groove
-        h = g.thickness[bins] - g.floor[bins]
-        thin = (h > 0) & (h < self.params.breakthrough_mm)
-        if not thin.any():
-            return
-        idx = np.arange(RING_BINS)[bins] if isinstance(bins, slice) else bins
-        for i in idx[thin]:
-            j = int(np.argmax(g.depth[i]))
-            g.depth[i, j] = g.thickness[i]
-        g.refresh_floor(bins)

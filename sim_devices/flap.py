@@ -116,20 +116,37 @@ class FlapModel:
         return self.q_set + self.kinv() @ np.array([load_n, load_n * px, load_n * py])
 
     def load(
-        self, load_n: float, px: float, py: float, max_rounds: int = 64
-    ) -> tuple[np.ndarray, int]:
-        """Apply a point load, let overloaded ligaments fail (cascade); returns (q, failures)."""
+        self,
+        load_n: float,
+        px: float,
+        py: float,
+        *,
+        phi: float = 1.0,
+        c_other: float | None = None,
+        max_rounds: int = 64,
+    ) -> tuple[np.ndarray, int, float]:
+        """Apply the contact force ``load_n`` (the flap carries ``phi`` of it at (px, py)) and let
+        overloaded ligaments fail, cascading; returns (q, failures, contact force after).
+
+        With ``c_other`` (the compliance in series with the flap, mm/N) the load is displacement
+        controlled, as a position-controlled tip is: when ligaments fail the flap softens and the
+        force drops to tip displacement / new total compliance. Without it the force is held.
+        """
         failures = 0
-        q = self.displacement(load_n, px, py)
+        force = load_n
+        q = self.displacement(phi * force, px, py)
         if abs(load_n) < 1e-6:
-            return q, 0
+            return q, 0, force
+        v = np.array([1.0, px, py])
+        delta = None
+        if c_other is not None:
+            delta = force * (c_other + phi * phi * float(v @ self.kinv() @ v))
         for _ in range(max_rounds):
             self.kinv()  # refresh _kv/_kr/_h if the groove changed
             dq = q - self.q_set
             if self._cannot_fail(dq):
                 break
             live = self._h > 0.0
-            dq = q - self.q_set
             w = dq[0] + dq[1] * self.x + dq[2] * self.y
             theta = dq[1] * self.c + dq[2] * self.s
             h = np.where(live, self._h, 1.0)
@@ -145,8 +162,10 @@ class FlapModel:
             if cracked.any():
                 self.groove.hinge(np.flatnonzero(cracked))
                 failures += int(cracked.sum())
-            q = self.displacement(load_n, px, py)
-        return q, failures
+            if delta is not None and c_other is not None:
+                force = delta / (c_other + phi * phi * float(v @ self.kinv() @ v))
+            q = self.displacement(phi * force, px, py)
+        return q, failures, force
 
     def _cannot_fail(self, dq: np.ndarray) -> bool:
         """A cheap bound: even the thickest ligament at the largest motion stays intact."""

@@ -30,7 +30,10 @@ class EggPopulation:
     clamp_n_mm: tuple[float, float] = (30.0, 80.0)  # egg + clamp + load cell in series
     cut_coeff_scale: tuple[float, float] = (0.8, 1.25)  # egg-to-egg hardness of the bone
     breakthrough_mm: tuple[float, float] = (0.025, 0.040)
-    strength_mpa: tuple[float, float] = (30.0, 45.0)
+    # Effective strength of the shell with its fused membrane fibres (calcite alone: 30-50 MPa),
+    # set so a 0.06 mm residual ring survives ~1.5 N of drilling thrust and a 1 mm, 0.2 mm
+    # bridge survives 0.4 N of palpation opposite it (it hinges).
+    strength_mpa: tuple[float, float] = (80.0, 120.0)
     flaw_probability: float = field(default=0.08, metadata={"min": 0.0, "max": 1.0})
     flaw_force_n: tuple[float, float] = (0.15, 0.40)  # thrust that opens a latent flaw
     flaw_completion: tuple[float, float] = (0.5, 0.8)  # ... once the groove is this deep
@@ -47,7 +50,6 @@ class DrillConfig:
     floor_kappa_n_per_mm4: float = 160_000.0
     floor_k_max_n_mm: float = 2000.0
     shell_k_n_mm: float = 300.0  # outer shell around the groove, locally
-    breakthrough_force_n: float = 0.02  # thrust above which bone thinner than h_bt crumbles
     spindle_spinup_s: float = 0.2
     chatter_fraction: float = 0.08  # sd of the vertical cutting-force ripple / thrust
     slope_friction: float = 0.3  # friction coefficient coupling feed drag into Fz on slopes
@@ -60,7 +62,7 @@ class FlapConfig:
     ligament_length_mm: float = 0.5  # groove width a bridge spans
     membrane_tear_mm: float = 1.0  # flap pushed this far into the egg tears the membrane
     membrane_tolerance_mm: float = 0.05  # burr deeper than this past the inner surface: damage
-    tweezer_force_n: float = 1.0  # load of forcible removal (scorer)
+    tweezer_force_n: float = 2.5  # load of forcible removal (scorer)
 
 
 @dataclass

@@ -108,12 +108,14 @@ def drill_pass(
     feed_mm_s: float = 1.0,
     dt: float = 0.01,
     stream_hz: float = 100.0,
+    plunge_mm_s: float = 0.1,
 ) -> dict[str, float]:
     """One closed pass along ``path`` (N x 3), streaming MOVE_TO set-points at the feed speed."""
     drv = Driver(world)
     p0 = path[0]
-    drv.move_to((p0[0], p0[1], p0[2] + 0.3), speed=5.0, spindle=True)
-    drv.move_to(tuple(p0), speed=0.5, spindle=True)  # type: ignore[arg-type]
+    above = world._geo.surface_z_scalar(float(p0[0]), float(p0[1])) + 0.3
+    drv.move_to((p0[0], p0[1], above), speed=5.0, spindle=True)
+    drv.move_to(tuple(p0), speed=plunge_mm_s, spindle=True)  # type: ignore[arg-type]
     closed = np.vstack([path, path[:1]])
     seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])

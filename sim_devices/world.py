@@ -88,6 +88,7 @@ class World:
         self._f_prev = (0.0, 0.0)  # (t, force) at the previous physics step
         self._f_now = (0.0, 0.0)
         self.faults = FaultSchedule(list(self.scenario.faults))
+        self.fault_listeners: list[Any] = []  # devices that act on faults themselves
         self.arm = SimArm(self.config.arm, clock=self.clock, seed=seed)
         self._arm_fault_applied: set[int] = set()
         self._arm_fault_done: set[int] = set()
@@ -127,6 +128,8 @@ class World:
         if spec.start_s is None:
             spec = FaultSpec(spec.name, self.t, spec.duration_s, spec.magnitude)
         self.faults.add(spec)
+        for listener in self.fault_listeners:
+            listener(spec)
         return spec
 
     # --- physics --------------------------------------------------------------------------
@@ -157,8 +160,16 @@ class World:
                 WorldEvent(self.t, "overload", f"{res.force_n:.2f} N crushed the shell")
             )
         if res.flap_load_n > 1e-4:
-            q, failures = self._flap.load(res.flap_load_n, res.flap_x, res.flap_y)
+            q, failures, force = self._flap.load(
+                res.force_n,
+                res.flap_x,
+                res.flap_y,
+                phi=res.flap_share,
+                c_other=res.series_mm_n,
+            )
             if failures:
+                res.force_n = force
+                self._f_now = (self.t, force)
                 tr.palpation_failures += failures
                 tr.events.append(
                     WorldEvent(self.t, "fracture", f"{failures} ligament bins failed under load")

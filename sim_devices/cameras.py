@@ -1,0 +1,272 @@
+"""Camera sources on the simulated world, with the interface the rig's cameras have.
+
+``StereoCameraSource.read()`` -> ``StereoFrame(utime, seq, left, right)`` (540 x 960 BGR each)
+and ``OverviewCameraSource.read()`` -> ``OverviewFrame(utime, seq, image)`` (2160 x 3840 BGR).
+``read()`` returns None until the next frame is due (20 Hz and 30 Hz by default), like a camera
+that has not exposed a new frame yet. Under the ``camera_freeze`` fault both return their last
+frame again (same seq and utime), as a stalled driver does.
+
+The stereo scene is built on the MSCS renderer's task grid (sim_devices.mscs): height = the
+egg's outer surface - groove depth - flap deflection (inside the path) - the egg's sinking on
+its clamp; colour = a shell texture whose groove turns from chalky white (cut bone) to grey
+membrane with depth (low saturation, which the detector's HSV segmentation keys on), darker
+where ligaments have fractured. Only the region around the window is recomputed, and the colour
+only when the groove changed visibly. Lighting gain: a seeded random walk within +-6 %.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import cv2
+import numpy as np
+
+from sim_devices.params import RING_BINS
+
+if TYPE_CHECKING:
+    from sim_devices.world import World
+
+GROOVE_SHALLOW_BGR = np.array([205.0, 208.0, 212.0], np.float32)  # cut bone, chalky
+GROOVE_DEEP_BGR = np.array([138.0, 132.0, 150.0], np.float32)  # membrane through thin bone
+ROI_RADIUS_MM = 4.8
+
+
+@dataclass
+class StereoFrame:
+    utime: int
+    seq: int
+    left: np.ndarray
+    right: np.ndarray
+
+
+@dataclass
+class OverviewFrame:
+    utime: int
+    seq: int
+    image: np.ndarray
+
+
+class _Pacing:
+    def __init__(self, world: World, fps: float) -> None:
+        self.world = world
+        self.period = 1.0 / fps
+        self.next_t = -math.inf
+        self.seq = 0
+        self.last: Any = None
+
+    def due(self) -> bool:
+        w = self.world
+        if self.last is not None and w.faults.active("camera_freeze", w.t):
+            return False
+        return w.t + 1e-9 >= self.next_t
+
+    def frozen(self) -> bool:
+        return self.last is not None and self.world.faults.active("camera_freeze", self.world.t)
+
+    def stamp(self) -> tuple[int, int]:
+        w = self.world
+        self.next_t = w.t + self.period if self.next_t == -math.inf else self.next_t + self.period
+        self.next_t = max(self.next_t, w.t + 0.5 * self.period)
+        self.seq += 1
+        return int(w.t * 1e6), self.seq
+
+
+class StereoScene:
+    """Height and colour maps of the world on the MSCS task grid, updated incrementally."""
+
+    def __init__(self, world: World, grid: Any, seed: int) -> None:
+        from sim_devices.mscs import shell_texture
+
+        self.world = world
+        self.grid = grid
+        x, y = grid.coords()
+        geo = world._geo
+        self.base_height = np.asarray(geo.surface_z(x, y), np.float32)
+        self.base_colour = shell_texture(grid, seed=seed)
+        self.height = self.base_height.copy()
+        self.colour = self.base_colour.copy()
+        self._shift = 0.0
+        # The region that changes: a box around the window.
+        res = grid.res_mm
+        c0 = max(int((-ROI_RADIUS_MM - grid.x0_mm) / res), 0)
+        c1 = min(int((ROI_RADIUS_MM - grid.x0_mm) / res) + 2, grid.shape[1])
+        r0 = max(int((-ROI_RADIUS_MM - grid.y0_mm) / res), 0)
+        r1 = min(int((ROI_RADIUS_MM - grid.y0_mm) / res) + 2, grid.shape[0])
+        self.roi = (slice(r0, r1), slice(c0, c1))
+        rx = x[:, c0:c1]
+        ry = y[r0:r1, :]
+        rx, ry = np.broadcast_arrays(rx, ry)
+        rr = np.hypot(rx, ry)
+        g = world._groove
+        self.inside = rr < g.r  # moves with the flap (the groove's inner half too)
+        self.rx = rx[self.inside].astype(np.float32)
+        self.ry = ry[self.inside].astype(np.float32)
+        u = rr - g.r
+        band = np.abs(u) < g.u[-1] - 1e-6
+        self.band = band
+        theta = np.arctan2(ry, rx)[band] % (2 * math.pi)
+        self.band_bin = np.minimum((theta / g.dtheta).astype(np.int64), RING_BINS - 1)
+        pos = (u[band] - g.u[0]) / (g.u[1] - g.u[0])
+        self.band_j = np.minimum(np.floor(pos).astype(np.int64), len(g.u) - 2)
+        self.band_f = (pos - self.band_j).astype(np.float32)
+        self.base_roi_h = self.base_height[self.roi].copy()
+        self.base_roi_c = self.base_colour[self.roi].copy()
+        rng = np.random.default_rng([seed, 0x6C0])
+        grain = cv2.GaussianBlur(
+            rng.standard_normal(self.base_roi_h.shape).astype(np.float32), (0, 0), 2.5
+        )
+        self.band_grain = 1.0 + 0.06 * grain[band] / (grain.std() + 1e-9)  # texture in the cut
+        rows, cols = np.nonzero(band)
+        self.band_flat = np.ravel_multi_index((rows + r0, cols + c0), grid.shape)
+        self.band_shell = self.base_colour.reshape(-1, 3)[self.band_flat].astype(np.float32)
+        self._colour_floor: np.ndarray | None = None
+        self._colour_structure = -1
+
+    def _band_depth(self) -> np.ndarray:
+        d = self.world._groove.depth
+        i, j, f = self.band_bin, self.band_j, self.band_f
+        return d[i, j] * (1 - f) + d[i, j + 1] * f
+
+    def update(self) -> tuple[np.ndarray, np.ndarray]:
+        w = self.world
+        g = w._groove
+        shift = w._clamp_shift_mm()
+        if abs(shift - self._shift) > 1e-4:
+            self._shift = shift
+            cv2.subtract(self.base_height, float(shift), dst=self.height)
+        roi_h = self.base_roi_h - np.float32(self._shift)
+        depth = self._band_depth().astype(np.float32)
+        roi_h[self.band] -= depth
+        q = w._flap_q()
+        if abs(q[0]) + abs(q[1]) + abs(q[2]) > 0:
+            roi_h[self.inside] -= (
+                np.float32(q[0]) + np.float32(q[1]) * self.rx + np.float32(q[2]) * self.ry
+            )
+        self.height[self.roi] = roi_h
+        if self._colour_floor is None or g.structure_version != self._colour_structure:
+            bins = np.ones(RING_BINS, dtype=bool)
+        else:
+            bins = np.abs(g.floor - self._colour_floor) > 0.005
+        if bins.any():
+            self._colour_floor = np.where(
+                bins, g.floor, self._colour_floor if self._colour_floor is not None else g.floor
+            )
+            self._colour_structure = g.structure_version
+            self._paint(depth, bins)
+        return self.height, self.colour
+
+    def _paint(self, depth: np.ndarray, bins: np.ndarray) -> None:
+        """Repaint the groove's cells in the bins that changed."""
+        g = self.world._groove
+        sel = np.flatnonzero(bins[self.band_bin])
+        b = self.band_bin[sel]
+        d = depth[sel]
+        frac = np.clip(d / g.thickness[b], 0.0, 1.0).astype(np.float32)[:, None]
+        alpha = np.clip(d / 0.02, 0.0, 1.0).astype(np.float32)[:, None]  # visible from 20 um
+        tone = GROOVE_SHALLOW_BGR * (1 - frac) + GROOVE_DEEP_BGR * frac
+        tone *= self.band_grain[sel, None]
+        tone[g.fractured[b]] *= 0.8  # a hairline crack darkens the cut
+        out = self.band_shell[sel] * (1 - alpha) + tone * alpha
+        self.colour.reshape(-1, 3)[self.band_flat[sel]] = np.clip(out, 0, 255).astype(np.uint8)
+
+
+class StereoCameraSource:
+    """The simulated MSCS pair: renders the world through ``sim_devices.mscs``."""
+
+    def __init__(
+        self,
+        world: World,
+        *,
+        fps: float = 20.0,
+        calibration: Any = None,
+        grid: Any = None,
+        seed: int | None = None,
+        noise_sigma: float | None = None,
+    ) -> None:
+        from sim_devices.mscs import DrillBit, StereoRenderer, TaskGrid, simulated_calibration
+
+        self.world = world
+        self.calibration = calibration or simulated_calibration()
+        self.grid = grid or TaskGrid.covering(self.calibration)
+        seed = world.seed if seed is None else seed
+        self.scene = StereoScene(world, self.grid, seed)
+        self.renderer = StereoRenderer(
+            self.calibration, self.grid, self.scene.base_height, seed=seed
+        )
+        self._DrillBit = DrillBit
+        cam = world.config.camera
+        self.noise_sigma = cam.stereo_noise_sd if noise_sigma is None else noise_sigma
+        self._rng = np.random.default_rng([seed, 0x57E])
+        self._gain = 1.0
+        self._pace = _Pacing(world, fps)
+        self.drill_radius_mm = world.config.drill.burr_radius_mm
+
+    def write_calibration(self, path: str | Path) -> Path:
+        """The calibration YAML the vision core reads (``StereoCalibration.load``)."""
+        return self.calibration.write_yaml(path)
+
+    def _next_gain(self) -> float:
+        cam = self.world.config.camera
+        lo, hi = cam.lighting_range
+        self._gain = float(np.clip(self._gain + self._rng.normal(0, cam.lighting_drift_sd), lo, hi))
+        return self._gain
+
+    def render_now(self) -> tuple[np.ndarray, np.ndarray]:
+        height, colour = self.scene.update()
+        tip = self.world.arm.tip()
+        drill = self._DrillBit(tip_mm=tip, radius_mm=self.drill_radius_mm)
+        return self.renderer.render(
+            colour, height, drill=drill, gain=self._next_gain(), noise_sigma=self.noise_sigma
+        )
+
+    def read(self) -> StereoFrame | None:
+        p = self._pace
+        if p.frozen():
+            return p.last
+        if not p.due():
+            return None
+        left, right = self.render_now()
+        utime, seq = p.stamp()
+        p.last = StereoFrame(utime, seq, left, right)
+        return p.last
+
+
+class OverviewCameraSource:
+    """The 4K overview camera: ``sim_devices.overview`` fed with the groove's completion."""
+
+    def __init__(self, world: World, *, fps: float = 30.0, renderer: Any = None) -> None:
+        from sim_devices.overview import OverviewRenderer
+
+        self.world = world
+        self.renderer = renderer or OverviewRenderer.random_egg(world.seed)
+        self._pace = _Pacing(world, fps)
+
+    @property
+    def calibration(self) -> Any:
+        """The overview camera model (``OverviewCalibration``; ``.save(path)`` writes it)."""
+        return self.renderer.calib
+
+    def write_calibration(self, path: str | Path) -> Path:
+        return self.renderer.calib.save(path)
+
+    def render_now(self) -> np.ndarray:
+        g = self.world._groove
+        # The renderer samples at 2 pi i / M; our bins are centred half a bin later.
+        comp = 0.5 * (g.completion() + np.roll(g.completion(), 1))
+        thick = 0.5 * (g.thickness + np.roll(g.thickness, 1))
+        tip = np.asarray(self.world.arm.tip())
+        return self.renderer.render(comp, thickness_mm=thick, drill_tip_mm=tip)
+
+    def read(self) -> OverviewFrame | None:
+        p = self._pace
+        if p.frozen():
+            return p.last
+        if not p.due():
+            return None
+        image = self.render_now()
+        utime, seq = p.stamp()
+        p.last = OverviewFrame(utime, seq, image)
+        return p.last
