@@ -711,3 +711,89 @@ class GrooveScene:
         w = cv2.GaussianBlur(g.astype(np.float32), (0, 0), 1.5)[..., None]
         groove = np.array(GROOVE_BGR, np.float32)[None, None, :]
         return np.clip(tex * (1 - w) + groove * w, 0, 255).astype(np.uint8)
+
+
+# ---------------------------------------------------------------------------------------------
+# Calibration target (for `ards calibrate` tests and a simulated calibration session)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BoardPose:
+    """A chessboard's pose in the task frame: rotation (degrees about x, y, z) and its centre."""
+
+    rot_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    centre_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def rotation(self) -> np.ndarray:
+        a, b, c = (math.radians(v) for v in self.rot_deg)
+        return _rot("z", c) @ _rot("y", b) @ _rot("x", a)
+
+
+class ChessboardRenderer:
+    """Renders a chessboard target through a calibration (rays are computed once per rig)."""
+
+    def __init__(self, calib: MscsCalibration) -> None:
+        self.calib = calib
+        w, h = calib.image_size
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        pix = np.stack([u.ravel(), v.ravel()], axis=1)
+        self._rays = [
+            (o.astype(np.float32), d.astype(np.float32))
+            for o, d in (_pixel_rays(calib, cam, pix) for cam in (0, 1))
+        ]
+
+    def render(
+        self,
+        pose: BoardPose,
+        cols: int = 9,
+        rows: int = 6,
+        square_mm: float = 1.5,
+        *,
+        noise_sigma: float = 1.0,
+        seed: int = 0,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right images of a chessboard with ``cols`` x ``rows`` inner corners.
+
+        Board frame: inner corner (i, j) at ((i - (cols-1)/2) S, (j - (rows-1)/2) S, 0), rotated
+        by ``pose.rotation()`` and moved to ``pose.centre_mm`` (task frame). Squares are
+        anti-aliased over the pixel's footprint; a white margin of one square surrounds the board.
+        """
+        rng = np.random.default_rng(seed)
+        r_tb = pose.rotation().astype(np.float32)
+        c_t = np.asarray(pose.centre_mm, np.float32)
+        normal = r_tb[:, 2]
+        w, h = self.calib.image_size
+        out = []
+        for origin, dirs in self._rays:
+            denom = dirs @ normal
+            t = ((c_t - origin) @ normal) / denom
+            q = (origin[None, :] - c_t + t[:, None] * dirs) @ r_tb  # board coordinates, mm
+            bu = q[:, 0] / square_mm + cols / 2.0 + 0.5  # in squares from the board's corner
+            bv = q[:, 1] / square_mm + rows / 2.0 + 0.5
+            # A pixel's footprint on the board, in squares, softens the edges (anti-aliasing).
+            fp = np.abs(t) / self.calib.K1[0, 0] / np.maximum(np.abs(denom), 0.2) / square_mm
+            soft = np.pi * np.maximum(fp, 1e-3)
+            check = np.tanh(np.sin(np.pi * bu) / soft) * np.tanh(np.sin(np.pi * bv) / soft)
+            inside = (bu > 0) & (bu < cols + 1) & (bv > 0) & (bv < rows + 1)
+            margin = (bu > -1) & (bu < cols + 2) & (bv > -1) & (bv < rows + 2)
+            val = np.where(inside, 128 + 100 * check, np.where(margin, 228.0, 90.0))
+            img = val.reshape(h, w) + rng.normal(0, noise_sigma, (h, w)).astype(np.float32)
+            grey = np.clip(img, 0, 255).astype(np.uint8)
+            out.append(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR))
+        return out[0], out[1]
+
+
+def calibration_poses(n: int = 16, seed: int = 0) -> list[BoardPose]:
+    """Board poses a careful operator would use: tilted 15..35 degrees, spread over the field."""
+    rng = np.random.default_rng(seed)
+    poses = []
+    for i in range(n):
+        tilt = 15.0 + 20.0 * ((i % 4) / 3.0)
+        az = 2 * math.pi * i / n + rng.uniform(-0.3, 0.3)
+        rx = tilt * math.cos(az)
+        ry = tilt * math.sin(az)
+        rz = rng.uniform(-25, 25)
+        centre = (rng.uniform(-4, 4), rng.uniform(-2, 2), rng.uniform(-2, 2))
+        poses.append(BoardPose((rx, ry, rz), centre))
+    return poses

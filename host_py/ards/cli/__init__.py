@@ -19,6 +19,9 @@ SUBCOMMANDS: list[str] = [
     "lcm_check",
     "sampler",
     "completion",
+    "depth",
+    "deflection",
+    "calibrate",
 ]
 
 
