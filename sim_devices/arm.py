@@ -87,7 +87,7 @@ class SimArm:
 
     def state_message(self) -> Any:
         m = arm_state_t()
-        m.utime = int(self._clock() * 1e6)
+        m.utime = round(self._clock() * 1e6)
         m.seq_ack = self.seq_ack
         m.tip_mm = list(self.pos)
         m.tip_velocity_mm_s = list(self.vel)

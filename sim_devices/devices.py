@@ -55,24 +55,20 @@ def make_ads1115(world: World, osc_error: float | None = None, **loadcell_kwargs
 
 
 def make_can_node(world: World, bus: Any, **kwargs: Any) -> Any:
-    """The CAN sensor node under ``world``'s egg, sending on the python-can ``bus``."""
-    try:
-        from sim_devices import can_node
-    except ImportError as exc:  # the force-chain part ships it
-        raise RuntimeError(f"sim_devices.can_node is not available: {exc}") from None
+    """The CAN sensor node (``sim_devices.can_node.CanSensorNode``) under ``world``'s egg, sending
+    on the python-can ``bus``; step it with ``node.step()`` after each world step. The world's
+    ``sensor_dropout`` faults silence it."""
+    from sim_devices.can_node import CanSensorNode
+
     cell = make_loadcell(world)
-    factory = getattr(can_node, "SimCanNode", None) or getattr(can_node, "CanNode", None)
-    if factory is None:
-        raise RuntimeError("sim_devices.can_node has no SimCanNode/CanNode class")
-    node = factory(bus=bus, input_volts=cell.volts, clock=world.clock, **kwargs)
+    node = CanSensorNode(bus, cell.volts, clock=world.clock, **kwargs)
     node.loadcell = cell
-    world.fault_listeners.append(
-        lambda spec: (
-            getattr(node, "inject", lambda *a, **k: None)(
-                "dropout", at=spec.start_s, duration=spec.duration_s
-            )
-            if spec.name == "sensor_dropout"
-            else None
-        )
-    )
+
+    def on_fault(spec: Any) -> None:
+        if spec.name == "sensor_dropout":
+            node.inject("silent", at=spec.start_s, duration=spec.duration_s)
+
+    for spec in world.faults.specs:
+        on_fault(spec)
+    world.fault_listeners.append(on_fault)
     return node

@@ -58,7 +58,9 @@ class World:
         *,
         config: WorldConfig | None = None,
         bus: Any = None,
+        start_time: float = 0.0,
     ) -> None:
+        """``start_time``: the clock's value at t = 0 (``time.monotonic()`` in real time)."""
         self.config = config or WorldConfig()
         self.scenario = (
             scenario
@@ -66,7 +68,9 @@ class World:
             else build_scenario(scenario, seed, self.config.eggs)
         )
         self.seed = seed
-        self.t = 0.0
+        self.t = start_time
+        self._t0 = start_time
+        self._steps = 0  # time is t0 + steps * dt, so it does not drift by summation
         self._dt = 1.0 / self.config.physics_hz
         self._acc = 0.0
         self._rng = np.random.default_rng([seed, 0x3D])
@@ -134,7 +138,8 @@ class World:
 
     # --- physics --------------------------------------------------------------------------
     def _substep(self, h: float) -> None:
-        self.t += h
+        self._steps += 1
+        self.t = self._t0 + self._steps * h
         for idx, spec in enumerate(self.faults.specs):
             if spec.name != "arm_fault" or idx in self._arm_fault_done:
                 continue

@@ -22,6 +22,7 @@ SUBCOMMANDS: list[str] = [
     "depth",
     "deflection",
     "calibrate",
+    "sim",
 ]
 
 

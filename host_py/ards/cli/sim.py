@@ -1,0 +1,179 @@
+"""``ards sim``: the simulated world as its own process, and a look at its scenarios.
+
+* ``ards sim arm``: a simulated egg under the sim arm, in real time: ARM_COMMAND in, ARM_STATE
+  out at 100 Hz over LCM (the device boundary a real-robot bridge would have). With ``--can``
+  the load cell under the egg also speaks CAN on a python-can bus (``udp_multicast`` on a
+  239.255.x.y group), so an ``ards sampler --source can`` process reads the world's force.
+* ``ards sim scenarios``: the scenario names and what each one is.
+* ``ards sim score``: the ground truth of a scenario as built (trial-report fields; sim only).
+* ``ards sim calibrate``: write the simulated MSCS calibration (YAML) and overview camera model.
+
+This is a simulator front end: it plugs in at the device boundary like the emulated sampler
+source. Nothing in the workflow imports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from ards.cli import CliError
+from ards.config import load_toml
+from ards.lcm_bus import Bus, add_lcm_arguments
+
+
+def _world(args: argparse.Namespace, start_time: float = 0.0) -> Any:
+    from sim_devices.faults import parse_fault
+    from sim_devices.params import WorldConfig
+    from sim_devices.scenarios import SCENARIOS
+    from sim_devices.world import World
+
+    if args.scenario not in SCENARIOS:
+        raise CliError(f"unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}")
+    config = load_toml(WorldConfig, args.config) if args.config else WorldConfig()
+    world = World(args.scenario, args.seed, config=config, start_time=start_time)
+    for text in getattr(args, "fault", None) or []:
+        try:
+            spec = parse_fault(text)
+        except ValueError as exc:
+            raise CliError(f"--fault {text!r}: {exc}") from None
+        if spec.start_s is not None:  # times on the command line count from the start
+            spec = type(spec)(spec.name, start_time + spec.start_s, spec.duration_s, spec.magnitude)
+        world.inject(spec)
+    return world
+
+
+def run_arm(args: argparse.Namespace) -> int:
+    start = time.monotonic()
+    world = _world(args, start_time=start)
+    bus = Bus(args.lcm_url, args.channel_suffix, clock=world.clock)
+    world.attach_bus(bus)
+    node = None
+    if args.can:
+        import can
+
+        iface, _, channel = args.can.partition(":")
+        if not channel:
+            raise CliError(
+                f"--can {args.can!r}: expected INTERFACE:CHANNEL, e.g. udp_multicast:239.255.1.2"
+            )
+        node = world.can_node(can.Bus(interface=iface, channel=channel))
+    stop = {"now": False}
+    signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("now", True))
+    end = None if args.duration is None else start + args.duration
+    next_report = start + 5.0
+    print(
+        f"ards sim arm: scenario {args.scenario} seed {args.seed} on {args.lcm_url}"
+        f"{' suffix ' + args.channel_suffix if args.channel_suffix else ''}",
+        file=sys.stderr,
+    )
+    try:
+        while not stop["now"]:
+            now = time.monotonic()
+            if end is not None and now >= end:
+                break
+            world.run_until(now)
+            if node is not None:
+                node.step()
+            bus.handle(0.002)
+            bus.drain()
+            if now >= next_report:
+                next_report += 5.0
+                tip = world.arm.tip()
+                print(
+                    f"t={now - start:6.1f}s tip=({tip[0]:.3f}, {tip[1]:.3f}, {tip[2]:.3f}) "
+                    f"F={world.contact_force_n():.3f} N states={world.arm.published}",
+                    file=sys.stderr,
+                )
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def run_scenarios(args: argparse.Namespace) -> int:
+    from sim_devices.scenarios import SCENARIOS, build_scenario
+
+    rows = []
+    for name in SCENARIOS:
+        sc = build_scenario(name, args.seed)
+        rows.append({"name": name, "description": sc.description})
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        for r in rows:
+            print(f"{r['name']:24s} {r['description']}")
+    return 0
+
+
+def run_score(args: argparse.Namespace) -> int:
+    from sim_devices.scorer import score
+
+    s = score(_world(args))
+    if args.json:
+        print(json.dumps(s.to_dict()))
+    else:
+        print(
+            f"{s.scenario} seed {s.seed}: completion {s.average_completion:.1%}, "
+            f"{len(s.bridges)} bridge(s), detachable={s.detachable}, removable={s.removable}, "
+            f"membrane damaged={s.membrane_damaged}, successful={s.successful}, case {s.case}"
+        )
+    return 0
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    from sim_devices.mscs import write_simulated_calibration
+    from sim_devices.overview import OverviewRenderer
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stereo = write_simulated_calibration(out / "mscs.yaml")
+    overview = OverviewRenderer.random_egg(args.seed).calib.save(out / "overview.json")
+    paths = {"stereo": str(stereo), "overview": str(overview)}
+    print(json.dumps(paths) if args.json else f"wrote {stereo} and {overview}")
+    return 0
+
+
+def _world_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="fresh", help="scenario name (ards sim scenarios)")
+    p.add_argument("--seed", type=int, default=0, help="egg seed")
+    p.add_argument("--config", help="TOML overriding sim_devices.params.WorldConfig")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sim", help="the simulated world: sim arm process, scenarios, scores")
+    ssub = p.add_subparsers(dest="sim_command", metavar="SIM_COMMAND", required=True)
+
+    a = ssub.add_parser("arm", help="run the sim arm on a simulated egg over LCM, in real time")
+    _world_args(a)
+    add_lcm_arguments(a)
+    a.add_argument("--duration", type=float, help="stop after this many seconds")
+    a.add_argument(
+        "--fault",
+        action="append",
+        metavar="NAME@START[+DURATION][:MAGNITUDE]",
+        help="inject a fault (sensor_dropout, stuck_sensor, force_spike, camera_freeze, "
+        "arm_fault); may repeat",
+    )
+    a.add_argument("--can", metavar="INTERFACE:CHANNEL", help="also run the CAN sensor node")
+    a.set_defaults(func=run_arm)
+
+    s = ssub.add_parser("scenarios", help="list the scenarios")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--json", action="store_true", help="print as JSON")
+    s.set_defaults(func=run_scenarios)
+
+    sc = ssub.add_parser("score", help="ground truth of a scenario as built (sim only)")
+    _world_args(sc)
+    sc.add_argument("--json", action="store_true", help="print as JSON")
+    sc.set_defaults(func=run_score)
+
+    c = ssub.add_parser("calibrate", help="write the simulated cameras' calibration files")
+    c.add_argument("--out", required=True, help="directory for mscs.yaml and overview.json")
+    c.add_argument("--seed", type=int, default=0, help="egg seed (the overview camera's pose)")
+    c.add_argument("--json", action="store_true", help="print the paths as JSON")
+    c.set_defaults(func=run_calibrate)
