@@ -256,8 +256,9 @@ class CanSource:
         self._node_errors_last = hb.error_count
         if hb.state == proto.State.FAULT:
             self._health.error(now, f"node {self.node_id} reports an ADC fault")
-        want = self._running and hb.state == proto.State.IDLE
-        if want and now - self._last_restart_t >= min(RESTART_EVERY_S, 0.2) and self._verified:
+        idle = self._running and hb.state == proto.State.IDLE and self._verified
+        # A node that just booted is restarted at once; an idle one at most every 0.2 s.
+        if idle and (reset or now - self._last_restart_t >= 0.2):
             self._restart_node(now)
 
     def _on_ack(self, ack: proto.Ack, now: float) -> None:

@@ -1,0 +1,252 @@
+"""The sampler core, stepped in lockstep with a simulated clock against the ADS1115 emulator:
+every conversion exactly once at any oscillator error, force = input within the ADC's
+resolution, each fault counted and recovered, the commands obeyed."""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+import pytest
+from ards import channels
+from ards.lcm_bus import Bus
+from ards.sampler import Ads1115Source, Sampler, SamplerConfig
+from ards.sampler.factory import SimOptions, build_source, parse_faults
+from ards.sampler.source import STATE_DEGRADED, STATE_FAULT, STATE_RUNNING, STATE_STOPPED
+
+from sim_devices.force_waveform import staircase_force_n, step_boundaries
+
+LSB_N = 4.096 / 32768 / 0.5  # one ADC count in newtons at the default gain and sensitivity
+
+
+class Clock:
+    def __init__(self, t: float = 1000.0) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+    def set(self, t: float) -> None:
+        assert t >= self.t, "time goes forward"
+        self.t = t
+
+
+class Rig:
+    """Sampler + emulated chip + an LCM memq bus, all on one simulated clock."""
+
+    def __init__(self, config: SamplerConfig | None = None, **sim: Any) -> None:
+        self.clock = Clock()
+        self.config = config or SamplerConfig(source="sim")
+        self.bus = Bus("memq://", clock=self.clock)
+        self.force: list[Any] = []
+        self.status: list[Any] = []
+        self.bus.subscribe(channels.FORCE, self.force.append)
+        self.bus.subscribe(channels.SAMPLER_STATUS, self.status.append)
+        self.source, self.chip = build_source(
+            self.config, self.clock, SimOptions(**sim), sleep=self._no_sleep
+        )
+        self.sampler = Sampler(self.source, self.bus, self.config, clock=self.clock)
+
+    @staticmethod
+    def _no_sleep(_s: float) -> None:
+        raise AssertionError("nothing may sleep when stepped")
+
+    def run(self, seconds: float, tick: float = 0.005) -> None:
+        """The runtime's loop: coarse ticks; the sampler steps event by event within them."""
+        t_end = self.clock.t + seconds
+        while self.clock.t < t_end - 1e-9:
+            self.sampler.step_until(min(self.clock.t + tick, t_end), self.clock.set)
+            self.bus.drain()
+
+    def command(self, command: int, arg: float = 0.0) -> None:
+        msg = channels.channel(channels.SAMPLER_COMMAND).msg_class()
+        msg.command, msg.arg = command, arg
+        self.bus.publish(channels.SAMPLER_COMMAND, msg)
+        self.bus.drain()
+
+
+def assert_exactly_once(rig: Rig) -> None:
+    st = rig.chip.stats
+    seqs = [m.seq for m in rig.force]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "contiguous seq"
+    assert st.duplicate_reads == 0 and st.missed == 0
+    assert len(rig.force) == st.distinct_read
+    assert st.produced - len(rig.force) <= 1  # at most the conversion in flight at the end
+
+
+def assert_force_matches_input(rig: Rig, period: float) -> int:
+    """Every sample equals the staircase within one ADC count; a sample whose conversion
+    window may straddle a step must equal one of the two levels. Returns how many did."""
+    straddling = 0
+    for m in rig.force:
+        t = m.utime_sample / 1e6
+        window = (t - 1.5 * period, t)
+        f = m.force_n
+        if step_boundaries(*window):
+            straddling += 1
+            levels = [staircase_force_n(window[0]), staircase_force_n(window[1])]
+            assert min(abs(f - lv) for lv in levels) <= LSB_N, (t, f, levels)
+        else:
+            assert abs(f - staircase_force_n(t)) <= LSB_N, (t, f)
+    return straddling
+
+
+@pytest.mark.parametrize("osc_error", [-0.10, -0.04, 0.0, 0.07, 0.10])
+def test_every_conversion_exactly_once_at_any_oscillator_error(osc_error: float) -> None:
+    rig = Rig(osc_error=osc_error)
+    rig.sampler.start()
+    rig.run(5.0, tick=0.02)  # the runtime's tick is longer than a conversion
+    assert_exactly_once(rig)
+    true_rate = 128 * (1 + osc_error)
+    assert rig.sampler.rate_measured_hz() == pytest.approx(true_rate, rel=1e-3)
+    straddling = assert_force_matches_input(rig, 1 / true_rate)
+    assert straddling <= 2 * (5.0 / 0.25 + 1)  # only around the 20 steps
+    assert all(m.status == 0 for m in rig.force)
+    assert rig.status[-1].state == STATE_RUNNING
+    assert rig.status[-1].rate_measured_hz == pytest.approx(true_rate, rel=2e-3)
+
+
+def test_single_shot_polling_fallback_is_exactly_once_but_slower() -> None:
+    rig = Rig(SamplerConfig(source="sim", ready="poll"), osc_error=0.05)
+    rig.sampler.start()
+    rig.run(3.0)
+    st = rig.chip.stats
+    assert st.duplicate_reads == 0 and st.produced - len(rig.force) <= 1
+    seqs = [m.seq for m in rig.force]
+    assert seqs == list(range(len(seqs)))
+    # Each conversion waits for the poll that sees OS=1: below the chip's own rate.
+    assert 100 < rig.sampler.rate_measured_hz() < 128 * 1.05
+    assert_force_matches_input(rig, 1 / (128 * 1.05))
+
+
+def test_nack_is_counted_gap_flagged_and_recovered() -> None:
+    rig = Rig(faults=parse_faults("nack@1.0+0.3"))
+    rig.sampler.start()
+    rig.run(3.5)
+    st = rig.chip.stats
+    assert st.duplicate_reads == 0
+    assert rig.sampler.counters.drops_total == st.missed  # every loss is known
+    assert st.missed == pytest.approx(0.3 * 128, abs=3)
+    gaps = [m for m in rig.force if m.status & 4]
+    assert len(gaps) == 1 and gaps[0].utime_sample / 1e6 > 1001.3
+    seqs = [m.seq for m in rig.force]
+    assert seqs[-1] - seqs[0] + 1 == len(seqs) + st.missed  # seq counts the lost ones
+    states = [s.state for s in rig.status]
+    assert STATE_DEGRADED in states and states[-1] == STATE_RUNNING
+    assert rig.status[-1].errors_total > 0 and rig.status[-1].drops_total == st.missed
+    degraded = [m for m in rig.force if m.status & 2]
+    assert degraded and all(1001.3 <= m.utime_sample / 1e6 <= 1002.4 for m in degraded)
+    assert_force_matches_input(rig, 1 / 128)  # no invented values
+
+
+def test_lockup_is_cured_by_a_general_call_reset() -> None:
+    rig = Rig(faults=parse_faults("lockup@1.0"))  # hangs until a reset
+    rig.sampler.start()
+    rig.run(3.5)
+    assert rig.source.resets >= 1
+    last = rig.force[-1].utime_sample / 1e6
+    assert last > 1002.9  # converting again
+    messages = " ".join(s.message for s in rig.status)
+    assert "general call reset" in messages
+    assert rig.chip.stats.duplicate_reads == 0
+    gap = next(m for m in rig.force if m.status & 4)
+    lost = rig.sampler.counters.drops_total
+    assert lost == pytest.approx((gap.utime_sample / 1e6 - 1001.0) * 128, abs=3)  # estimated
+    assert rig.status[-1].state == STATE_RUNNING
+
+
+def test_chip_reset_is_reconfigured() -> None:
+    rig = Rig(faults=parse_faults("reset@1.0"))
+    rig.sampler.start()
+    rig.run(3.5)
+    assert rig.source.resets == 1
+    assert "chip reset" in " ".join(s.message for s in rig.status)
+    assert rig.chip.stats.duplicate_reads == 0
+    assert rig.status[-1].state == STATE_RUNNING
+    assert rig.force[-1].utime_sample / 1e6 > 1002.9
+
+
+def test_stuck_value_is_reported_and_clears() -> None:
+    rig = Rig(SamplerConfig(source="sim", stuck_seconds=0.5), faults=parse_faults("stuck@1+1.5"))
+    rig.sampler.start()
+    rig.run(4.5)
+    flagged = [m for m in rig.force if m.status & 2]
+    assert flagged, "stuck samples are marked degraded"
+    # Flagged from 0.5 s after the value last changed (a step at 1.0 s) to the hold after it
+    # changes again (2.5 s + 1 s).
+    assert all(1001.2 < m.utime_sample / 1e6 < 1003.6 for m in flagged)
+    assert any("stuck" in s.message for s in rig.status)
+    assert any(s.state == STATE_DEGRADED for s in rig.status)
+    assert rig.status[-1].state == STATE_RUNNING
+    assert rig.chip.stats.duplicate_reads == 0
+
+
+def test_long_outage_is_a_fault() -> None:
+    rig = Rig(faults=parse_faults("nack@1+2"))
+    rig.sampler.start()
+    rig.run(2.5)
+    assert rig.status[-1].state == STATE_FAULT
+    rig.run(2.0)
+    assert rig.status[-1].state == STATE_RUNNING
+
+
+def test_commands_tare_stop_start_set_rate() -> None:
+    rig = Rig()
+    rig.sampler.start()
+    rig.run(1.0)
+    before = rig.force[-1].force_n
+    rig.command(1)  # tare
+    assert rig.sampler.tare_n == pytest.approx(staircase_force_n(rig.clock.t), abs=0.2)
+    assert "tared" in rig.status[-1].message
+    rig.run(0.1)
+    assert rig.force[-1].force_n == pytest.approx(before - rig.sampler.tare_n, abs=0.6)
+    rig.command(3)  # stop
+    n = len(rig.force)
+    rig.run(1.0)
+    assert len(rig.force) == n and rig.status[-1].state == STATE_STOPPED
+    rig.command(2)  # start
+    rig.run(1.0)
+    assert len(rig.force) > n + 120
+    rig.command(4, 250)  # set rate
+    assert "rate set" in rig.status[-1].message
+    rig.run(2.0)
+    assert rig.sampler.rate_measured_hz() == pytest.approx(250, rel=1e-3)
+    rig.command(4, 100)  # not an ADS1115 rate
+    assert "refused" in rig.status[-1].message and rig.source.nominal_rate_hz == 250
+    assert rig.chip.stats.duplicate_reads == 0
+
+
+def test_status_at_one_hertz() -> None:
+    rig = Rig()
+    rig.sampler.start()
+    rig.run(5.0)
+    times = [s.utime / 1e6 for s in rig.status]
+    assert len(times) in (5, 6)
+    assert all(abs((b - a) - 1.0) < 0.02 for a, b in itertools.pairwise(times))
+    s = rig.status[-1]
+    assert s.source == "sim" and s.rate_nominal_hz == 128
+    assert len(rig.force) - 130 <= s.samples_total <= len(rig.force)
+
+
+def test_ads1115_source_needs_the_rdy_line_and_a_chip_rate() -> None:
+    with pytest.raises(ValueError):
+        Ads1115Source(object(), ready="rdy", rdy=None)
+    with pytest.raises(ValueError):
+        Ads1115Source(object(), ready="poll", rate=100)
+
+
+def test_absent_chip_is_a_fault_not_a_crash() -> None:
+    class NoChip:
+        def write_i2c_block_data(self, *a: Any) -> None:
+            raise OSError(121, "Remote I/O error")
+
+        read_i2c_block_data = write_byte = write_i2c_block_data
+
+    clk = Clock()
+    src = Ads1115Source(NoChip(), ready="poll", clock=clk)
+    bus = Bus("memq://", clock=clk)
+    sampler = Sampler(src, bus, SamplerConfig(), clock=clk)
+    sampler.start()
+    sampler.step_until(clk.t + 2.0, clk.set)
+    assert src.errors > 3 and sampler.state()[0] == STATE_FAULT
+    assert sampler.counters.samples_total == 0
