@@ -1,0 +1,144 @@
+"""Camera sources on the simulated world, and their images through the vision core."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim_devices import scorer
+from sim_devices.arm import MODE_VELOCITY
+from sim_devices.mscs import true_depth_rectified
+from sim_devices.scripted import Driver
+from sim_devices.world import World
+
+vision = pytest.importorskip("ards.vision", reason="the C++ vision core (ards._host) is not built")
+
+
+@pytest.fixture(scope="module")
+def detachable_rig(tmp_path_factory: pytest.TempPathFactory):
+    world = World("detachable", 2)
+    cam = world.stereo_camera()
+    path = cam.write_calibration(tmp_path_factory.mktemp("calib") / "mscs.yaml")
+    return world, cam, path
+
+
+def test_stereo_source_paces_frames_and_freezes() -> None:
+    world = World("fresh", 1)
+    cam = world.stereo_camera(fps=20.0)
+    f1 = cam.read()
+    assert f1 is not None and f1.seq == 1 and f1.left.shape == (540, 960, 3)
+    assert f1.left.dtype == np.uint8 and f1.right.shape == (540, 960, 3)
+    assert cam.read() is None  # the next exposure is not due yet
+    world.step(0.05)
+    f2 = cam.read()
+    assert f2 is not None and f2.seq == 2 and f2.utime == f1.utime + 50_000
+    assert not np.array_equal(f1.left, f2.left)  # fresh noise and lighting every frame
+    world.inject("camera_freeze", duration_s=0.5)
+    world.step(0.1)
+    assert cam.read() is f2 and cam.read() is f2  # a stalled driver repeats its last frame
+    world.step(0.5)
+    f3 = cam.read()
+    assert f3 is not None and f3.seq == 3
+
+
+def test_overview_source_shows_the_groove() -> None:
+    fresh = World("fresh", 3).overview_camera().read()
+    drilled = World("detachable", 3).overview_camera().read()
+    assert fresh is not None and drilled is not None
+    assert fresh.image.shape == (2160, 3840, 3) and fresh.image.dtype == np.uint8
+    cam = World("fresh", 3).overview_camera()
+    ring = cam.calibration.project(
+        np.column_stack(
+            [
+                4 * np.cos(np.linspace(0, 6.28, 64)),
+                4 * np.sin(np.linspace(0, 6.28, 64)),
+                0 * np.ones(64),
+            ]
+        )
+    ).astype(int)
+    a = fresh.image[ring[:, 1], ring[:, 0]].astype(float).mean()
+    b = drilled.image[ring[:, 1], ring[:, 0]].astype(float).mean()
+    assert abs(a - b) > 10  # the groove along the path looks different from the shell
+
+
+def test_rendered_depth_matches_the_true_surface(detachable_rig) -> None:
+    world, cam, calib_path = detachable_rig
+    frame = cam.read()
+    assert frame is not None
+    est = vision.DepthEstimator(calib_path)
+    rect = est.rectification
+    depth = est.depth(frame.left, frame.right)
+    height, _ = cam.scene.update()
+    assert depth.shape == (540, 960)
+    truth = true_depth_rectified(cam.renderer, height, rect.R1, rect.P1)
+    h, w = depth.shape
+    centre = (slice(h // 4, 3 * h // 4), slice(w // 4, 3 * w // 4))
+    d, t = depth[centre], truth[centre]
+    ok = np.isfinite(d)
+    assert ok.mean() > 0.8
+    err = np.abs(d[ok] - t[ok])
+    # The MSCS's stated precision is 0.10 +- 0.02 mm; the groove's walls are the worst pixels.
+    assert np.median(err) < 0.05
+    assert np.percentile(err, 90) < 0.15
+
+
+def _true_d_mean(cam, height_now, height_base, result, rect) -> float:
+    """dD the detector should report: true depth change, averaged over its own masks."""
+    z_now = true_depth_rectified(cam.renderer, height_now, rect.R1, rect.P1, roi=result.crop)
+    z_base = true_depth_rectified(cam.renderer, height_base, rect.R1, rect.P1, roi=result.crop)
+    dz = z_now - z_base
+    inner = result.inner_mask > 0
+    outer = result.outer_mask > 0
+    return float(dz[inner].mean() - dz[outer].mean())
+
+
+def test_flap_deflection_through_the_vision_core_within_0_02_mm(detachable_rig) -> None:
+    world, cam, calib_path = detachable_rig
+    det = vision.DeflectionDetector(calib_path)
+    drv = Driver(world)
+    x, y = 3.3, 0.0
+    zs = scorer.surface_z(world, x, y)
+    drv.move_to((x, y, zs + 0.05))
+    world.step(0.1)
+    frame = cam.read()
+    det.set_baseline(frame.left, frame.right)
+    base_height = cam.scene.height.copy()
+    rect = det.rectification
+    checked = []
+    for _ in range(60):
+        drv.send(MODE_VELOCITY, velocity=(0.0, 0.0, -0.05), max_speed=0.05)
+        world.step(0.25)
+        if world.contact_force_n() >= 0.40:
+            break
+        truth_mean = scorer.flap_deflection_mm(world)
+        if truth_mean < 0.03 * (len(checked) + 1):
+            continue
+        frame = cam.read()
+        if frame is None:
+            continue
+        r = det.process(frame.left, frame.right, masks=True)
+        expected = _true_d_mean(cam, cam.scene.height, base_height, r, rect)
+        assert abs(r.d_mean_mm - expected) < 0.02, (r.d_mean_mm, expected, truth_mean)
+        checked.append((truth_mean, r.d_mean_mm, r.state))
+    assert len(checked) >= 3
+    assert checked[-1][1] > 0.12 and checked[-1][2] == vision.STATE_DETACHABLE
+    assert checked[0][2] == vision.STATE_NON_DETACHABLE
+
+
+def test_attached_flap_stays_non_detachable_at_the_force_limit(tmp_path) -> None:
+    world = World("near-complete-attached", 2)
+    cam = world.stereo_camera()
+    det = vision.DeflectionDetector(cam.write_calibration(tmp_path / "mscs.yaml"))
+    drv = Driver(world)
+    zs = scorer.surface_z(world, 3.3, 0.0)
+    drv.move_to((3.3, 0.0, zs + 0.02))
+    frame = cam.read()
+    det.set_baseline(frame.left, frame.right)
+    while world.contact_force_n() < 0.40:
+        drv.send(MODE_VELOCITY, velocity=(0.0, 0.0, -0.05), max_speed=0.05)
+        world.step(0.1)
+    world.step(0.05)
+    frame = cam.read()
+    assert frame is not None
+    r = det.process(frame.left, frame.right)
+    assert r.state == vision.STATE_NON_DETACHABLE and abs(r.d_mean_mm) < 0.05
