@@ -1,0 +1,117 @@
+"""deploy/pi, as far as a machine without a Pi allows: the unit file verified, the example
+config loads, the install script is valid, and (slow) the Pi profile really installs into a
+fresh venv without the host-only parts."""
+
+from __future__ import annotations
+
+import configparser
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from ards.config import load_toml
+from ards.sampler.config import SamplerConfig
+
+PI = Path(__file__).resolve().parent.parent / "deploy" / "pi"
+UNIT = PI / "ards-sampler.service"
+
+
+def unit_sections() -> configparser.ConfigParser:
+    parser = configparser.ConfigParser(strict=False, interpolation=None)
+    parser.optionxform = str  # type: ignore[assignment,method-assign]
+    parser.read_string(UNIT.read_text())
+    return parser
+
+
+def test_unit_keys() -> None:
+    unit = unit_sections()
+    svc = unit["Service"]
+    assert svc["ExecStart"] == "/opt/ards/venv/bin/ards-sampler --config /etc/ards/sampler.toml"
+    assert svc["Restart"] == "on-failure" and float(svc["RestartSec"]) > 0
+    assert svc["KillSignal"] == "SIGTERM"
+    assert "ARDS_LCM_URL=udpm://239.255.76.67:7667?ttl=1" in svc["Environment"]
+    assert unit["Unit"]["StartLimitIntervalSec"] == "0"
+    assert unit["Install"]["WantedBy"] == "multi-user.target"
+    assert svc["CPUSchedulingPolicy"] == "fifo"
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="no systemd-analyze here")
+def test_unit_verifies(tmp_path: Path) -> None:
+    # The venv does not exist here: point ExecStart at a binary that does, keep all else.
+    text = UNIT.read_text().replace("/opt/ards/venv/bin/ards-sampler", shutil.which("true") or "")
+    copy = tmp_path / "ards-sampler.service"
+    copy.write_text(text)
+    out = subprocess.run(
+        ["systemd-analyze", "verify", str(copy)], capture_output=True, text=True, timeout=60
+    )
+    problems = [
+        line
+        for line in (out.stdout + out.stderr).splitlines()
+        if str(copy) in line or "Unknown" in line or "Failed" in line
+    ]
+    assert out.returncode == 0 and not problems, out.stdout + out.stderr
+
+
+def test_example_config_loads_and_documents_every_key() -> None:
+    cfg = load_toml(SamplerConfig, PI / "sampler.toml")
+    assert cfg.source == "ads1115" and cfg.rate == 128 and cfg.address == 0x48
+    assert cfg.ready == "rdy" and cfg.i2c_bus == 1
+    text = (PI / "sampler.toml").read_text()
+    for field in SamplerConfig.__dataclass_fields__:
+        assert f"\n{field} =" in text, f"{field} is not in the example config"
+
+
+def test_install_script_parses() -> None:
+    out = subprocess.run(["bash", "-n", str(PI / "install.sh")], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    help_out = subprocess.run(
+        ["bash", str(PI / "install.sh"), "--bogus"], capture_output=True, text=True
+    )
+    assert help_out.returncode == 2 and "unknown option --bogus" in help_out.stderr
+
+
+@pytest.mark.slow
+def test_pi_profile_installs_into_a_fresh_venv(tmp_path: Path) -> None:
+    prefix = tmp_path / "ards"
+    out = subprocess.run(
+        ["bash", str(PI / "install.sh"), "--venv-only", "--prefix", str(prefix)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    py = prefix / "venv" / "bin" / "python"
+    probe = (
+        "import importlib.util as u, json\n"
+        "import ards.sampler, ards_msgs, ards_fw, ards.proto, gpiod\n"
+        "from ards import channels\n"
+        "print(json.dumps({m: u.find_spec(m) is not None for m in "
+        "('cv2', 'onnxruntime', 'ards._host', 'scipy', 'matplotlib')} | "
+        "{'force': channels.channel(channels.FORCE).type_name, "
+        "'fw': ards_fw.library_path().exists()}))\n"
+    )
+    res = subprocess.run([str(py), "-c", probe], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    import json
+
+    found = json.loads(res.stdout)
+    assert found == {
+        "cv2": False,
+        "onnxruntime": False,
+        "ards._host": False,
+        "scipy": False,
+        "matplotlib": False,
+        "force": "force_sample_t",
+        "fw": True,
+    }
+    run = subprocess.run(
+        [str(prefix / "venv" / "bin" / "ards-sampler"), "--source", "sim", "--duration", "1", "--lcm-url", "memq://", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert run.returncode == 0, run.stderr
+    assert '"samples_total"' in run.stdout
+    assert sys.executable != str(py)
