@@ -107,7 +107,10 @@ def test_pi_profile_installs_into_a_fresh_venv(tmp_path: Path) -> None:
         "fw": True,
     }
     run = subprocess.run(
-        [str(prefix / "venv" / "bin" / "ards-sampler"), "--source", "sim", "--duration", "1", "--lcm-url", "memq://", "--json"],
+        [
+            *(str(prefix / "venv" / "bin" / "ards-sampler"), "--source", "sim"),
+            *("--duration", "1", "--lcm-url", "memq://", "--json"),
+        ],
         capture_output=True,
         text=True,
         timeout=60,
