@@ -1,0 +1,238 @@
+"""Benchmark of the simulated world: what one simulated trial costs in wall time.
+
+Measures, on this machine:
+* physics: wall time per simulated second while drilling (a scripted pass at 1 mm/s feed), while
+  palpating (pressing a flap at 0.05 mm/s) and with the tip in the air, each including the sim
+  arm's command handling and ARM_STATE building;
+* one stereo pair (scene update + MSCS render), and the scene update alone;
+* one 4K overview frame;
+* the Deflection Detector on one pair, when the vision core is built (not part of the sim, but
+  the lockstep budget needs it).
+
+Then the implied wall time of a 2000 s trial: 72 % drilling / 28 % palpation (the paper's
+average), stereo at ``--stereo-hz-palpation`` (20) and ``--stereo-hz-drilling`` (2) Hz, one
+overview frame per 25 s cycle.
+
+    .venv/bin/python bench/sim.py            # a table
+    .venv/bin/python bench/sim.py --json     # the same figures as JSON
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from sim_devices import scorer
+from sim_devices.arm import MODE_MOVE_TO, MODE_VELOCITY
+from sim_devices.scripted import Driver, circle_path, drill_pass
+from sim_devices.world import World
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def bench_drilling(seconds: float) -> dict[str, float]:
+    world = World("fresh", 11)
+    n = 64
+    a = np.arange(n) * 2 * math.pi / n
+    zs = scorer.surface_z(world, 4 * np.cos(a), 4 * np.sin(a))
+    t_sim = 0.0
+    t_wall = 0.0
+    depth = 0.0
+    while t_sim < seconds:
+        depth += 0.04
+        path = circle_path(zs - depth)
+        w0, s0 = time.perf_counter(), world.t
+        drill_pass(world, path, feed_mm_s=1.0)
+        t_wall += time.perf_counter() - w0
+        t_sim += world.t - s0
+    return {"sim_s": t_sim, "wall_s": t_wall, "us_per_sim_ms": t_wall / t_sim * 1e3}
+
+
+def bench_physics_only(seconds: float) -> dict[str, float]:
+    """world.step alone while the tip follows a circle in the groove (no script overhead)."""
+    world = World("near-complete-attached", 12)
+    drv = Driver(world)
+    r = 4.0
+    zs = scorer.surface_z(world, r, 0.0)
+    drv.move_to((r, 0.0, zs + 0.3), spindle=True)
+    drv.move_to((r, 0.0, zs - 0.30), speed=0.2, spindle=True)
+    steps = round(seconds / 0.01)
+    wall = 0.0
+    for k in range(steps):
+        ang = (k + 1) * 0.01 * 1.0 / r  # 1 mm/s along the circle
+        z = float(scorer.surface_z(world, r * math.cos(ang), r * math.sin(ang))) - 0.33
+        drv.send(
+            MODE_MOVE_TO,
+            target=(r * math.cos(ang), r * math.sin(ang), z),
+            max_speed=1.5,
+            spindle=True,
+        )
+        t0 = time.perf_counter()
+        world.step(0.01)
+        wall += time.perf_counter() - t0
+    return {"sim_s": seconds, "wall_s": wall, "us_per_sim_ms": wall / seconds * 1e3}
+
+
+def bench_palpation(seconds: float) -> dict[str, float]:
+    world = World("detachable", 13)
+    drv = Driver(world)
+    zs = scorer.surface_z(world, 3.3, 0.0)
+    drv.move_to((3.3, 0.0, zs + 0.02))
+    wall = 0.0
+    steps = round(seconds / 0.01)
+    for k in range(steps):
+        if k % 10 == 0:
+            drv.send(MODE_VELOCITY, velocity=(0, 0, -0.05), max_speed=0.05)
+        t0 = time.perf_counter()
+        world.step(0.01)
+        wall += time.perf_counter() - t0
+    return {"sim_s": seconds, "wall_s": wall, "us_per_sim_ms": wall / seconds * 1e3}
+
+
+def bench_idle(seconds: float) -> dict[str, float]:
+    world = World("fresh", 14)
+    t0 = time.perf_counter()
+    world.step(seconds)
+    wall = time.perf_counter() - t0
+    return {"sim_s": seconds, "wall_s": wall, "us_per_sim_ms": wall / seconds * 1e3}
+
+
+def bench_stereo(frames: int) -> dict[str, float]:
+    world = World("near-complete-attached", 15)
+    t0 = time.perf_counter()
+    cam = world.stereo_camera()
+    setup = time.perf_counter() - t0
+    cam.read()
+    pair, update = [], []
+    for _ in range(frames):
+        world.step(0.05)
+        world._groove.floor[:8] += 0.01  # force the groove repaint path as drilling does
+        t0 = time.perf_counter()
+        cam.scene.update()
+        update.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        frame = cam.read()
+        pair.append(time.perf_counter() - t0)
+        assert frame is not None
+    out = {
+        "setup_s": setup,
+        "pair_ms": float(np.median(pair) * 1e3),
+        "scene_update_ms": float(np.median(update) * 1e3),
+    }
+    try:
+        import ards.vision as vision
+    except ImportError:
+        return out
+    with tempfile.TemporaryDirectory() as tmp:
+        det = vision.DeflectionDetector(cam.write_calibration(Path(tmp) / "mscs.yaml"))
+    det.set_baseline(frame.left, frame.right)
+    times = []
+    for _ in range(frames):
+        t0 = time.perf_counter()
+        det.process(frame.left, frame.right)
+        times.append(time.perf_counter() - t0)
+    out["detector_ms"] = float(np.median(times) * 1e3)
+    return out
+
+
+def bench_overview(frames: int) -> dict[str, float]:
+    world = World("near-complete-attached", 16)
+    cam = world.overview_camera()
+    times = []
+    for _ in range(frames):
+        world.step(0.04)
+        t0 = time.perf_counter()
+        cam.read()
+        times.append(time.perf_counter() - t0)
+    return {"frame_ms": float(np.median(times) * 1e3)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--drill-s", type=float, default=50.0, help="simulated seconds of drilling")
+    ap.add_argument("--frames", type=int, default=10, help="stereo / overview frames to time")
+    ap.add_argument("--trial-s", type=float, default=2000.0)
+    ap.add_argument("--palpation-fraction", type=float, default=0.28)
+    ap.add_argument("--stereo-hz-palpation", type=float, default=20.0)
+    ap.add_argument("--stereo-hz-drilling", type=float, default=2.0)
+    ap.add_argument("--cycle-s", type=float, default=25.0, help="one drilling cycle (overview)")
+    args = ap.parse_args()
+    if args.drill_s <= 0 or args.frames <= 0 or args.trial_s <= 0:
+        ap.error("--drill-s, --frames and --trial-s must be positive")
+    res: dict[str, Any] = {}
+    log("drilling (scripted passes) ...")
+    res["drilling_scripted"] = bench_drilling(args.drill_s)
+    log("drilling (world.step only) ...")
+    res["drilling_physics"] = bench_physics_only(min(args.drill_s, 30.0))
+    log("palpation ...")
+    res["palpation_physics"] = bench_palpation(20.0)
+    log("idle ...")
+    res["idle_physics"] = bench_idle(60.0)
+    log("stereo pairs ...")
+    res["stereo"] = bench_stereo(args.frames)
+    log("overview frames ...")
+    res["overview"] = bench_overview(max(3, args.frames // 3))
+
+    T = args.trial_s
+    t_palp = T * args.palpation_fraction
+    t_drill = T - t_palp
+    phys = (
+        t_drill * res["drilling_physics"]["us_per_sim_ms"]
+        + t_palp * res["palpation_physics"]["us_per_sim_ms"]
+    ) / 1e3
+    stereo = res["stereo"]
+    n_pairs = t_palp * args.stereo_hz_palpation + t_drill * args.stereo_hz_drilling
+    render = n_pairs * stereo["pair_ms"] / 1e3
+    detect = n_pairs * stereo.get("detector_ms", 0.0) / 1e3
+    overview = (t_drill / args.cycle_s) * res["overview"]["frame_ms"] / 1e3
+    res["trial_estimate"] = {
+        "trial_s": T,
+        "physics_wall_s": phys,
+        "stereo_pairs": n_pairs,
+        "stereo_render_wall_s": render,
+        "detector_wall_s": detect,
+        "overview_wall_s": overview,
+        "sim_total_wall_s": phys + render + overview,
+        "with_detector_wall_s": phys + render + overview + detect,
+    }
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    r: dict[str, Any] = res
+    e = r["trial_estimate"]
+    lines = [
+        f"physics, drilling   {r['drilling_physics']['us_per_sim_ms']:6.1f} us/simulated ms"
+        " (world.step only)",
+        f"  with the script   {r['drilling_scripted']['us_per_sim_ms']:6.1f} us/simulated ms",
+        f"physics, palpation  {r['palpation_physics']['us_per_sim_ms']:6.1f} us/simulated ms",
+        f"physics, idle       {r['idle_physics']['us_per_sim_ms']:6.1f} us/simulated ms",
+        f"stereo pair         {stereo['pair_ms']:6.1f} ms"
+        f" (scene update {stereo['scene_update_ms']:.1f} ms)",
+    ]
+    if "detector_ms" in stereo:
+        lines.append(f"detector            {stereo['detector_ms']:6.1f} ms per pair")
+    lines.append(f"4K overview frame   {r['overview']['frame_ms']:6.1f} ms")
+    lines.append(
+        f"a {T:.0f} s trial: physics {e['physics_wall_s']:.1f} s, {e['stereo_pairs']:.0f} pairs"
+        f" {e['stereo_render_wall_s']:.1f} s, overview {e['overview_wall_s']:.1f} s -> sim"
+        f" {e['sim_total_wall_s']:.1f} s; with the detector {e['with_detector_wall_s']:.1f} s"
+    )
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
