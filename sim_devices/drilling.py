@@ -131,35 +131,40 @@ class DrillContact:
             bins = np.arange(i_c - n, i_c + n + 1) % RING_BINS
         j0 = max(math.floor((u_c - R - g.u[0]) / (g.u[1] - g.u[0])), 0)
         j1 = min(math.ceil((u_c + R - g.u[0]) / (g.u[1] - g.u[0])) + 1, len(g.u))
-        cx = g.cell_x[bins, j0:j1]
-        cy = g.cell_y[bins, j0:j1]
-        d2 = (cx - x) ** 2 + (cy - y) ** 2
-        inside = d2 < R * R
+        dx = g.cell_x[bins, j0:j1] - x
+        dy = g.cell_y[bins, j0:j1] - y
+        sq = R * R - (dx * dx + dy * dy)  # > 0 under the ball
+        inside = sq > 0
         if not inside.any():
             return ContactResult()
-        zc = z + R
-        ball_z = zc - np.sqrt(np.where(inside, R * R - d2, 0.0))
-        ball_depth = g.cell_surface_z[bins, j0:j1] - ball_z
+        # Depth of the ball's surface below the undrilled surface; far above it outside the ball.
+        ball_depth = np.where(
+            inside, g.cell_surface_z[bins, j0:j1] - (z + R) + np.sqrt(np.abs(sq)), -10.0
+        )
         depth = g.depth[bins, j0:j1]
-        a = np.where(inside, ball_depth - depth, -1.0)
+        a = ball_depth - depth
         t_cells = g.thickness[bins][:, None]
-        cap = np.maximum(t_cells - depth, 0.0)
+        cap = t_cells - depth  # bone below the floor (<= 0: cut through)
+        pos = a > 0
+        has_bone = cap > 0
         if spindle > 0.5:
             # Slivers of bone thinner than h_bt that the spinning burr touches crumble through.
-            thin = (a > 0) & (cap > 0) & (cap < self.params.breakthrough_mm)
+            thin = pos & has_bone & (cap < self.params.breakthrough_mm)
             if thin.any():
-                depth = np.where(thin, np.broadcast_to(t_cells, depth.shape), depth)
+                depth = np.where(thin, t_cells, depth)
                 g.depth[bins, j0:j1] = depth
                 g.refresh_floor(bins)
-                a = np.where(inside, ball_depth - depth, -1.0)
-                cap = np.maximum(t_cells - depth, 0.0)
+                a = ball_depth - depth
+                cap = t_cells - depth
+                pos = a > 0
+                has_bone = cap > 0
         # Only bone under the ball's lower part resists vertically; the walls it grazes with its
         # sides push sideways (in-plane, stiff) and are simply cut.
-        bone = (a > 0) & (cap > 0) & (d2 < 0.5 * R * R)
+        bone = pos & has_bone & (sq > 0.5 * R * R)
         if not bone.any():
             # Only membrane (or air) under the ball: no resistance, but a spinning burr cuts.
             if spindle > 0.1:
-                self._cut(bins, j0, j1, inside, ball_depth, depth, 0.0)
+                self._cut(bins, j0, j1, ball_depth, depth, 0.0)
             self._w_prev = 0.0
             return ContactResult(region=REGION_GROOVE)
         a_bone = np.where(bone, a, -1.0)
@@ -187,7 +192,7 @@ class DrillContact:
         force = k_eff * w
         removed = 0.0
         if spindle > 0.1:
-            removed = self._cut(bins, j0, j1, inside, ball_depth, depth, w)
+            removed = self._cut(bins, j0, j1, ball_depth, depth, w)
         self._w_prev = w
         return ContactResult(
             force_n=force,
@@ -204,24 +209,23 @@ class DrillContact:
 
     def _solve_yield(self, a: np.ndarray, cap: np.ndarray, cc: float, w_hi: float) -> float:
         """w in [0, w_hi] with sum(clip(a - w, 0, cap)) = cc * w (safeguarded Newton)."""
+        pos = a > 0
+        a, cap = a[pos], cap[pos]  # only cells the ball reaches can take part
         lo, hi = 0.0, w_hi
         w = min(max(self._w_prev, 0.0), w_hi)
         for _ in range(6):
             e = a - w
-            g = float(np.clip(e, 0.0, cap).sum()) - cc * w
-            if abs(g) < 1e-12:
-                break
+            live = (e > 0) & (e < cap)
+            g = float(np.minimum(np.maximum(e, 0.0), cap).sum()) - cc * w
             if g > 0:
                 lo = w
             else:
                 hi = w
-            slope = -float(((e > 0) & (e < cap)).sum()) - cc
-            w_new = w - g / slope
+            w_new = w + g / (float(live.sum()) + cc)
             if not (lo < w_new < hi):
                 w_new = 0.5 * (lo + hi)
-            if abs(w_new - w) < 1e-7:
-                w = w_new
-                break
+            if abs(w_new - w) < 2e-7:
+                return w_new
             w = w_new
         return w
 
@@ -230,21 +234,19 @@ class DrillContact:
         bins: np.ndarray | slice,
         j0: int,
         j1: int,
-        inside: np.ndarray,
         ball_depth: np.ndarray,
         depth: np.ndarray,
         w: float,
     ) -> float:
+        """Cut the cells down to the ball raised by w; returns the volume removed (mm^3)."""
         g = self.groove
-        new = np.where(inside, np.maximum(depth, ball_depth - w), depth)
-        if not (new > depth).any():
+        new = np.maximum(depth, ball_depth - w)
+        removed = float((new - depth).sum()) * g.cell_area
+        if removed <= 0:
             return 0.0
-        t = g.thickness[bins][:, None]
-        removed = float(
-            (np.minimum(new, t) - np.minimum(depth, t)).clip(min=0.0).sum() * g.cell_area
-        )
         g.depth[bins, j0:j1] = new
         g.refresh_floor(bins)
         pen = g.floor[bins] - g.thickness[bins]
-        g.membrane_cut[bins] = np.maximum(g.membrane_cut[bins], pen)
+        if pen.max() > 0:
+            g.membrane_cut[bins] = np.maximum(g.membrane_cut[bins], pen)
         return removed

@@ -55,7 +55,6 @@ class FlapModel:
         self.b = groove.r * 2 * math.pi / RING_BINS
         self.q_set = np.zeros(3)  # permanent displacement left by cracks
         self._version = (-1, -1)
-        self._stale_calls = 0
         self._h_max = 0.0
         self._kinv = np.eye(3)
         self._kv = np.zeros(RING_BINS)
@@ -82,20 +81,18 @@ class FlapModel:
         self._kinv = np.linalg.inv(k)
         self._h_max = float(h.max())
         self._version = (g.version, g.structure_version)
-        self._stale_calls = 0
 
     # While drilling, the depth changes every step but the stiffness it implies changes slowly:
-    # rebuild at most every REBUILD_EVERY calls unless ligaments failed (which matters at once).
+    # rebuild after REBUILD_EVERY depth changes (~0.1 s of cutting), or at once when ligaments
+    # failed or a preset changed the groove.
     REBUILD_EVERY = 10
 
     def kinv(self) -> np.ndarray:
         g = self.groove
-        if self._version[1] != g.structure_version:
+        if self._version[1] != g.structure_version or g.version - self._version[0] >= (
+            self.REBUILD_EVERY
+        ):
             self._rebuild()
-        elif self._version[0] != g.version:
-            self._stale_calls += 1
-            if self._stale_calls >= self.REBUILD_EVERY:
-                self._rebuild()
         return self._kinv
 
     def refresh(self) -> None:

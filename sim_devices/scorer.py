@@ -129,6 +129,7 @@ def forcibly_removable(world: World) -> bool:
     g, flap = world._groove, world._flap
     if not (g.remaining() > 0).any():
         return True
+    flap.refresh()  # the stiffness from the groove as it is now
     saved = (g.fractured.copy(), g.hinged.copy(), flap.q_set.copy())
     try:
         flap.q_set = np.zeros(3)
