@@ -72,7 +72,7 @@ class World:
         self._t0 = start_time
         self._steps = 0  # time is t0 + steps * dt, so it does not drift by summation
         self._dt = 1.0 / self.config.physics_hz
-        self._acc = 0.0
+        self._target = start_time  # time asked for; physics runs in whole steps up to it
         self._rng = np.random.default_rng([seed, 0x3D])
         p = self.scenario.egg
         self._geo = EggGeometry(p, self.config.eggs)
@@ -117,14 +117,16 @@ class World:
 
     def step(self, dt: float) -> None:
         """Advance by ``dt`` seconds in physics sub-steps (a remainder carries to the next call)."""
-        self._acc += dt
-        h = self._dt
-        while self._acc >= h - 1e-12:
-            self._acc -= h
-            self._substep(h)
+        self._target = max(self._target, self.t) + dt
+        self.run_until(self._target)
 
     def run_until(self, t_end: float) -> None:
-        self.step(max(t_end - (self.t + self._acc), 0.0))
+        """Take every physics sub-step that ends by ``t_end`` (to within 1e-6 of a step, so a
+        caller's summed clock that drifts by rounding never loses a step)."""
+        self._target = max(self._target, t_end)
+        n = math.floor((t_end - self._t0) / self._dt + 1e-6)
+        while self._steps < n:
+            self._substep(self._dt)
 
     def inject(self, fault: FaultSpec | str, **kwargs: Any) -> FaultSpec:
         """Schedule a fault by name (see faults.py); starts now unless ``start_s`` is given."""
