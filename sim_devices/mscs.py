@@ -278,16 +278,22 @@ def shell_texture(
     rng = np.random.default_rng(seed)
     rows, cols = grid.shape
     sig = max(feature_mm / grid.res_mm, 0.5)
-    fine = cv2.GaussianBlur(rng.standard_normal((rows, cols)).astype(np.float32), (0, 0), sig)
-    coarse = cv2.GaussianBlur(
-        rng.standard_normal((rows, cols)).astype(np.float32), (0, 0), 4.0 * sig
-    )
-    fine /= fine.std() + 1e-9
-    coarse /= coarse.std() + 1e-9
+
+    def smooth_noise(sigma: float) -> np.ndarray:
+        # Large blurs are made at a reduced resolution and scaled up: same look, far cheaper.
+        k = max(1, int(sigma // 3))
+        small = rng.standard_normal((rows // k + 2, cols // k + 2), dtype=np.float32)
+        small = cv2.GaussianBlur(small, (0, 0), sigma / k)
+        out = (
+            small if k == 1 else cv2.resize(small, None, fx=k, fy=k, interpolation=cv2.INTER_CUBIC)
+        )
+        out = np.ascontiguousarray(out[:rows, :cols])
+        return out / (out.std() + 1e-9)
+
+    fine = smooth_noise(sig)
+    coarse = smooth_noise(4.0 * sig)
+    hue = 0.04 * smooth_noise(6.0 * sig)
     shade = 1.0 + contrast * (0.8 * fine + 0.6 * coarse)
-    hue = 0.04 * cv2.GaussianBlur(
-        rng.standard_normal((rows, cols)).astype(np.float32), (0, 0), 6.0 * sig
-    )
     out = np.empty((rows, cols, 3), np.float32)
     for c, b in enumerate(base_bgr):
         out[..., c] = b * shade * (1.0 + (c - 1) * hue)
@@ -488,7 +494,8 @@ class StereoRenderer:
         pad = 64
         h, w = shape[0], shape[1]
         if bank is None:
-            bank = np.rint(self.rng.normal(0.0, sigma, (4, h + pad, w + pad, 3))).astype(np.int16)
+            draw = self.rng.standard_normal((3, h + pad, w + pad, 3), dtype=np.float32)
+            bank = np.rint(draw * sigma).astype(np.int16)
             self._noise[sigma] = bank
         k = int(self.rng.integers(bank.shape[0]))
         oy, ox = (int(v) for v in self.rng.integers(0, pad, size=2))
@@ -608,19 +615,22 @@ def true_depth_rectified(
     height: np.ndarray | None,
     r_rect: np.ndarray,
     p_rect: np.ndarray,
-    shape: tuple[int, int] | None = None,
-    iterations: int = 8,
+    roi: tuple[int, int, int, int] | None = None,
+    iterations: int = 6,
 ) -> np.ndarray:
     """True depth (mm, Z in the left rectified camera) of each rectified left pixel.
 
     ``r_rect`` (3x3) rotates left-camera coordinates into the rectified frame and ``p_rect``
-    (3x4) is the rectified projection, as ``cv2.stereoRectify`` returns them (R1, P1).
+    (3x4) is the rectified projection, as ``cv2.stereoRectify`` returns them (R1, P1). ``roi``
+    (x, y, w, h) limits the map to that part of the rectified image.
     """
     calib = renderer.calib
-    w, h = calib.image_size if shape is None else (shape[1], shape[0])
+    x0, y0, w, h = (0, 0, *calib.image_size) if roi is None else roi
     grid = renderer.grid
     hmap = renderer.base if height is None else np.ascontiguousarray(height, np.float32)
-    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    u, v = np.meshgrid(
+        np.arange(x0, x0 + w, dtype=np.float64), np.arange(y0, y0 + h, dtype=np.float64)
+    )
     fx, fy, cx, cy = p_rect[0, 0], p_rect[1, 1], p_rect[0, 2], p_rect[1, 2]
     rays_rect = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], axis=-1)
     r_tc, origin = calib.camera_pose(0)
@@ -731,17 +741,33 @@ class BoardPose:
 
 
 class ChessboardRenderer:
-    """Renders a chessboard target through a calibration (rays are computed once per rig)."""
+    """Renders a chessboard target through a calibration.
+
+    Each pixel's undistorted normalised coordinates are computed once per rig; a view then maps
+    them onto the board plane with one homography and samples a finely drawn board texture.
+    """
+
+    TEXEL_PER_SQUARE = 32
 
     def __init__(self, calib: MscsCalibration) -> None:
         self.calib = calib
         w, h = calib.image_size
         u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-        pix = np.stack([u.ravel(), v.ravel()], axis=1)
-        self._rays = [
-            (o.astype(np.float32), d.astype(np.float32))
-            for o, d in (_pixel_rays(calib, cam, pix) for cam in (0, 1))
-        ]
+        pix = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+        self._norm = []
+        for cam in (0, 1):
+            k, d = calib.intrinsics(cam)
+            n = cv2.undistortPoints(pix, k, d, criteria=crit).reshape(h, w, 2)
+            self._norm.append(n.astype(np.float32))
+
+    def _texture(self, cols: int, rows: int) -> np.ndarray:
+        t = self.TEXEL_PER_SQUARE
+        squares = (np.add.outer(np.arange(rows + 1), np.arange(cols + 1)) % 2).astype(np.float32)
+        board = np.kron(1.0 - squares, np.ones((t, t), np.float32)) * 200.0 + 28.0
+        tex = np.full(((rows + 3) * t, (cols + 3) * t), 228.0, np.float32)  # white margin
+        tex[t:-t, t:-t] = board
+        return cv2.GaussianBlur(tex, (0, 0), 0.7)
 
     def render(
         self,
@@ -756,29 +782,40 @@ class ChessboardRenderer:
         """Left and right images of a chessboard with ``cols`` x ``rows`` inner corners.
 
         Board frame: inner corner (i, j) at ((i - (cols-1)/2) S, (j - (rows-1)/2) S, 0), rotated
-        by ``pose.rotation()`` and moved to ``pose.centre_mm`` (task frame). Squares are
-        anti-aliased over the pixel's footprint; a white margin of one square surrounds the board.
+        by ``pose.rotation()`` and moved to ``pose.centre_mm`` (task frame); a white margin of
+        one square surrounds the board, the background is dark grey.
         """
         rng = np.random.default_rng(seed)
-        r_tb = pose.rotation().astype(np.float32)
-        c_t = np.asarray(pose.centre_mm, np.float32)
-        normal = r_tb[:, 2]
-        w, h = self.calib.image_size
+        tex = self._texture(cols, rows)
+        t = float(self.TEXEL_PER_SQUARE)
+        r_tb = pose.rotation()
+        c_t = np.asarray(pose.centre_mm, np.float64)
+        # Texture pixel (tu, tv) <- board point: tu = (x / S + (cols + 1) / 2 + 1) t, likewise tv.
+        tex_from_board = np.array(
+            [
+                [t / square_mm, 0.0, ((cols + 1) / 2.0 + 1.0) * t - 0.5],
+                [0.0, t / square_mm, ((rows + 1) / 2.0 + 1.0) * t - 0.5],
+                [0.0, 0.0, 1.0],
+            ]
+        )
         out = []
-        for origin, dirs in self._rays:
-            denom = dirs @ normal
-            t = ((c_t - origin) @ normal) / denom
-            q = (origin[None, :] - c_t + t[:, None] * dirs) @ r_tb  # board coordinates, mm
-            bu = q[:, 0] / square_mm + cols / 2.0 + 0.5  # in squares from the board's corner
-            bv = q[:, 1] / square_mm + rows / 2.0 + 0.5
-            # A pixel's footprint on the board, in squares, softens the edges (anti-aliasing).
-            fp = np.abs(t) / self.calib.K1[0, 0] / np.maximum(np.abs(denom), 0.2) / square_mm
-            soft = np.pi * np.maximum(fp, 1e-3)
-            check = np.tanh(np.sin(np.pi * bu) / soft) * np.tanh(np.sin(np.pi * bv) / soft)
-            inside = (bu > 0) & (bu < cols + 1) & (bv > 0) & (bv < rows + 1)
-            margin = (bu > -1) & (bu < cols + 2) & (bv > -1) & (bv < rows + 2)
-            val = np.where(inside, 128 + 100 * check, np.where(margin, 228.0, 90.0))
-            img = val.reshape(h, w) + rng.normal(0, noise_sigma, (h, w)).astype(np.float32)
+        for cam in (0, 1):
+            r_tc, centre = self.calib.camera_pose(cam)
+            # Board (x, y, 0) -> camera: X = R_ct (R_tb [x y 0] + c_t - C).
+            r_ct = r_tc.T
+            m = r_ct @ r_tb
+            cam_from_board = np.column_stack([m[:, 0], m[:, 1], r_ct @ (c_t - centre)])
+            hmat = tex_from_board @ np.linalg.inv(cam_from_board)  # normalised image -> texture
+            maps = cv2.perspectiveTransform(self._norm[cam], hmat)
+            img = cv2.remap(
+                tex,
+                maps[..., 0],
+                maps[..., 1],
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=90.0,
+            )
+            img += rng.standard_normal(img.shape, dtype=np.float32) * noise_sigma
             grey = np.clip(img, 0, 255).astype(np.uint8)
             out.append(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR))
         return out[0], out[1]

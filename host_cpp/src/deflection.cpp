@@ -243,6 +243,11 @@ DeflectionResult DeflectionDetector::process(const cv::Mat& left, const cv::Mat&
 
   // Segmentation and masking.
   cv::Mat shell = shell_mask(colour);
+  // The watershed floods the colour image with everything that is not shell painted black, so
+  // the flap and body fronts meet inside the groove rather than at some texture edge.
+  cv::Mat flood_image;
+  colour.copyTo(flood_image);
+  flood_image.setTo(cv::Scalar::all(0), shell == 0);
   cv::bitwise_and(shell, base_shell_, shell);
   if (params_.check_right_view) {
     // A left pixel whose match in the right image is drill, shadow or groove is not shell there.
@@ -280,7 +285,7 @@ DeflectionResult DeflectionDetector::process(const cv::Mat& left, const cv::Mat&
   std::vector<float> inner_v, outer_v;
   stage("segment");
   if (inner_seeds > 0 && outer_seeds > 0) {
-    cv::watershed(colour, markers);
+    cv::watershed(flood_image, markers);
     stage("watershed");
     inner_v.reserve(static_cast<size_t>(inner_seeds) * 2);
     outer_v.reserve(static_cast<size_t>(outer_seeds) * 2);

@@ -187,6 +187,12 @@ cv::Mat sgbm_disparity(const cv::Mat& left_work, const cv::Mat& right_work, cons
   p.validate();
   if (left_work.size() != region.work.size() || right_work.size() != region.work.size())
     throw std::invalid_argument("sgbm_disparity: images do not match the work region");
+  const cv::Rect o = region.out_in_work();
+  // SGBM needs the widest disparity to fit inside the region (OpenCV 4.6 also fails badly when
+  // it does not): a region squeezed against the image border has no disparity at all.
+  const int max_d = region.min_disparity + region.num_disparities;
+  if (region.work.width + std::min(region.min_disparity, 0) <= std::max(max_d, 0) + p.block_size)
+    return cv::Mat(o.size(), CV_32F, cv::Scalar(kNaN));
   const int cn = left_work.channels();
   const int p1 = p.p1 > 0 ? p.p1 : 8 * cn * p.block_size * p.block_size;
   const int p2 = p.p2 > 0 ? p.p2 : 32 * cn * p.block_size * p.block_size;
@@ -195,7 +201,6 @@ cv::Mat sgbm_disparity(const cv::Mat& left_work, const cv::Mat& right_work, cons
                                      p.speckle_window_size, p.speckle_range, p.mode);
   cv::Mat raw;
   sgbm->compute(left_work, right_work, raw);
-  const cv::Rect o = region.out_in_work();
   cv::Mat out(o.size(), CV_32F);
   const int invalid = (region.min_disparity - 1) * 16;
   for (int y = 0; y < o.height; ++y) {
