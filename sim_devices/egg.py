@@ -133,6 +133,14 @@ class EggGeometry:
             - 0.5 * (self._qxx * x * x + 2 * self._qxy * x * y + self._qyy * y * y)
         )
 
+    def surface_gradient(self, x: float, y: float) -> tuple[float, float]:
+        """(dz/dx, dz/dy) of the outer surface at (x, y)."""
+        p = self.params
+        return (
+            p.slope_x - (self._qxx * x + self._qxy * y),
+            p.slope_y - (self._qxy * x + self._qyy * y),
+        )
+
     def surface_z_scalar(self, x: float, y: float) -> float:
         return float(self.surface_z(x, y))
 

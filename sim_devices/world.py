@@ -153,6 +153,8 @@ class World:
                 self.arm.clear_fault()
         self.arm.advance(h)
         res = self._contact.step(self.arm.tip(), self.arm.spindle, h)
+        if res.cutting:
+            res.force_n *= self._slope_drag_factor()
         self._last = res
         self._f_prev = self._f_now
         self._f_now = (self.t, res.force_n)
@@ -190,6 +192,17 @@ class World:
             self._q = self._flap.q_set.copy()
         if res.cutting:
             self._maybe_crack(res)
+
+    def _slope_drag_factor(self) -> float:
+        """Feeding along a slope, the burr's drag along the surface has a vertical part: less
+        pressing uphill, more downhill (friction coefficient ``slope_friction``)."""
+        vx, vy = self.arm.vel[0], self.arm.vel[1]
+        speed = math.hypot(vx, vy)
+        if speed < 1e-3:
+            return 1.0
+        x, y, _ = self.arm.tip()
+        gx, gy = self._geo.surface_gradient(x, y)
+        return 1.0 - self.config.drill.slope_friction * (gx * vx + gy * vy) / speed
 
     def _maybe_crack(self, res: ContactResult) -> None:
         flaw = self.scenario.egg.flaw
