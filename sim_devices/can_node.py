@@ -93,6 +93,7 @@ class NodeStats:
     samples_muted: int = 0  # SAMPLE frames the node made while silent (never transmitted)
     slots_lost: int = 0  # slots the firmware could not sample (ADC errors), all boots
     tx_errors: int = 0
+    samples_before_stop: int | None = None  # samples_sent when the node acknowledged a STOP
 
 
 class CanSensorNode:
@@ -183,6 +184,8 @@ class CanSensorNode:
             return -1
         self.stats.frames_sent += 1
         self.stats.samples_sent += is_sample
+        if frame.id >> 7 == 0xB and frame.data[0] == 3:  # the ACK of a STOP
+            self.stats.samples_before_stop = self.stats.samples_sent
         return 0
 
     # ---- running ---------------------------------------------------------------------------
@@ -295,6 +298,7 @@ class CanSensorNode:
             "samples_muted": self.stats.samples_muted,
             "slots_lost": self.stats.slots_lost + self.lib.ards_node_slots_lost(self._ctx),
             "tx_errors": self.stats.tx_errors,
+            "samples_before_stop": self.stats.samples_before_stop,
         }
 
 

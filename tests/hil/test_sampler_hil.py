@@ -94,8 +94,8 @@ def check_losses(summary: dict[str, Any], force: list[Any]) -> None:
         )
 
 
-@pytest.mark.parametrize("osc_error", [-0.06, 0.08])
-def test_sim_chip_every_conversion_once(udpm_url: str, suffix: str, osc_error: float) -> None:
+def test_sim_chip_every_conversion_once(udpm_url: str, suffix: str) -> None:
+    osc_error = 0.08  # a fast chip: a sleep-based reader would miss; -10..+10 % is unit-tested
     listener = Listener(udpm_url, suffix)
     proc = start_sampler(
         udpm_url, suffix, "--source", "sim", "--sim-osc-error", str(osc_error), "--duration", "3"
@@ -119,8 +119,8 @@ def test_sim_chip_every_conversion_once(udpm_url: str, suffix: str, osc_error: f
 def test_sim_chip_faults_and_recovery(udpm_url: str, suffix: str) -> None:
     listener = Listener(udpm_url, suffix)
     proc = start_sampler(
-        udpm_url, suffix, "--source", "sim", "--duration", "6.3", "--stuck-seconds", "0.4",
-        "--sim-faults", "nack@0.8+0.3,stuck@1.6+1.0,lockup@3.2,reset@4.2",
+        udpm_url, suffix, "--source", "sim", "--duration", "5.3", "--stuck-seconds", "0.4",
+        "--sim-faults", "nack@0.5+0.3,stuck@1.2+0.8,lockup@2.4,reset@3.2",
     )  # fmt: skip
     out, _ = listener.follow(proc, timeout=30)
     summary = json.loads(out)
@@ -140,7 +140,7 @@ def test_sim_chip_faults_and_recovery(udpm_url: str, suffix: str) -> None:
     good = [m for m in force if not m.status & 2]
     check_force_equals_input(good, window_s=0.01, period=1 / 128)
     t_first = force[0].utime_sample / 1e6
-    assert force[-1].utime_sample / 1e6 - t_first > 5.9, "converting at the end"
+    assert force[-1].utime_sample / 1e6 - t_first > 4.9, "converting at the end"
     assert all(b.seq > a.seq for a, b in itertools.pairwise(force))
 
 
@@ -175,7 +175,7 @@ def test_can_node_every_sample_once(udpm_url: str, suffix: str) -> None:
     assert len(force) == summary["samples_total"] > 300
     seqs = [m.seq for m in force]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "contiguous seq, nothing lost"
-    assert 0 <= node["samples_sent"] - len(force) <= 3  # sent after the sampler's last read
+    assert node["samples_before_stop"] == len(force), "every sample the node sent, published"
     assert summary["errors_total"] == 0 and summary["drops_total"] == 0
     assert node["true_rate_hz"] == pytest.approx(128 * 1.004)
     assert measured_rate(force) == pytest.approx(node["true_rate_hz"], rel=0.01)
@@ -194,7 +194,7 @@ def test_can_node_silence_and_reset(udpm_url: str, suffix: str) -> None:
     assert seqs == sorted(set(seqs)), "no sequence number twice"
     assert node["boots"] == 2 and node["samples_muted"] > 60
     assert summary["drops_total"] >= node["samples_muted"]  # muted (exact) + reset (estimated)
-    assert 0 <= node["samples_sent"] - len(force) <= 3
+    assert node["samples_before_stop"] == len(force)
     messages = " | ".join(s.message for s in listener.status)
     assert "silent" in messages and "node reset" in messages, messages
     assert 2 in [s.state for s in listener.status]

@@ -69,6 +69,8 @@ class CanSource:
         self._silent_reported = False
         self._reopen_at = 0.0
         self._backoff = 0.05
+        self._stop_acked = False
+        self._stop_token: int | None = None
 
     @property
     def lsb_volts(self) -> float:
@@ -129,7 +131,13 @@ class CanSource:
 
     def stop(self) -> None:
         self._running = False
+        self._stop_acked = False
         self._send(proto.Command.STOP)
+        self._stop_token = self._token
+
+    def stop_acknowledged(self) -> bool:
+        """The node confirmed STOP: every sample it sent before has been received."""
+        return self._stop_acked
 
     def close(self) -> None:
         if self.bus is not None:
@@ -263,6 +271,8 @@ class CanSource:
 
     def _on_ack(self, ack: proto.Ack, now: float) -> None:
         self._check_version(ack.proto_version, now)
+        if ack.command == proto.Command.STOP and ack.token == self._stop_token:
+            self._stop_acked = True
         if ack.result != proto.Result.OK:
             self.errors += 1
             self._health.error(now, f"node refused command {ack.command}: {ack.result.name}")

@@ -186,7 +186,23 @@ class Sampler:
                 else:
                     self.bus.handle(wake - t_poll_end)
                 self.stalls.note_late(self.clock() - wake, self.source.nominal_rate_hz)
+        self.stop()
+        self._drain_after_stop()
         self.close()
+
+    def _drain_after_stop(self, timeout_s: float = 0.5) -> None:
+        """Real time: publish what was still in flight when the source was told to stop, until
+        the device confirms the stop (a CAN node's ACK) or the timeout."""
+        acknowledged = getattr(self.source, "stop_acknowledged", None)
+        if acknowledged is None:
+            return
+        deadline = self.clock() + timeout_s
+        while self.clock() < deadline:
+            for reading in self.source.poll():
+                self._publish(reading)
+            if acknowledged():
+                return
+            self.source.wait(0.005)
 
     # ---- publishing -------------------------------------------------------------------------
 
