@@ -37,7 +37,7 @@ class EggPopulation:
     flaw_probability: float = field(default=0.08, metadata={"min": 0.0, "max": 1.0})
     flaw_force_n: tuple[float, float] = (0.15, 0.40)  # thrust that opens a latent flaw
     flaw_completion: tuple[float, float] = (0.5, 0.8)  # ... once the groove is this deep
-    crack_drop_mm: tuple[float, float] = (0.12, 0.30)  # set of the flap on the crack side
+    crack_drop_mm: tuple[float, float] = (0.20, 0.50)  # set of the flap edge on the crack side
     crack_arc_deg: tuple[float, float] = (40.0, 120.0)  # arc of ligaments the crack breaks
 
 

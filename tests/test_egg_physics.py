@@ -140,7 +140,7 @@ def test_crack_moves_the_flap_while_drilling() -> None:
     drill_pass(world, path, feed_mm_s=1.0)
     s = scorer.score(world)
     assert s.cracked and any("crack" in e for e in s.events)
-    assert scorer.flap_deflection_mm(world) - before > 0.05
+    assert scorer.flap_deflection_mm(world) - before > 0.09  # the set alone is 0.10-0.25 mm
 
 
 def test_eggs_differ_and_stay_in_the_stated_band() -> None:
