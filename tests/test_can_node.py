@@ -204,3 +204,59 @@ def test_two_nodes_in_one_process_do_not_share_state() -> None:
     assert raws == {1: {800}, 2: {1600}}
     for bus in buses:
         bus.shutdown()
+
+
+def test_bus_errors_are_counted_and_the_bus_reopened() -> None:
+    clock = Clock()
+    channel = f"can_{uuid.uuid4().hex[:8]}"
+    node_bus = can.Bus(interface="virtual", channel=channel)
+    node = CanSensorNode(node_bus, LoadCell(staircase_force_n).volts, clock)
+    broken = {"on": False, "opened": 0}
+
+    class FlakyBus(can.BusABC):  # a virtual bus that fails while broken["on"]
+        def __init__(self) -> None:
+            self._inner = can.Bus(interface="virtual", channel=channel)
+            broken["opened"] += 1
+            super().__init__(channel=channel)
+
+        def send(self, msg: can.Message, timeout: float | None = None) -> None:
+            if broken["on"]:
+                raise can.CanOperationError("bus-off")
+            self._inner.send(msg, timeout)
+
+        def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+            if broken["on"]:
+                raise can.CanOperationError("bus-off")
+            return self._inner.recv(timeout), False
+
+        def shutdown(self) -> None:
+            self._inner.shutdown()
+            super().shutdown()
+
+    lcm = Bus("memq://", clock=clock)
+    force: list[Any] = []
+    lcm.subscribe(channels.FORCE, force.append)
+    source = CanSource(FlakyBus, clock=clock)
+    sampler = Sampler(source, lcm, SamplerConfig(source="can"), clock)
+    sampler.start()
+
+    def run(seconds: float) -> None:
+        t_end = clock.t + seconds
+        while clock.t < t_end - 1e-9:
+            t = min(clock.t + 0.002, t_end)
+            node.step_until(t, clock.set)
+            sampler.step_until(t, clock.set)
+            lcm.drain()
+
+    run(1.0)
+    n = len(force)
+    broken["on"] = True
+    run(0.5)
+    assert source.errors >= 1 and len(force) == n
+    broken["on"] = False
+    run(1.5)
+    assert broken["opened"] >= 2, "the bus was reopened"
+    assert len(force) > n + 150 and sampler.state()[0] == STATE_RUNNING
+    seqs = [m.seq for m in force]
+    assert seqs == sorted(set(seqs))
+    node_bus.shutdown()
