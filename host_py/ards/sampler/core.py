@@ -15,7 +15,6 @@ from ards import channels
 from ards.lcm_bus import Bus
 from ards.sampler.config import SamplerConfig
 from ards.sampler.source import (
-    STATE_DEGRADED,
     STATE_IDLE,
     STATE_RUNNING,
     STATE_STOPPED,
@@ -316,6 +315,3 @@ class Sampler:
             "loop_stall_max_ms": self.stalls.max_s * 1e3,
             "loop_stall_budget": self.stalls.budget,
         }
-
-
-__all__ = ["STATE_DEGRADED", "Sampler"]
