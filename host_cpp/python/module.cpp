@@ -122,10 +122,11 @@ PYBIND11_MODULE(_host, m) {
       .def_readwrite("window_radius", &ards::RefineParams::window_radius)
       .def_readwrite("iterations", &ards::RefineParams::iterations)
       .def_readwrite("pyramid_levels", &ards::RefineParams::pyramid_levels)
-      .def_readwrite("cubic", &ards::RefineParams::cubic)
+      .def_readwrite("lanczos", &ards::RefineParams::lanczos)
       .def_readwrite("max_error_ratio", &ards::RefineParams::max_error_ratio)
       .def_readwrite("min_variance", &ards::RefineParams::min_variance)
       .def_readwrite("max_change_px", &ards::RefineParams::max_change_px)
+      .def_readwrite("prefilter_sigma", &ards::RefineParams::prefilter_sigma)
       .def("validate", &ards::RefineParams::validate);
 
   py::class_<ards::HsvRange>(m, "HsvRange")

@@ -48,80 +48,157 @@ struct Level {
   cv::Rect out;  // region of the disparity at this level, in this level's work coordinates
 };
 
-// Gauss-Newton on one level, inverse compositional: the gradient is the left image's, so the
-// window Hessian sum(Lx^2) is computed once per level and each step needs one warp of the right
-// image and one box filter. `d` (CV_32F, out-sized, finite) is updated in place. Steps use
-// bilinear warping except the last one at full resolution (`final_level`), which warps bicubically
-// (params.cubic) and also yields the quality maps: window SSD / window variance of the left image,
-// and that variance (`ratio`, `variance`; only filled when `final_level`).
+// Lanczos-4 weights (8 taps) tabulated at 1/1024 px, each row normalised to sum 1. A 1-D
+// Lanczos warp has a far smaller phase error than bicubic interpolation, whose fraction-dependent
+// bias (up to ~0.035 px on sharp texture) would otherwise reappear as a mild pixel locking.
+class LanczosTable {
+ public:
+  static constexpr int kSteps = 1024;
+  LanczosTable() : w_(static_cast<size_t>(kSteps + 1) * 8) {
+    for (int s = 0; s <= kSteps; ++s) {
+      const double f = static_cast<double>(s) / kSteps;
+      double sum = 0;
+      double tmp[8];
+      for (int k = 0; k < 8; ++k) {
+        const double x = (k - 3) - f;  // taps at i-3 .. i+4 for a sample at i + f
+        double v = 1.0;
+        if (std::abs(x) > 1e-12) {
+          const double px = CV_PI * x;
+          v = std::abs(x) < 4.0 ? 4.0 * std::sin(px) * std::sin(px / 4.0) / (px * px) : 0.0;
+        }
+        tmp[k] = v;
+        sum += v;
+      }
+      for (int k = 0; k < 8; ++k)
+        w_[static_cast<size_t>(s) * 8 + static_cast<size_t>(k)] = static_cast<float>(tmp[k] / sum);
+    }
+  }
+  const float* weights(float frac) const { return &w_[static_cast<size_t>(std::lround(frac * kSteps)) * 8]; }
+
+ private:
+  std::vector<float> w_;
+};
+
+const LanczosTable& lanczos() {
+  static const LanczosTable table;
+  return table;
+}
+
+// Rw(y, x) = R(out.y + y, out.x + x - d(y, x)): the right image warped along its rows (the
+// epipolar lines), with Lanczos-4 (`fine`) or linear interpolation, clamped at the borders.
+void warp_rows(const cv::Mat& R, const cv::Rect& out, const cv::Mat& d, bool fine, cv::Mat& Rw) {
+  Rw.create(out.size(), CV_32F);
+  const int w = R.cols;
+  const LanczosTable& tab = lanczos();
+  for (int y = 0; y < out.height; ++y) {
+    const float* src = R.ptr<float>(y + out.y);
+    const float* dp = d.ptr<float>(y);
+    float* o = Rw.ptr<float>(y);
+    for (int x = 0; x < out.width; ++x) {
+      const float pos = static_cast<float>(x + out.x) - dp[x];
+      const float fl = std::floor(pos);
+      const int i = static_cast<int>(fl);
+      const float f = pos - fl;
+      if (fine) {
+        const float* k = tab.weights(f);
+        float v = 0;
+        if (i - 3 >= 0 && i + 4 < w) {
+          const float* s0 = src + i - 3;
+          for (int t = 0; t < 8; ++t) v += k[t] * s0[t];
+        } else {
+          for (int t = 0; t < 8; ++t) v += k[t] * src[std::clamp(i - 3 + t, 0, w - 1)];
+        }
+        o[x] = v;
+      } else {
+        const int a = std::clamp(i, 0, w - 1), b = std::clamp(i + 1, 0, w - 1);
+        o[x] = src[a] + f * (src[b] - src[a]);
+      }
+    }
+  }
+}
+
+// Window mean with a triangular (tent) weight of base 2r+1: two box filters of r+1. Its
+// frequency response is a squared sinc, never negative. That matters: every pixel updates its own
+// disparity from residuals its neighbours computed with theirs, a Jacobi-like iteration that a
+// plain box window (whose response has negative lobes) makes unstable for error patterns of a
+// few pixels' period, which then grow with every step.
+void window_mean(const cv::Mat& src, cv::Mat& dst, int radius) {
+  const cv::Size k(radius + 1, radius + 1);
+  cv::Mat tmp;
+  cv::boxFilter(src, tmp, CV_32F, k, cv::Point(-1, -1), true, cv::BORDER_REFLECT);
+  cv::boxFilter(tmp, dst, CV_32F, k, cv::Point(-1, -1), true, cv::BORDER_REFLECT);
+}
+
+// Gauss-Newton on one level, inverse compositional (the gradient is the left image's, so the
+// window Hessian sum(Lx^2) is computed once per level), each pixel with its own disparity over
+// its whole window. Warping every window by its centre's disparity would cost a warp per pixel;
+// instead the residual a neighbour x' computed with its own d(x') is carried to the centre's
+// d(x) to first order, e_x(x') = e(x') + Lx(x') (d(x) - d(x')), which makes the step
+//     d(x) <- [S(Lx^2 d) - S(Lx e)] / S(Lx^2)        (S: window sum)
+// so each step needs one warp of the right image along its rows and one window filter. Coarse
+// levels warp linearly, the full-resolution level (`final_level`) with Lanczos-4 (params.lanczos;
+// linear otherwise); its last step also yields the quality maps: window SSD / window variance of
+// the left image (`ratio`) and that variance (`variance`).
 void refine_level(const Level& lv, cv::Mat& d, const RefineParams& p, bool final_level, cv::Mat& ratio,
                   cv::Mat& variance) {
-  const cv::Size ksize(2 * p.window_radius + 1, 2 * p.window_radius + 1);
   const cv::Mat Lo = lv.L(lv.out);
   cv::Mat Lx, A;
   grad_x(Lo, Lx);  // a ROI: the border pixels come from the surrounding work image
   const int rows = lv.out.height, cols = lv.out.width;
-  cv::boxFilter(Lx.mul(Lx), A, CV_32F, ksize, cv::Point(-1, -1), true, cv::BORDER_REFLECT);
-  cv::Mat mapx(rows, cols, CV_32F), mapy(rows, cols, CV_32F);
-  for (int y = 0; y < rows; ++y) {
-    float* my = mapy.ptr<float>(y);
-    for (int x = 0; x < cols; ++x) my[x] = static_cast<float>(y + lv.out.y);
-  }
-  cv::Mat Rw, ge1(rows, cols, CV_32F), ge4, sums;
-  if (final_level) ge4.create(rows, cols, CV_32FC4);
+  const cv::Mat Lx2 = Lx.mul(Lx);
+  window_mean(Lx2, A, p.window_radius);
+  cv::Mat Rw, acc, sums;
   for (int it = 0; it < p.iterations; ++it) {
     const bool last = final_level && it == p.iterations - 1;
+    warp_rows(lv.R, lv.out, d, final_level && p.lanczos, Rw);
+    const int cn = last ? 3 : 2;
+    acc.create(rows, cols, CV_MAKETYPE(CV_32F, cn));
     for (int y = 0; y < rows; ++y) {
+      const float* l = Lo.ptr<float>(y);
+      const float* lx = Lx.ptr<float>(y);
+      const float* lx2 = Lx2.ptr<float>(y);
+      const float* r = Rw.ptr<float>(y);
       const float* dp = d.ptr<float>(y);
-      float* mx = mapx.ptr<float>(y);
-      for (int x = 0; x < cols; ++x) mx[x] = static_cast<float>(x + lv.out.x) - dp[x];
-    }
-    cv::remap(lv.R, Rw, mapx, mapy, last && p.cubic ? cv::INTER_CUBIC : cv::INTER_LINEAR,
-              cv::BORDER_REPLICATE);
-    if (!last) {
-      for (int y = 0; y < rows; ++y) {
-        const float* l = Lo.ptr<float>(y);
-        const float* lx = Lx.ptr<float>(y);
-        const float* r = Rw.ptr<float>(y);
-        float* o = ge1.ptr<float>(y);
-        for (int x = 0; x < cols; ++x) o[x] = lx[x] * (l[x] - r[x]);
-      }
-    } else {
-      for (int y = 0; y < rows; ++y) {
-        const float* l = Lo.ptr<float>(y);
-        const float* lx = Lx.ptr<float>(y);
-        const float* r = Rw.ptr<float>(y);
-        cv::Vec4f* o = ge4.ptr<cv::Vec4f>(y);
-        for (int x = 0; x < cols; ++x) {
-          const float e = l[x] - r[x];
-          o[x] = cv::Vec4f(lx[x] * e, e * e, l[x], l[x] * l[x]);
-        }
+      float* o = acc.ptr<float>(y);
+      for (int x = 0; x < cols; ++x, o += cn) {
+        const float e = l[x] - r[x];
+        o[0] = lx[x] * e;
+        o[1] = lx2[x] * dp[x];
+        if (last) o[2] = e * e;
       }
     }
-    cv::boxFilter(last ? ge4 : ge1, sums, CV_32F, ksize, cv::Point(-1, -1), true, cv::BORDER_REFLECT);
-    const int cn = sums.channels();
-    if (last) {
-      ratio.create(rows, cols, CV_32F);
-      variance.create(rows, cols, CV_32F);
-    }
+    window_mean(acc, sums, p.window_radius);
     for (int y = 0; y < rows; ++y) {
       const float* s = sums.ptr<float>(y);
       const float* a = A.ptr<float>(y);
       float* dp = d.ptr<float>(y);
       for (int x = 0; x < cols; ++x) {
         const float* sx = s + x * cn;
-        // L(x + delta) ~ R(x - d)  =>  delta = -sum(Lx e) / sum(Lx^2), and d <- d + delta.
-        const float step = a[x] > 1e-6f ? std::clamp(-sx[0] / a[x], -1.0f, 1.0f) : 0.0f;
-        dp[x] += step;
+        if (a[x] <= 1e-6f) continue;
+        const float target = (sx[1] - sx[0]) / a[x];
+        dp[x] += std::clamp(target - dp[x], -1.0f, 1.0f);
       }
-      if (last) {
+    }
+    if (last) {
+      // The left image's window variance does not depend on d: computed once, here.
+      cv::Mat lm(rows, cols, CV_32FC2), lsum;
+      for (int y = 0; y < rows; ++y) {
+        const float* l = Lo.ptr<float>(y);
+        cv::Vec2f* o = lm.ptr<cv::Vec2f>(y);
+        for (int x = 0; x < cols; ++x) o[x] = cv::Vec2f(l[x], l[x] * l[x]);
+      }
+      window_mean(lm, lsum, p.window_radius);
+      ratio.create(rows, cols, CV_32F);
+      variance.create(rows, cols, CV_32F);
+      for (int y = 0; y < rows; ++y) {
+        const float* s = sums.ptr<float>(y);
+        const cv::Vec2f* ls = lsum.ptr<cv::Vec2f>(y);
         float* rp = ratio.ptr<float>(y);
         float* vp = variance.ptr<float>(y);
         for (int x = 0; x < cols; ++x) {
-          const float* sx = s + x * cn;
-          const float var = std::max(sx[3] - sx[2] * sx[2], 0.0f);
+          const float var = std::max(ls[x][1] - ls[x][0] * ls[x][0], 0.0f);
           vp[x] = var;
-          rp[x] = var > 1e-9f ? sx[1] / var : std::numeric_limits<float>::infinity();
+          rp[x] = var > 1e-9f ? s[x * 3 + 2] / var : std::numeric_limits<float>::infinity();
         }
       }
     }
@@ -155,6 +232,8 @@ void RefineParams::validate() const {
   if (!(max_error_ratio > 0)) bad("stereo.refine.max_error_ratio", max_error_ratio, "must be > 0");
   if (!(min_variance >= 0)) bad("stereo.refine.min_variance", min_variance, "must be >= 0");
   if (!(max_change_px > 0)) bad("stereo.refine.max_change_px", max_change_px, "must be > 0");
+  if (!(prefilter_sigma >= 0 && prefilter_sigma <= 5))
+    bad("stereo.refine.prefilter_sigma", prefilter_sigma, "must be 0..5");
 }
 
 MatchRegion plan_region(const cv::Rect& out, const cv::Size& image, int min_disparity, int num_disparities,
@@ -237,8 +316,15 @@ cv::Mat refine_disparity(const cv::Mat& left_work, const cv::Mat& right_work, co
   }
 
   std::vector<Level> pyr(static_cast<size_t>(n_levels));
-  pyr[0].L = left_work;
-  pyr[0].R = right_work;
+  if (p.prefilter_sigma > 0) {
+    // Interpolating a warped image is only exact for band-limited content: a light blur of both
+    // images removes the highest frequencies, whose interpolation error biases the estimate.
+    cv::GaussianBlur(left_work, pyr[0].L, cv::Size(), p.prefilter_sigma, 0, cv::BORDER_REPLICATE);
+    cv::GaussianBlur(right_work, pyr[0].R, cv::Size(), p.prefilter_sigma, 0, cv::BORDER_REPLICATE);
+  } else {
+    pyr[0].L = left_work;
+    pyr[0].R = right_work;
+  }
   pyr[0].out = region.out_in_work();
   for (int k = 1; k < n_levels; ++k) {
     auto& lv = pyr[static_cast<size_t>(k)];

@@ -3,12 +3,13 @@
 // its disparity range needs, then sub-pixel refinement against the images.
 //
 // Why refinement: at 500 mm one pixel of disparity is ~0.13 mm of depth here, and SGBM's parabola
-// interpolation is biased towards whole pixels ("pixel locking"). refine_disparity() runs a dense,
-// window-aggregated 1-D Lucas-Kanade registration of the right image against the left along the
-// epipolar line: per pixel, Gauss-Newton steps (inverse compositional, the left image's gradient)
-// that minimise the SSD over a (2r+1)^2 window of L(x) - R(x - d), coarse to fine when the start
-// is far, the final step with bicubic warping (bilinear interpolation itself biases the estimate
-// by the fractional shift). It has no discrete cost curve, so nothing pulls it to whole pixels.
+// interpolation is biased towards whole pixels ("pixel locking"). refine_disparity() runs a dense
+// 1-D Lucas-Kanade registration of the right image against the left along the epipolar lines:
+// per pixel, Gauss-Newton steps (inverse compositional, the left image's gradient) minimising the
+// SSD of L(x) - R(x - d) over a tent-weighted (2r+1)^2 window, every pixel with its own d over its
+// window (to first order), coarse to fine when the start is far, and warps at full resolution
+// with Lanczos-4 (bilinear and bicubic interpolation bias the estimate by the fractional shift,
+// up to ~0.04 px). It has no discrete cost curve, so nothing pulls it to whole pixels.
 
 #include "ards/calibration.hpp"
 
@@ -37,10 +38,11 @@ struct RefineParams {
   int window_radius = 4;         // window (2r+1)^2 pixels
   int iterations = 4;            // Gauss-Newton steps per pyramid level
   int pyramid_levels = 2;        // coarse to fine when tracking from the baseline (1 = full resolution only)
-  bool cubic = true;             // bicubic warping at full resolution (less bias than bilinear)
+  bool lanczos = true;           // Lanczos-4 warping at full resolution (linear: faster, biased)
   double max_error_ratio = 0.5;  // window SSD / window variance of the left image above this: invalid
   double min_variance = 1.0;     // grey levels^2 in the window below this: no texture, invalid
   double max_change_px = 8.0;    // refined minus initial disparity beyond this: invalid
+  double prefilter_sigma = 0.0;  // Gaussian blur of both images first (px): less interpolation bias
   void validate() const;
 };
 

@@ -73,10 +73,11 @@ class RefineConfig:
     window_radius: int = field(default=4, metadata={"min": 1, "max": 15})
     iterations: int = field(default=4, metadata={"min": 1, "max": 50})
     pyramid_levels: int = field(default=2, metadata={"min": 1, "max": 4})
-    cubic: bool = True
+    lanczos: bool = True
     max_error_ratio: float = field(default=0.5, metadata={"min": 0.0})
     min_variance: float = field(default=1.0, metadata={"min": 0.0})
     max_change_px: float = field(default=8.0, metadata={"min": 0.1})
+    prefilter_sigma: float = field(default=0.0, metadata={"min": 0.0, "max": 5.0})
 
 
 @dataclass
