@@ -166,6 +166,7 @@ class Sampler:
         t_end = math.inf if duration_s is None else t_start + duration_s
         next_progress = t_start + 5.0
         self.start()
+        t_mark = self.clock()  # from here to the end of the next poll counts as busy
         while not should_stop():
             now = self.clock()
             if now >= t_end:
@@ -177,14 +178,16 @@ class Sampler:
                 next_progress += 5.0
             # Wake for the next conversion, the status, or a command (at most 20 ms late).
             t_poll_end = self.clock()
-            self.stalls.note_busy(t_poll_end - now, self.source.nominal_rate_hz)
+            self.stalls.note_busy(t_poll_end - t_mark, self.source.nominal_rate_hz)
+            t_mark = t_poll_end
             wake = min(self.next_due(), t_end, t_poll_end + 0.02)
             if wake > t_poll_end:
                 if self._running:
                     self.source.wait(wake - t_poll_end)
                 else:
                     self.bus.handle(wake - t_poll_end)
-                self.stalls.note_late(self.clock() - wake, self.source.nominal_rate_hz)
+                t_mark = self.clock()
+                self.stalls.note_late(t_mark - wake, self.source.nominal_rate_hz)
         self.stop()
         self._drain_after_stop()
         self.close()
