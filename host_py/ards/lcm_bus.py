@@ -152,13 +152,17 @@ class Bus:
 
     def handle(self, timeout_s: float = 0.0) -> bool:
         """Dispatch at most one message; wait up to ``timeout_s``. True if one was handled."""
-        if timeout_s <= 0:
-            readable, _, _ = select.select([self.lc.fileno()], [], [], 0)
-            if not readable:
-                return False
-            self.lc.handle()
-            return True
-        return self.lc.handle_timeout(int(timeout_s * 1000)) > 0
+        try:
+            if timeout_s <= 0:
+                readable, _, _ = select.select([self.lc.fileno()], [], [], 0)
+                if not readable:
+                    return False
+                self.lc.handle()
+                return True
+            return self.lc.handle_timeout(int(timeout_s * 1000)) > 0
+        except (OSError, InterruptedError):
+            # A signal (SIGTERM, Ctrl-C) interrupts the wait: lcm reports -1; not a bus fault.
+            return False
 
     def drain(self, max_messages: int = 10_000) -> int:
         """Dispatch every message already waiting; returns how many were handled."""

@@ -11,6 +11,7 @@ torn image.
 from __future__ import annotations
 
 import struct
+import time
 from dataclasses import dataclass
 from multiprocessing import resource_tracker, shared_memory
 
@@ -91,13 +92,19 @@ class ShmFrame:
 
 
 class ShmReader:
-    def __init__(self, name: str) -> None:
-        try:
-            self.shm = shared_memory.SharedMemory(name=name)
-        except FileNotFoundError:
-            raise FileNotFoundError(
-                f"no shared-memory camera {name!r} (is the simulated rig or frame bridge running?)"
-            ) from None
+    def __init__(self, name: str, wait_s: float = 0.0) -> None:
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                self.shm = shared_memory.SharedMemory(name=name)
+                break
+            except FileNotFoundError:
+                if time.monotonic() >= deadline:
+                    raise FileNotFoundError(
+                        f"no shared-memory camera {name!r} "
+                        "(is the simulated rig or frame bridge running?)"
+                    ) from None
+                time.sleep(0.05)
         # Python 3.11's resource tracker would unlink, at this reader's exit, a segment that
         # another process owns; stop it tracking ours unless the writer is in this process.
         if name not in _CREATED_HERE:

@@ -23,6 +23,10 @@ SUBCOMMANDS: list[str] = [
     "deflection",
     "calibrate",
     "sim",
+    "vision",
+    "supervisor",
+    "up",
+    "replay",
 ]
 
 

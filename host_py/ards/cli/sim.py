@@ -63,6 +63,16 @@ def run_arm(args: argparse.Namespace) -> int:
                 f"--can {args.can!r}: expected INTERFACE:CHANNEL, e.g. udp_multicast:239.255.1.2"
             )
         node = world.can_node(can.Bus(interface=iface, channel=channel))
+    from ards.rig.sim_extras import SimRigExtras
+
+    extras = SimRigExtras(
+        world,
+        stereo_shm=args.stereo_shm,
+        overview_shm=args.overview_shm,
+        files_dir=args.files_out,
+        score_out=args.score_out,
+    )
+    extras.start()
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("now", True))
     end = None if args.duration is None else start + args.duration
@@ -92,6 +102,8 @@ def run_arm(args: argparse.Namespace) -> int:
                 )
     except KeyboardInterrupt:
         pass
+    finally:
+        extras.close()
     return 0
 
 
@@ -160,6 +172,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "arm_fault); may repeat",
     )
     a.add_argument("--can", metavar="INTERFACE:CHANNEL", help="also run the CAN sensor node")
+    a.add_argument("--stereo-shm", metavar="NAME", help="render the MSCS pair into shared memory")
+    a.add_argument("--overview-shm", metavar="NAME", help="render the overview into shared memory")
+    a.add_argument(
+        "--files-out",
+        metavar="DIR",
+        help="write the calibration files (mscs.yaml, overview.json, sampler.toml)",
+    )
+    a.add_argument("--score-out", metavar="FILE", help="write the ground-truth score at exit")
     a.set_defaults(func=run_arm)
 
     s = ssub.add_parser("scenarios", help="list the scenarios")

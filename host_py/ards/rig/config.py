@@ -1,0 +1,40 @@
+"""``ards up --config rig.toml``: the processes of a real rig (see deploy/RIG.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class VisionProcessConfig:
+    stereo: str = "cv:0,1"  # camera spec: cv:LEFT,RIGHT (device index or path) or shm:NAME
+    calib: str = "/etc/ards/mscs.yaml"
+    detector_config: str = ""  # "" = the shipped detector.toml
+    rate_hz: float = field(default=20.0, metadata={"min": 1.0})
+
+
+@dataclass
+class SupervisorProcessConfig:
+    overview: str = "cv:2"
+    overview_calib: str = "/etc/ards/overview.json"
+    workflow_config: str = ""  # "" = the paper's values
+    model: str = ""  # "" = the shipped completion CNN
+    wait_for_start: bool = True  # the operator starts the trial (g, or SUPERVISOR_COMMAND start)
+
+
+@dataclass
+class CommandConfig:
+    command: list[str] = field(default_factory=list)  # [] = not started by `ards up`
+
+
+@dataclass
+class RigConfig:
+    lcm_url: str = "udpm://239.255.76.67:7667?ttl=1"
+    channel_suffix: str = ""
+    out_dir: str = "runs"
+    vision: VisionProcessConfig = field(default_factory=VisionProcessConfig)
+    supervisor: SupervisorProcessConfig = field(default_factory=SupervisorProcessConfig)
+    # The arm bridge speaks ARM_COMMAND / ARM_STATE to the robot (deploy/RIG.md has the contract).
+    arm_bridge: CommandConfig = field(default_factory=CommandConfig)
+    # The sampler normally runs on the Pi under systemd; give a command to run it here instead.
+    sampler: CommandConfig = field(default_factory=CommandConfig)
