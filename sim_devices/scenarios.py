@@ -42,6 +42,7 @@ class Scenario:
     past_mm: np.ndarray | None = None
     faults: list[FaultSpec] = field(default_factory=list)
     description: str = ""
+    bridge_angle_rad: float | None = None  # single-bridge: where the bridge is (tests aim by it)
 
     def apply_groove(self, groove: Groove, burr_radius_mm: float) -> None:
         if self.completion is None:
@@ -119,16 +120,15 @@ def single_bridge(seed: int, pop: EggPopulation) -> Scenario:
     win = _arc_window(centre, width, 0.1 / 4.0)
     comp = np.where(win > 0.02, 1.0 - win * h_bridge / thick, 1.0)
     past = np.where(comp >= 1.0, rng.uniform(0.0, 0.02, RING_BINS), 0.0)
-    sc = Scenario(
+    return Scenario(
         "single-bridge",
         seed,
         egg,
         comp,
         past,
         description=f"cut through except one bridge at {math.degrees(centre):.0f} deg",
+        bridge_angle_rad=float(centre),
     )
-    sc.bridge_angle_rad = float(centre)  # type: ignore[attr-defined]
-    return sc
 
 
 def detachable(seed: int, pop: EggPopulation) -> Scenario:
