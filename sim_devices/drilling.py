@@ -10,10 +10,11 @@ step, on the groove cells under the ball:
   flap side (share phi of the load, through the flap model's compliance) and the shell side.
   F = k_eff * w, 1/k_eff = 1/k_clamp + 1/k_floor + phi^2 c_flap + (1 - phi)^2 / k_shell.
 * Removal follows a Preston law: bone volume removed per second = c_cut * s * F (s = spindle
-  speed fraction, c_cut per egg). The step solves V(w) = c_cut * s * k_eff * w * dt, where V(w) is
-  the bone above the ball raised by w, then cuts the cells down to the raised ball. A moving burr
-  therefore leaves a residual w each pass (larger for fast feed, thin floor, soft egg); later
-  passes at the same depth remove it geometrically, which is why Repeat Drilling works.
+  speed fraction, c_cut per egg). The step solves V(w) = c_cut * s * k_eff * w * dt exactly,
+  where V(w) is the bone above the ball raised by w, then cuts the cells down to the raised ball.
+  A moving burr therefore leaves a residual w each pass (larger for fast feed, thin floor, soft
+  egg); later passes at the same depth remove it geometrically, which is why Repeat Drilling
+  works.
 * Slivers of bone thinner than h_bt (0.025-0.040 mm, per egg) that the spinning burr touches
   crumble through. Cuts deeper than the inner surface go into the membrane (recorded).
 
@@ -208,26 +209,30 @@ class DrillContact:
         )
 
     def _solve_yield(self, a: np.ndarray, cap: np.ndarray, cc: float, w_hi: float) -> float:
-        """w in [0, w_hi] with sum(clip(a - w, 0, cap)) = cc * w (safeguarded Newton)."""
-        pos = a > 0
-        a, cap = a[pos], cap[pos]  # only cells the ball reaches can take part
-        lo, hi = 0.0, w_hi
-        w = min(max(self._w_prev, 0.0), w_hi)
-        for _ in range(6):
-            e = a - w
-            live = (e > 0) & (e < cap)
-            g = float(np.minimum(np.maximum(e, 0.0), cap).sum()) - cc * w
-            if g > 0:
-                lo = w
-            else:
-                hi = w
-            w_new = w + g / (float(live.sum()) + cc)
-            if not (lo < w_new < hi):
-                w_new = 0.5 * (lo + hi)
-            if abs(w_new - w) < 2e-7:
-                return w_new
-            w = w_new
-        return w
+        """The w in [0, w_hi] with V(w) = sum(clip(a - w, 0, cap)) = cc * w, exactly.
+
+        V(w) = P(w; a) - P(w; a - cap) with P(w; x) = sum((x - w)+), piecewise linear with its
+        kinks at a and a - cap; P at many w at once is a searchsorted into the sorted x and its
+        suffix sums. g(w) = V(w) - cc w is decreasing, g(0) >= 0 >= g(w_hi): find the kink
+        interval where g changes sign and solve the linear piece there.
+        """
+        keep = (a > 0) & (cap > 0)
+        x1 = np.sort(a[keep])
+        if x1.size == 0:
+            return 0.0
+        x2 = np.sort(a[keep] - cap[keep])
+        n = x1.size
+        s1 = np.concatenate([np.cumsum(x1[::-1])[::-1], [0.0]])
+        s2 = np.concatenate([np.cumsum(x2[::-1])[::-1], [0.0]])
+        b = np.unique(np.clip(np.concatenate([x1, x2, [0.0, w_hi]]), 0.0, w_hi))
+        k1 = np.searchsorted(x1, b, side="right")
+        k2 = np.searchsorted(x2, b, side="right")
+        g = (s1[k1] - b * (n - k1)) - (s2[k2] - b * (n - k2)) - cc * b
+        idx = int(np.argmax(g <= 0.0))
+        if idx == 0:
+            return float(b[0])
+        w0, w1, g0, g1 = b[idx - 1], b[idx], g[idx - 1], g[idx]
+        return float(w0 + (w1 - w0) * g0 / (g0 - g1)) if g0 != g1 else float(w1)
 
     def _cut(
         self,
