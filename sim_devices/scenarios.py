@@ -1,8 +1,8 @@
 """Scenarios by name, each seedable: an egg plus the state drilling has left it in.
 
 * ``fresh``: an undrilled egg, no flaw;
-* ``near-complete-attached``: ~85 % average completion, 3-5 bridges of 0.10-0.20 mm bone about
-  1 mm wide, the rest cut through;
+* ``near-complete-attached``: ~85 % average completion, uneven: cut through over 0-40 % of the
+  path, thin residual bone elsewhere, and 3-5 bridges of 0.10-0.20 mm bone about 1 mm wide;
 * ``single-bridge``: cut through except one bridge (0.18-0.25 mm bone, 0.9-1.3 mm wide);
 * ``detachable``: cut through everywhere, 0-0.03 mm into the membrane (within its tolerance);
 * ``over-drilled``: cut through, 0.08-0.20 mm into the membrane over 60-180 deg (damaged);
@@ -81,7 +81,7 @@ def near_complete_attached(seed: int, pop: EggPopulation) -> Scenario:
     egg = _egg(seed, pop)
     rng = np.random.default_rng([seed, 0x5C1])
     thick = EggGeometry(egg, pop).thickness_mm
-    base = 1.0 + 0.06 * _smooth(rng)
+    base = 1.0 + 0.15 * _smooth(rng)
     n_bridges = int(rng.integers(3, 6))
     centres = rng.uniform(0, 2 * math.pi) + np.arange(n_bridges) * 2 * math.pi / n_bridges
     centres += rng.normal(0, 0.25, n_bridges)
