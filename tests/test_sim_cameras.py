@@ -142,3 +142,25 @@ def test_attached_flap_stays_non_detachable_at_the_force_limit(tmp_path) -> None
     assert frame is not None
     r = det.process(frame.left, frame.right)
     assert r.state == vision.STATE_NON_DETACHABLE and abs(r.d_mean_mm) < 0.05
+
+
+def test_a_crack_while_drilling_shows_as_deflection(tmp_path) -> None:
+    from sim_devices.scripted import circle_path, drill_pass
+
+    world = World("crack", 3)
+    cam = world.stereo_camera()
+    det = vision.DeflectionDetector(cam.write_calibration(tmp_path / "mscs.yaml"))
+    frame = cam.read()
+    det.set_baseline(frame.left, frame.right)
+    before = det.process(frame.left, frame.right)
+    assert abs(before.d_mean_mm) < 0.02
+    n = 64
+    a = np.arange(n) * 2 * np.pi / n
+    zs = scorer.surface_z(world, 4 * np.cos(a), 4 * np.sin(a))
+    t = np.interp(a, world._geo.bin_angles, world._groove.thickness, period=2 * np.pi)
+    drill_pass(world, circle_path(zs - 0.75 * t))
+    assert scorer.score(world).cracked
+    world.step(0.05)
+    frame = cam.read()
+    after = det.process(frame.left, frame.right)
+    assert after.d_mean_mm > 0.08  # the flap has dropped: the monitor sees it
