@@ -90,6 +90,7 @@ def _thin_residual_world(seed: int, residual_mm: float) -> World:
     return World(sc, seed)
 
 
+@pytest.mark.slow
 def test_shell_flex_leaves_residual_bone_that_repeat_passes_remove() -> None:
     world = _thin_residual_world(7, 0.10)
     # A fixed trajectory 0.015 mm short of the inner surface, repeated as Repeat Drilling does:
@@ -115,6 +116,7 @@ def test_shell_flex_leaves_residual_bone_that_repeat_passes_remove() -> None:
     assert not scorer.score(world).membrane_damaged
 
 
+@pytest.mark.slow
 def test_single_pass_cuts_less_than_commanded_and_slower_feed_cuts_more() -> None:
     cut = {}
     for feed in (0.5, 2.0):
@@ -124,6 +126,7 @@ def test_single_pass_cuts_less_than_commanded_and_slower_feed_cuts_more() -> Non
     assert 0.0 < cut[2.0] < cut[0.5] < 0.05
 
 
+@pytest.mark.slow
 def test_drilling_thrust_reaches_the_force_sensor() -> None:
     world = World("fresh", 9)
     assert world.force_input_n() == 0.0
@@ -133,6 +136,7 @@ def test_drilling_thrust_reaches_the_force_sensor() -> None:
     assert world.force_input_n() == 0.0
 
 
+@pytest.mark.slow
 def test_crack_moves_the_flap_while_drilling() -> None:
     world = World("crack", 3)
     before = scorer.flap_deflection_mm(world)

@@ -22,6 +22,7 @@ def detachable_rig(tmp_path_factory: pytest.TempPathFactory):
     return world, cam, path
 
 
+@pytest.mark.slow
 def test_stereo_source_paces_frames_and_freezes() -> None:
     world = World("fresh", 1)
     cam = world.stereo_camera(fps=20.0)
@@ -41,6 +42,7 @@ def test_stereo_source_paces_frames_and_freezes() -> None:
     assert f3 is not None and f3.seq == 3
 
 
+@pytest.mark.slow
 def test_overview_source_shows_the_groove() -> None:
     fresh = World("fresh", 3).overview_camera().read()
     drilled = World("detachable", 3).overview_camera().read()
@@ -61,6 +63,7 @@ def test_overview_source_shows_the_groove() -> None:
     assert abs(a - b) > 10  # the groove along the path looks different from the shell
 
 
+@pytest.mark.slow
 def test_rendered_depth_matches_the_true_surface(detachable_rig) -> None:
     world, cam, calib_path = detachable_rig
     frame = cam.read()
@@ -92,6 +95,7 @@ def _true_d_mean(cam, height_now, height_base, result, rect) -> float:
     return float(dz[inner].mean() - dz[outer].mean())
 
 
+@pytest.mark.slow
 def test_flap_deflection_through_the_vision_core_within_0_02_mm(detachable_rig) -> None:
     world, cam, calib_path = detachable_rig
     det = vision.DeflectionDetector(calib_path)
@@ -125,6 +129,7 @@ def test_flap_deflection_through_the_vision_core_within_0_02_mm(detachable_rig) 
     assert checked[0][2] == vision.STATE_NON_DETACHABLE
 
 
+@pytest.mark.slow
 def test_attached_flap_stays_non_detachable_at_the_force_limit(tmp_path) -> None:
     world = World("near-complete-attached", 2)
     cam = world.stereo_camera()
@@ -144,6 +149,7 @@ def test_attached_flap_stays_non_detachable_at_the_force_limit(tmp_path) -> None
     assert r.state == vision.STATE_NON_DETACHABLE and abs(r.d_mean_mm) < 0.05
 
 
+@pytest.mark.slow
 def test_a_crack_while_drilling_shows_as_deflection(tmp_path) -> None:
     from sim_devices.scripted import circle_path, drill_pass
 

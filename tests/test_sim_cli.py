@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 
 def ards(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
@@ -14,6 +16,7 @@ def ards(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+@pytest.mark.slow
 def test_scenarios_and_score_as_json(tmp_path: Path) -> None:
     r = ards("scenarios", "--json")
     assert r.returncode == 0, r.stderr
@@ -30,6 +33,7 @@ def test_scenarios_and_score_as_json(tmp_path: Path) -> None:
     assert Path(paths["overview"]).exists()
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line_and_non_zero(tmp_path: Path) -> None:
     r = ards("score", "--scenario", "boiled")
     assert r.returncode == 2 and "unknown scenario 'boiled'" in r.stderr

@@ -95,6 +95,7 @@ def test_arm_fault_stops_the_arm_and_shows_in_arm_state() -> None:
     assert world.arm.fault == 0  # the injected fault had a duration
 
 
+@pytest.mark.slow
 def test_camera_freeze_is_scheduled_by_time() -> None:
     world = World("fresh", 4)
     world.inject(FaultSpec("camera_freeze", start_s=0.2, duration_s=0.3))

@@ -53,6 +53,7 @@ def _press(world: World, depth_mm: float) -> None:
     drv.send(MODE_MOVE_TO, target=(-2.0, 1.0, zs - depth_mm), max_speed=0.05)
 
 
+@pytest.mark.slow
 def test_sampler_reads_the_contact_force_through_the_ads1115() -> None:
     world = World("fresh", 21)
     world.step(0.01)
@@ -89,6 +90,7 @@ def test_sampler_reads_the_contact_force_through_the_ads1115() -> None:
     assert 125 <= rate <= 140  # 128 SPS, the chip's oscillator 3 % fast
 
 
+@pytest.mark.slow
 def test_sampler_reads_the_contact_force_through_the_can_node() -> None:
     world = World("fresh", 22)
     world.step(0.01)
