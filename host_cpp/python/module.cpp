@@ -38,6 +38,9 @@ const std::vector<int> kImageChannels{3, 1};
 PYBIND11_MODULE(_host, m) {
   m.doc() = "ARDS C++ vision core (stereo depth, deflection detector). Use ards.vision.";
   m.def("build_info", &ards::build_info, "Library versions this module was built against.");
+  m.def("set_num_threads", &cv::setNumThreads, py::arg("n"),
+        "Threads OpenCV's C++ core may use (the vision core's own loops follow it too).");
+  m.def("get_num_threads", &cv::getNumThreads);
 
   py::class_<ards::StereoCalibration>(m, "StereoCalibration")
       .def_static("load", &ards::StereoCalibration::load, py::arg("path"),
@@ -195,6 +198,12 @@ PYBIND11_MODULE(_host, m) {
                              [](const ards::DeflectionResult& r) {
                                py::dict d;
                                for (const auto& [k, v] : r.stage_ms) d[py::str(k)] = v;
+                               return d;
+                             })
+      .def_property_readonly("stage_cpu_ms",
+                             [](const ards::DeflectionResult& r) {
+                               py::dict d;
+                               for (const auto& [k, v] : r.stage_cpu_ms) d[py::str(k)] = v;
                                return d;
                              })
       .def_property_readonly("crop", [](const ards::DeflectionResult& r) { return rect_tuple(r.crop); })

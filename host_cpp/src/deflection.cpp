@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
@@ -64,6 +65,13 @@ double robust_mean(std::vector<float>& values, double outlier, int& used) {
     ++used;
   }
   return used > 0 ? sum / used : 0.0;
+}
+
+// CPU time of the whole process (all threads), ms: what a stage costs when the machine is busy.
+double process_cpu_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
 }
 
 }  // namespace
@@ -130,6 +138,18 @@ DeflectionDetector::DeflectionDetector(const StereoCalibration& calib, const Det
   const auto outer_poly = shifted(path_polygon(params_.outer_margin_mm));
   cv::fillPoly(inner_seed_, std::vector<std::vector<cv::Point>>{inner_poly}, cv::Scalar(255));
   cv::fillPoly(outer_seed_, std::vector<std::vector<cv::Point>>{outer_poly}, cv::Scalar(0));
+  band_ = (cv::boundingRect(outer_poly) + cv::Size(6, 6) - cv::Point(3, 3)) &
+          cv::Rect(cv::Point(0, 0), region_.out.size());
+
+  // The parts of the work images tracking reads: the crop plus the window padding on the left,
+  // and on the right what the crop's disparity range reaches.
+  const cv::Rect o = region_.out_in_work();
+  const cv::Rect all(cv::Point(0, 0), region_.work.size());
+  left_roi_ = cv::Rect(o.x - pad, o.y - pad, o.width + 2 * pad, o.height + 2 * pad) & all;
+  const int max_d = region_.min_disparity + region_.num_disparities - 1;
+  right_roi_ = cv::Rect(o.x - max_d - pad, o.y - pad, o.width + (max_d - region_.min_disparity) + 2 * pad,
+                        o.height + 2 * pad) &
+               all;
 }
 
 std::vector<cv::Point> DeflectionDetector::path_polygon(double offset_mm) const {
@@ -163,17 +183,39 @@ cv::Mat DeflectionDetector::shell_mask(const cv::Mat& bgr) const {
   return mask;
 }
 
-void DeflectionDetector::prepare(const cv::Mat& left, const cv::Mat& right, Frame& f) const {
+void DeflectionDetector::prepare(const cv::Mat& left, const cv::Mat& right, Frame& f, bool full) const {
   rect_.check_image(left, "left");
   rect_.check_image(right, "right");
   if (left.channels() != 3 || right.channels() != 3)
     throw std::invalid_argument("the detector needs BGR images (HxWx3) for segmentation");
-  rect_.rectify_left(left, region_.work, f.left_colour);
-  rect_.rectify_right(right, region_.work, f.right_colour);
-  cv::cvtColor(f.left_colour, f.left_8, cv::COLOR_BGR2GRAY);
-  cv::cvtColor(f.right_colour, f.right_8, cv::COLOR_BGR2GRAY);
-  f.left_8.convertTo(f.left_f, CV_32F);
-  f.right_8.convertTo(f.right_f, CV_32F);
+  const cv::Rect work = region_.work;
+  if (full) {
+    rect_.rectify_left(left, work, f.left_colour);
+    rect_.rectify_right(right, work, f.right_colour);
+    cv::cvtColor(f.left_colour, f.left_8, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(f.right_colour, f.right_8, cv::COLOR_BGR2GRAY);
+    f.left_8.convertTo(f.left_f, CV_32F);
+    f.right_8.convertTo(f.right_f, CV_32F);
+    return;
+  }
+  // Tracking needs the left image only around the crop and the right one only where the crop's
+  // disparity range can reach: rectify just those parts of the work images.
+  auto part = [&](const cv::Mat& raw, const cv::Rect& roi, bool is_left, cv::Mat& colour, cv::Mat& grey) {
+    colour.create(work.size(), CV_8UC3);
+    grey.create(work.size(), CV_32F);
+    grey.setTo(0);
+    cv::Mat c = colour(roi), g8, g = grey(roi);
+    if (is_left)
+      rect_.rectify_left(raw, roi + work.tl(), c);
+    else
+      rect_.rectify_right(raw, roi + work.tl(), c);
+    cv::cvtColor(c, g8, cv::COLOR_BGR2GRAY);
+    g8.convertTo(g, CV_32F);
+  };
+  part(left, left_roi_, true, f.left_colour, f.left_f);
+  part(right, right_roi_, false, f.right_colour, f.right_f);
+  f.left_8.release();
+  f.right_8.release();
 }
 
 void DeflectionDetector::set_baseline(const cv::Mat& left, const cv::Mat& right) {
@@ -184,7 +226,7 @@ void DeflectionDetector::set_baseline(const cv::Mat& left, const cv::Mat& right)
     return;
   }
   Frame f;
-  prepare(left, right, f);
+  prepare(left, right, f, true);
   const cv::Mat init = sgbm_disparity(f.left_8, f.right_8, region_, params_.sgbm);
   base_disp_ =
       params_.refine.enabled ? refine_disparity(f.left_f, f.right_f, region_, init, params_.refine, 1) : init;
@@ -204,10 +246,14 @@ DeflectionResult DeflectionDetector::process(const cv::Mat& left, const cv::Mat&
   res.threshold_mm = params_.threshold_mm;
   res.crop = region_.out;
   auto t_stage = t0;
+  double cpu_stage = process_cpu_ms();
   auto stage = [&](const char* name) {
     const auto now = std::chrono::steady_clock::now();
+    const double cpu = process_cpu_ms();
     res.stage_ms.emplace_back(name, std::chrono::duration<double, std::milli>(now - t_stage).count());
+    res.stage_cpu_ms.emplace_back(name, cpu - cpu_stage);
     t_stage = now;
+    cpu_stage = cpu;
   };
   auto finish = [&](DeflectionResult& r) -> DeflectionResult& {
     r.processing_ms =
@@ -224,13 +270,14 @@ DeflectionResult DeflectionDetector::process(const cv::Mat& left, const cv::Mat&
 
   // Subtraction: register the current pair from the initial disparity (see the header).
   Frame f;
-  prepare(left, right, f);
+  prepare(left, right, f, !params_.refine.enabled);
   stage("rectify");
   cv::Mat disp = params_.refine.enabled
                      ? refine_disparity(f.left_f, f.right_f, region_, base_disp_, params_.refine)
                      : sgbm_disparity(f.left_8, f.right_8, region_, params_.sgbm);
   int valid = cv::countNonZero(disp == disp);  // NaN != NaN
   if (params_.refine.enabled && valid < params_.restart_valid_ratio * base_valid_) {
+    prepare(left, right, f, true);  // SGBM needs both work images whole
     const cv::Mat init = sgbm_disparity(f.left_8, f.right_8, region_, params_.sgbm);
     disp = refine_disparity(f.left_f, f.right_f, region_, init, params_.refine, 1);
     valid = cv::countNonZero(disp == disp);
@@ -251,15 +298,17 @@ DeflectionResult DeflectionDetector::process(const cv::Mat& left, const cv::Mat&
   cv::bitwise_and(shell, base_shell_, shell);
   if (params_.check_right_view) {
     // A left pixel whose match in the right image is drill, shadow or groove is not shell there.
-    const cv::Mat right_shell = shell_mask(f.right_colour);
+    const cv::Rect rr = right_roi_;
+    const cv::Mat right_shell = shell_mask(f.right_colour(rr));
     for (int y = 0; y < shell.rows; ++y) {
       const float* d = disp.ptr<float>(y);
       uint8_t* s = shell.ptr<uint8_t>(y);
-      const uint8_t* rs = right_shell.ptr<uint8_t>(y + o.y);
+      const int yr = y + o.y - rr.y;
+      const uint8_t* rs = (yr >= 0 && yr < rr.height) ? right_shell.ptr<uint8_t>(yr) : nullptr;
       for (int x = 0; x < shell.cols; ++x) {
         if (!s[x] || !std::isfinite(d[x])) continue;
-        const int xr = static_cast<int>(std::lround(x + o.x - d[x]));
-        if (xr < 0 || xr >= right_shell.cols || !rs[xr]) s[x] = 0;
+        const int xr = static_cast<int>(std::floor(static_cast<float>(x + o.x - rr.x) - d[x] + 0.5f));
+        if (!rs || xr < 0 || xr >= rr.width || !rs[xr]) s[x] = 0;
       }
     }
   }
@@ -285,7 +334,17 @@ DeflectionResult DeflectionDetector::process(const cv::Mat& left, const cv::Mat&
   std::vector<float> inner_v, outer_v;
   stage("segment");
   if (inner_seeds > 0 && outer_seeds > 0) {
-    cv::watershed(flood_image, markers);
+    // Only the band between the two marker regions is undecided: flood just its bounding box, at
+    // half resolution (the boundary it finds lies in the groove, which is excluded anyway), then
+    // put back the seeds, which the box border or the scaling may have relabelled.
+    cv::Mat small_image, small_markers, labels;
+    cv::resize(flood_image(band_), small_image, cv::Size(), 0.5, 0.5, cv::INTER_AREA);
+    cv::resize(markers(band_), small_markers, small_image.size(), 0, 0, cv::INTER_NEAREST);
+    cv::watershed(small_image, small_markers);
+    cv::resize(small_markers, labels, band_.size(), 0, 0, cv::INTER_NEAREST);
+    labels.copyTo(markers(band_));
+    markers.setTo(1, inner_seed_ & shell);
+    markers.setTo(2, outer_seed_ & shell);
     stage("watershed");
     inner_v.reserve(static_cast<size_t>(inner_seeds) * 2);
     outer_v.reserve(static_cast<size_t>(outer_seeds) * 2);

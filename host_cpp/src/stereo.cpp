@@ -23,19 +23,27 @@ template <typename V>
   throw std::invalid_argument(msg.str());
 }
 
-// Median of the finite values of a CV_32F map (0 if none).
+// Median of the finite values of a CV_32F map (0 if none), from every 7th pixel: only used to
+// give invalid start pixels a plausible value.
 float finite_median(const cv::Mat& m) {
   std::vector<float> v;
-  v.reserve(m.total());
+  v.reserve(m.total() / 7 + 1);
   for (int y = 0; y < m.rows; ++y) {
     const float* p = m.ptr<float>(y);
-    for (int x = 0; x < m.cols; ++x)
+    for (int x = (y * 3) % 7; x < m.cols; x += 7)
       if (std::isfinite(p[x])) v.push_back(p[x]);
   }
   if (v.empty()) return 0.0f;
   auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
   std::nth_element(v.begin(), mid, v.end());
   return *mid;
+}
+
+// Runs fn(y0, y1) over row stripes on OpenCV's thread pool (the detector's 2 cores).
+template <typename Fn>
+void parallel_rows(int rows, Fn&& fn) {
+  const int stripes = std::max(1, std::min(rows / 16, 2 * std::max(cv::getNumThreads(), 1)));
+  cv::parallel_for_(cv::Range(0, rows), [&](const cv::Range& r) { fn(r.start, r.end); }, stripes);
 }
 
 // Horizontal central difference, (I(x+1) - I(x-1)) / 2, replicated at the borders.
@@ -90,43 +98,44 @@ void warp_rows(const cv::Mat& R, const cv::Rect& out, const cv::Mat& d, bool fin
   Rw.create(out.size(), CV_32F);
   const int w = R.cols;
   const LanczosTable& tab = lanczos();
-  for (int y = 0; y < out.height; ++y) {
-    const float* src = R.ptr<float>(y + out.y);
-    const float* dp = d.ptr<float>(y);
-    float* o = Rw.ptr<float>(y);
-    for (int x = 0; x < out.width; ++x) {
-      const float pos = static_cast<float>(x + out.x) - dp[x];
-      const float fl = std::floor(pos);
-      const int i = static_cast<int>(fl);
-      const float f = pos - fl;
-      if (fine) {
-        const float* k = tab.weights(f);
-        float v = 0;
-        if (i - 3 >= 0 && i + 4 < w) {
-          const float* s0 = src + i - 3;
-          for (int t = 0; t < 8; ++t) v += k[t] * s0[t];
+  parallel_rows(out.height, [&](int y_begin, int y_end) {
+    for (int y = y_begin; y < y_end; ++y) {
+      const float* src = R.ptr<float>(y + out.y);
+      const float* dp = d.ptr<float>(y);
+      float* o = Rw.ptr<float>(y);
+      for (int x = 0; x < out.width; ++x) {
+        const float pos = static_cast<float>(x + out.x) - dp[x];
+        const float fl = std::floor(pos);
+        const int i = static_cast<int>(fl);
+        const float f = pos - fl;
+        if (fine) {
+          const float* k = tab.weights(f);
+          float v = 0;
+          if (i - 3 >= 0 && i + 4 < w) {
+            const float* s0 = src + i - 3;
+            for (int t = 0; t < 8; ++t) v += k[t] * s0[t];
+          } else {
+            for (int t = 0; t < 8; ++t) v += k[t] * src[std::clamp(i - 3 + t, 0, w - 1)];
+          }
+          o[x] = v;
         } else {
-          for (int t = 0; t < 8; ++t) v += k[t] * src[std::clamp(i - 3 + t, 0, w - 1)];
+          const int a = std::clamp(i, 0, w - 1), b = std::clamp(i + 1, 0, w - 1);
+          o[x] = src[a] + f * (src[b] - src[a]);
         }
-        o[x] = v;
-      } else {
-        const int a = std::clamp(i, 0, w - 1), b = std::clamp(i + 1, 0, w - 1);
-        o[x] = src[a] + f * (src[b] - src[a]);
       }
     }
-  }
+  });
 }
 
-// Window mean with a triangular (tent) weight of base 2r+1: two box filters of r+1. Its
-// frequency response is a squared sinc, never negative. That matters: every pixel updates its own
-// disparity from residuals its neighbours computed with theirs, a Jacobi-like iteration that a
-// plain box window (whose response has negative lobes) makes unstable for error patterns of a
-// few pixels' period, which then grow with every step.
+// Window mean over (2r+1)^2, computed in row stripes in parallel (a ROI's filter reads the rows
+// around it from the parent image, so stripes join seamlessly).
 void window_mean(const cv::Mat& src, cv::Mat& dst, int radius) {
-  const cv::Size k(radius + 1, radius + 1);
-  cv::Mat tmp;
-  cv::boxFilter(src, tmp, CV_32F, k, cv::Point(-1, -1), true, cv::BORDER_REFLECT);
-  cv::boxFilter(tmp, dst, CV_32F, k, cv::Point(-1, -1), true, cv::BORDER_REFLECT);
+  const cv::Size k(2 * radius + 1, 2 * radius + 1);
+  dst.create(src.size(), CV_MAKETYPE(CV_32F, src.channels()));
+  parallel_rows(src.rows, [&](int y0, int y1) {
+    cv::Mat out = dst.rowRange(y0, y1);
+    cv::boxFilter(src.rowRange(y0, y1), out, CV_32F, k, cv::Point(-1, -1), true, cv::BORDER_REFLECT);
+  });
 }
 
 // Gauss-Newton on one level, inverse compositional (the gradient is the left image's, so the
@@ -153,32 +162,36 @@ void refine_level(const Level& lv, cv::Mat& d, const RefineParams& p, bool final
     warp_rows(lv.R, lv.out, d, final_level && p.lanczos, Rw);
     const int cn = last ? 3 : 2;
     acc.create(rows, cols, CV_MAKETYPE(CV_32F, cn));
-    for (int y = 0; y < rows; ++y) {
-      const float* l = Lo.ptr<float>(y);
-      const float* lx = Lx.ptr<float>(y);
-      const float* lx2 = Lx2.ptr<float>(y);
-      const float* r = Rw.ptr<float>(y);
-      const float* dp = d.ptr<float>(y);
-      float* o = acc.ptr<float>(y);
-      for (int x = 0; x < cols; ++x, o += cn) {
-        const float e = l[x] - r[x];
-        o[0] = lx[x] * e;
-        o[1] = lx2[x] * dp[x];
-        if (last) o[2] = e * e;
+    parallel_rows(rows, [&](int y0, int y1) {
+      for (int y = y0; y < y1; ++y) {
+        const float* l = Lo.ptr<float>(y);
+        const float* lx = Lx.ptr<float>(y);
+        const float* lx2 = Lx2.ptr<float>(y);
+        const float* r = Rw.ptr<float>(y);
+        const float* dp = d.ptr<float>(y);
+        float* o = acc.ptr<float>(y);
+        for (int x = 0; x < cols; ++x, o += cn) {
+          const float e = l[x] - r[x];
+          o[0] = lx[x] * e;
+          o[1] = lx2[x] * dp[x];
+          if (last) o[2] = e * e;
+        }
       }
-    }
+    });
     window_mean(acc, sums, p.window_radius);
-    for (int y = 0; y < rows; ++y) {
-      const float* s = sums.ptr<float>(y);
-      const float* a = A.ptr<float>(y);
-      float* dp = d.ptr<float>(y);
-      for (int x = 0; x < cols; ++x) {
-        const float* sx = s + x * cn;
-        if (a[x] <= 1e-6f) continue;
-        const float target = (sx[1] - sx[0]) / a[x];
-        dp[x] += std::clamp(target - dp[x], -1.0f, 1.0f);
+    parallel_rows(rows, [&](int y0, int y1) {
+      for (int y = y0; y < y1; ++y) {
+        const float* s = sums.ptr<float>(y);
+        const float* a = A.ptr<float>(y);
+        float* dp = d.ptr<float>(y);
+        for (int x = 0; x < cols; ++x) {
+          const float* sx = s + x * cn;
+          if (a[x] <= 1e-6f) continue;
+          const float target = (sx[1] - sx[0]) / a[x];
+          dp[x] += std::clamp(target - dp[x], -1.0f, 1.0f);
+        }
       }
-    }
+    });
     if (last) {
       // The left image's window variance does not depend on d: computed once, here.
       cv::Mat lm(rows, cols, CV_32FC2), lsum;

@@ -70,7 +70,8 @@ struct DeflectionResult {
   std::string reason;      // why the state is invalid (empty otherwise)
   // Time per stage (rectify, register, segment, classify), ms, for benchmarks.
   std::vector<std::pair<std::string, double>> stage_ms;
-  cv::Rect crop;  // in the left rectified image
+  std::vector<std::pair<std::string, double>> stage_cpu_ms;  // process CPU time (all threads)
+  cv::Rect crop;                                             // in the left rectified image
   // On request (with_masks), all crop-sized: residual (CV_32F mm, NaN invalid), inner and outer
   // masks (CV_8U 0/255), watershed labels (CV_32S: 1 inner, 2 outer, -1 boundary).
   cv::Mat residual, inner_mask, outer_mask, labels;
@@ -103,7 +104,8 @@ class DeflectionDetector {
     cv::Mat left_f, right_f;  // work-sized CV_32F grey
     cv::Mat left_8, right_8;  // work-sized CV_8U grey
   };
-  void prepare(const cv::Mat& left, const cv::Mat& right, Frame& f) const;
+  // Rectified work images; `full`: all of them (SGBM), else only what tracking reads.
+  void prepare(const cv::Mat& left, const cv::Mat& right, Frame& f, bool full) const;
   std::vector<cv::Point> path_polygon(double radius_mm_or_px_offset) const;
 
   Rectification rect_;
@@ -112,6 +114,8 @@ class DeflectionDetector {
   cv::Point2d centre_px_;
   double radius_px_ = 0, px_per_mm_ = 0;
   cv::Mat inner_seed_, outer_seed_;  // crop-sized CV_8U geometric marker regions
+  cv::Rect band_;                    // crop coordinates: the undecided band the watershed floods
+  cv::Rect left_roi_, right_roi_;    // work coordinates: what tracking rectifies
   cv::Mat base_disp_, base_depth_, base_shell_;
   int base_valid_ = 0;
 };

@@ -6,7 +6,7 @@
 // interpolation is biased towards whole pixels ("pixel locking"). refine_disparity() runs a dense
 // 1-D Lucas-Kanade registration of the right image against the left along the epipolar lines:
 // per pixel, Gauss-Newton steps (inverse compositional, the left image's gradient) minimising the
-// SSD of L(x) - R(x - d) over a tent-weighted (2r+1)^2 window, every pixel with its own d over its
+// SSD of L(x) - R(x - d) over a (2r+1)^2 window, every pixel with its own d over its whole
 // window (to first order), coarse to fine when the start is far, and warps at full resolution
 // with Lanczos-4 (bilinear and bicubic interpolation bias the estimate by the fractional shift,
 // up to ~0.04 px). It has no discrete cost curve, so nothing pulls it to whole pixels.
@@ -36,7 +36,7 @@ struct SgbmParams {
 struct RefineParams {
   bool enabled = true;
   int window_radius = 4;         // window (2r+1)^2 pixels
-  int iterations = 4;            // Gauss-Newton steps per pyramid level
+  int iterations = 2;            // Gauss-Newton steps per pyramid level
   int pyramid_levels = 2;        // coarse to fine when tracking from the baseline (1 = full resolution only)
   bool lanczos = true;           // Lanczos-4 warping at full resolution (linear: faster, biased)
   double max_error_ratio = 0.5;  // window SSD / window variance of the left image above this: invalid

@@ -71,7 +71,7 @@ class SgbmConfig:
 class RefineConfig:
     enabled: bool = True
     window_radius: int = field(default=4, metadata={"min": 1, "max": 15})
-    iterations: int = field(default=4, metadata={"min": 1, "max": 50})
+    iterations: int = field(default=2, metadata={"min": 1, "max": 50})
     pyramid_levels: int = field(default=2, metadata={"min": 1, "max": 4})
     lanczos: bool = True
     max_error_ratio: float = field(default=0.5, metadata={"min": 0.0})
