@@ -31,9 +31,10 @@ class EggPopulation:
     cut_coeff_scale: tuple[float, float] = (0.8, 1.25)  # egg-to-egg hardness of the bone
     breakthrough_mm: tuple[float, float] = (0.025, 0.040)
     # Effective strength of the shell with its fused membrane fibres (calcite alone: 30-50 MPa),
-    # set so a 0.06 mm residual ring survives ~1.5 N of drilling thrust and a 1 mm, 0.2 mm
-    # bridge survives 0.4 N of palpation opposite it (it hinges).
-    strength_mpa: tuple[float, float] = (80.0, 120.0)
+    # set so drilling thrust (~1 N) rarely frees a flap before most of the path is through, a
+    # 0.4 N press does not break near-complete bridges, and a 1 mm x 0.2 mm bridge hinges under
+    # a press opposite it instead of snapping.
+    strength_mpa: tuple[float, float] = (200.0, 300.0)
     flaw_probability: float = field(default=0.08, metadata={"min": 0.0, "max": 1.0})
     flaw_force_n: tuple[float, float] = (0.15, 0.40)  # thrust that opens a latent flaw
     flaw_completion: tuple[float, float] = (0.5, 0.8)  # ... once the groove is this deep
