@@ -105,6 +105,7 @@ def figures(name: str, summary: dict[str, Any], rx: Receiver, wall_s: float) -> 
         "cpu_share": summary["cpu_s"] / wall_s,
         "true_rate_hz": emu["true_rate_hz"],
         "rate_measured_hz": summary.get("rate_measured_hz"),
+        "publish_delay_p99_ms": summary.get("publish_delay_p99_ms"),
         "loop_stalls": summary.get("loop_stalls"),
         "loop_stall_max_ms": summary.get("loop_stall_max_ms"),
     }
@@ -115,7 +116,9 @@ def main() -> int:
     p.add_argument("--seconds", type=float, default=600.0, help="soak length (default 600)")
     p.add_argument("--osc-error", type=float, default=0.05, help="chip oscillator error, fraction")
     p.add_argument("--lcm-url", default=DEFAULT_LCM_URL)
-    p.add_argument("--realtime-priority", type=int, default=0, help="SCHED_FIFO for the sampler")
+    p.add_argument(
+        "--realtime-priority", type=int, default=0, help="SCHED_FIFO for the sampler and receiver"
+    )
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--baseline-child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--suffix", default="", help=argparse.SUPPRESS)
@@ -126,6 +129,11 @@ def main() -> int:
     if args.baseline_child:
         return baseline_child(args)
 
+    if args.realtime_priority:  # the receiver too, so its own scheduling adds less latency
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
+        except OSError as exc:
+            print(f"sampler_soak: no real-time priority ({exc})", file=sys.stderr)
     tag = uuid.uuid4().hex[:8]
     suffix_s, suffix_b = f"_soakS{tag}", f"_soakB{tag}"
     bus = Bus(args.lcm_url, "", clock=time.monotonic)
@@ -169,15 +177,21 @@ def main() -> int:
     else:
         keys = [
             "conversions_produced", "captured_fraction", "missed", "duplicates", "received",
-            "latency_p50_ms", "latency_p99_ms", "latency_max_ms", "cpu_share",
+            "latency_p50_ms", "latency_p99_ms", "latency_max_ms", "publish_delay_p99_ms",
+            "cpu_share", "loop_stalls",
         ]  # fmt: skip
         print(f"soak {args.seconds:.0f} s, chip oscillator {args.osc_error:+.1%}")
         print(f"{'':24s}{'sampler':>14s}{'naive':>14s}")
         for k in keys:
-            a, b = result["sampler"][k], result["naive"][k]
-            fmt = "{:>14.4f}" if isinstance(a, float) else "{:>14d}"
-            print(f"{k:24s}" + fmt.format(a) + fmt.format(b))
+            cells = [result["sampler"][k], result["naive"][k]]
+            print(f"{k:24s}" + "".join(_cell(c) for c in cells))
     return 0
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return f"{'-':>14s}"
+    return f"{value:>14.4f}" if isinstance(value, float) else f"{value:>14d}"
 
 
 def _decode(data: bytes) -> Any:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import time
+from array import array
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -80,6 +81,7 @@ class Sampler:
         self.clock = clock
         self.counters = SamplerCounters()
         self.stalls = StallMonitor()
+        self._publish_delay_s = array("d")  # read -> FORCE handed to LCM, per sample
         self.tare_n = 0.0
         self.message = ""
         self._seq = -1
@@ -229,6 +231,7 @@ class Sampler:
         msg.force_n = force_untared - self.tare_n
         msg.status = status
         self.bus.publish(channels.FORCE, msg)
+        self._publish_delay_s.append(self.clock() - r.t_read)
         self._window.append((r.t_read, self._seq))
         while self._window and self._window[0][0] < r.t_read - RATE_WINDOW_S:
             self._window.popleft()
@@ -317,4 +320,13 @@ class Sampler:
             "loop_stalls": self.stalls.events,
             "loop_stall_max_ms": self.stalls.max_s * 1e3,
             "loop_stall_budget": self.stalls.budget,
+            "publish_delay_p50_ms": _percentile(self._publish_delay_s, 50) * 1e3,
+            "publish_delay_p99_ms": _percentile(self._publish_delay_s, 99) * 1e3,
         }
+
+
+def _percentile(values: array, q: float) -> float:
+    if not values:
+        return 0.0
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(q / 100 * len(ordered)))]
