@@ -424,24 +424,39 @@ class OverviewRenderer:
         region[iy, ix] = np.clip(px, 0, 255).astype(np.uint8)
 
     def _draw_drill(self, img: np.ndarray, tip_mm: np.ndarray, bit: DrillBit) -> None:
-        """The bit from above: shadow first (offset along the light by the tip's height), then
-        the shank and burr, metallic grey with a highlight."""
+        """The drill from above: first the shank's shadow (a band cast along the light from the
+        tip's height up the shank), then the shank and burr, metallic grey with a highlight."""
         ldir = self.lighting.direction()
-        height = max(float(tip_mm[2]), 0.0) + bit.shank_offset_mm
-        shadow_xy = tip_mm[:2] - ldir[:2] / max(ldir[2], 0.2) * height
+        cast = ldir[:2] / max(ldir[2], 0.2)  # ground offset of the shadow per mm of height
+        z_tip = max(float(tip_mm[2]), 0.0)
         ppm = self.calib.pixels_per_mm()
-        tip_px = self.calib.project(np.array([[tip_mm[0], tip_mm[1], max(tip_mm[2], 0.0)]]))[0]
-        sh_px = self.calib.project(shadow_xy[None, :])[0]
-        shadow = np.zeros(img.shape[:2], np.uint8)
-        cv2.circle(shadow, tuple(int(v) for v in sh_px), int(bit.shank_radius_mm * ppm), 255, -1)
-        ys, xs = np.nonzero(shadow)
-        img[ys, xs] = (img[ys, xs].astype(np.float32) * (self.lighting.ambient + 0.1)).astype(
-            np.uint8
+        r_px = max(1, int(bit.shank_radius_mm * ppm))
+        ends = [
+            tip_mm[:2] - cast * (z_tip + bit.shank_offset_mm),
+            tip_mm[:2] - cast * (z_tip + 25.0),
+        ]
+        a, b = self.calib.project(np.array(ends))
+        h, w = img.shape[:2]
+        x0 = int(max(0, min(a[0], b[0]) - r_px - 2))
+        x1 = int(min(w, max(a[0], b[0]) + r_px + 3))
+        y0 = int(max(0, min(a[1], b[1]) - r_px - 2))
+        y1 = int(min(h, max(a[1], b[1]) + r_px + 3))
+        if x1 > x0 and y1 > y0:
+            mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+            pa = (int(a[0]) - x0, int(a[1]) - y0)
+            pb = (int(b[0]) - x0, int(b[1]) - y0)
+            cv2.line(mask, pa, pb, 255, 2 * r_px, cv2.LINE_AA)
+            cv2.circle(mask, pa, r_px, 255, -1, cv2.LINE_AA)
+            dark = 1.0 - (1.0 - self.lighting.ambient * 0.9) * (mask.astype(np.float32) / 255.0)
+            region = img[y0:y1, x0:x1]
+            region[:] = (region.astype(np.float32) * dark[..., None]).astype(np.uint8)
+        tip_px, glint_px = self.calib.project(
+            np.array([[*tip_mm[:2], z_tip], [*(tip_mm[:2] + 0.3 * ldir[:2]), z_tip]])
         )
-        centre = tuple(int(v) for v in tip_px)
-        cv2.circle(img, centre, int(bit.shank_radius_mm * ppm), (150, 150, 155), -1, cv2.LINE_AA)
-        off = (int(centre[0] + 0.3 * ppm * ldir[0]), int(centre[1] - 0.3 * ppm * ldir[1]))
-        cv2.circle(img, off, int(0.35 * ppm), (215, 215, 220), -1, cv2.LINE_AA)
+        centre = (int(tip_px[0]), int(tip_px[1]))
+        glint = (int(glint_px[0]), int(glint_px[1]))
+        cv2.circle(img, centre, r_px, (150, 150, 155), -1, cv2.LINE_AA)
+        cv2.circle(img, glint, int(0.35 * ppm), (215, 215, 220), -1, cv2.LINE_AA)
         cv2.circle(img, centre, int(bit.burr_radius_mm * ppm), (95, 100, 105), -1, cv2.LINE_AA)
 
     # --- the frame --------------------------------------------------------------------------
@@ -553,6 +568,7 @@ class LabelledFrame:
     egg_seed: int
     frame_index: int
     kind: str
+    drill_tip_mm: np.ndarray | None = None  # where the drill was drawn, if in view
 
 
 def egg_seed_for(dataset_seed: int, egg_index: int) -> int:
@@ -561,9 +577,17 @@ def egg_seed_for(dataset_seed: int, egg_index: int) -> int:
 
 
 def labelled_frames(
-    seed: int, count: int, images_per_egg: int = 2, point_jitter_mm: float = 0.0
+    seed: int,
+    count: int,
+    images_per_egg: int = 2,
+    point_jitter_mm: float = 0.0,
+    drill_fraction: float = 0.25,
 ) -> Iterator[LabelledFrame]:
-    """``count`` frames of random eggs in random completion states, ``images_per_egg`` per egg."""
+    """``count`` frames of random eggs in random completion states, ``images_per_egg`` per egg.
+
+    In ``drill_fraction`` of them the drill is in view, raised over the flap (within 1.5 mm of
+    the centre, 1 to 15 mm up) as it is while the overview is rated: its shank stays clear of
+    the sample points' patches, but its shadow may fall across the path."""
     renderer: OverviewRenderer | None = None
     thickness = np.zeros(1)
     for i in range(count):
@@ -574,13 +598,17 @@ def labelled_frames(
             thickness = random_thickness(np.random.default_rng([egg, 0x7C]))
         rng = np.random.default_rng([egg, frame_index, 0x57A7E])
         comp, kind = random_state(rng)
-        image = renderer.render(comp, thickness, frame_seed=frame_index)
+        tip = None
+        if rng.random() < drill_fraction:
+            a, r = rng.uniform(0, 2 * math.pi), 1.5 * math.sqrt(rng.random())
+            tip = np.array([r * math.cos(a), r * math.sin(a), rng.uniform(1.0, 15.0)])
+        image = renderer.render(comp, thickness, drill_tip_mm=tip, frame_seed=frame_index)
         angles = sample_angles(renderer.calib.num_points)
         levels = periodic_interp(comp, angles).astype(np.float64)
         pts = sample_points_px(renderer.calib)
         if point_jitter_mm > 0:
             pts = pts + rng.normal(0, point_jitter_mm * renderer.calib.pixels_per_mm(), pts.shape)
-        yield LabelledFrame(image, renderer.calib, pts, levels, egg, frame_index, kind)
+        yield LabelledFrame(image, renderer.calib, pts, levels, egg, frame_index, kind, tip)
 
 
 def write_dataset(
@@ -617,7 +645,10 @@ def write_dataset(
                 x1 = min(w, int(np.ceil(pts[:, 0].max() + m)))
                 y1 = min(h, int(np.ceil(pts[:, 1].max() + m)))
                 img, pts, origin = img[y0:y1, x0:x1], pts - [x0, y0], [x0, y0]
-            meta = {"egg_seed": fr.egg_seed, "frame": fr.frame_index, "kind": fr.kind}
+            meta: dict[str, object] = {"egg_seed": fr.egg_seed, "frame": fr.frame_index}
+            meta["kind"] = fr.kind
+            if fr.drill_tip_mm is not None:
+                meta["drill_tip_mm"] = np.round(fr.drill_tip_mm, 3).tolist()
             meta["crop_origin_px"] = origin
             writer.add(img, pts, fr.levels, meta, ext)
             kinds[fr.kind] = kinds.get(fr.kind, 0) + 1

@@ -112,3 +112,13 @@ def test_points_near_the_border_still_give_patches() -> None:
     shifted = pts - [pts[:, 0].min() - 1, 0]  # the leftmost point one pixel from the edge
     out = extract_patches(img, shifted)
     assert out.shape == (32, 32, 32, 3)
+
+
+def test_points_clear_of_tool() -> None:
+    from ards.completion import points_clear_of_tool
+
+    assert points_clear_of_tool(np.array([0.0, 0.0, 5.0])).all()  # raised over the flap centre
+    on_path = points_clear_of_tool(np.array([4.0, 0.0, 0.0]))  # at point 0
+    hidden = np.flatnonzero(~on_path)
+    assert 0 in hidden and 16 not in hidden
+    assert set(hidden) == {30, 31, 0, 1, 2}  # 2 mm reach / 0.785 mm spacing: 2 each side

@@ -48,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--data", required=True, type=Path, help="dataset directory")
     t.add_argument("--out", required=True, type=Path, help="output model, .onnx")
     t.add_argument("--seed", type=int, default=0, help="training seed")
-    t.add_argument("--epochs", type=int, default=30)
+    t.add_argument("--epochs", type=int, default=16)
     t.add_argument("--batch-size", type=int, default=128)
     t.add_argument("--learning-rate", type=float, default=3e-3)
     t.add_argument("--threads", type=int, default=2, help="torch threads")
@@ -240,9 +240,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
     except (DatasetError, ValueError) as exc:
         raise CliError(str(exc)) from None
     metrics = band_metrics(np.concatenate(true), np.concatenate(pred))
+    # The workflow acts on each frame's average level (drill on until it reaches 80 %).
+    averages = band_metrics([t.mean() for t in true], [p.mean() for p in pred])
     data = {"data": str(args.data), "model": str(rater.info.path), "images": len(samples)}
     data["metrics"] = metrics
-    _emit(args, data, format_table(metrics))
+    data["frame_average"] = {k: averages[k] for k in ("all", "below_80", "above_80")}
+    text = format_table(metrics) + "\n\nframe average:\n" + format_table(data["frame_average"])
+    _emit(args, data, text)
     return 0
 
 

@@ -5,6 +5,7 @@ the 4K overview image.
     rater = CompletionRater()                       # the shipped model, onnxruntime, 2 threads
     points = sample_points_px(OverviewCalibration.load("overview.json"))
     levels = rater.rate(frame_bgr, points)          # (32,) in 0..1, one batch per frame
+    ok = points_clear_of_tool(tip_mm)               # False where the drill hides a point
 
 Training (``ards completion train``) needs the optional ``train`` extra (torch, onnx); inference
 needs only onnxruntime.
@@ -21,6 +22,7 @@ from ards.completion.calibration import (
 )
 from ards.completion.dataset import DatasetError, DatasetWriter, Sample, read_dataset
 from ards.completion.metrics import band_metrics
+from ards.completion.occlusion import points_clear_of_tool
 from ards.completion.patches import PatchSpec, extract_patches
 from ards.completion.rater import CompletionModelError, CompletionRater, default_model_path
 
@@ -36,6 +38,7 @@ __all__ = [
     "band_metrics",
     "default_model_path",
     "extract_patches",
+    "points_clear_of_tool",
     "read_dataset",
     "sample_angles",
     "sample_points_mm",

@@ -2,7 +2,7 @@
 
 A small regression CNN: patch (3x32x32, BGR / 255, path along x) -> completion level 0..1
 through a sigmoid; three 3x3 conv blocks (16, 32, 48 channels, batch norm, max pool) and two
-dense layers, about 65k parameters (~0.3 MB as ONNX). Loss: smooth L1 (the metric is MAE).
+dense layers, about 68k parameters (~0.3 MB as ONNX). Loss: smooth L1 (the metric is MAE).
 Augmentation: mirror along the path, brightness, contrast and per-channel gain jitter.
 
 Reproducible from the seed for the same dataset, torch build and thread count (deterministic
@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from ards.completion.dataset import Sample, read_dataset
+from ards.completion.dataset import INFO, Sample, read_dataset
 from ards.completion.metrics import band_metrics
 from ards.completion.patches import PatchSpec, extract_patches, to_input
 from ards.completion.rater import INPUT_NAME, OUTPUT_NAME, model_metadata
@@ -36,7 +36,7 @@ class TrainError(RuntimeError):
 @dataclass
 class TrainConfig:
     seed: int = 0
-    epochs: int = 30
+    epochs: int = 16
     batch_size: int = 128
     learning_rate: float = 3e-3
     weight_decay: float = 1e-4
@@ -191,14 +191,8 @@ def train(
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     val_metrics = band_metrics(yv, _predict(torch, model, Xv)) if len(Xv) else None
-    export_onnx(
-        torch,
-        onnx,
-        model,
-        cfg,
-        out,
-        {"ards.train_seed": str(cfg.seed), "ards.train_data": str(data_dir)},
-    )
+    extra = {"ards.train_seed": str(cfg.seed), "ards.train_data": describe_dataset(data_dir)}
+    export_onnx(torch, onnx, model, cfg, out, extra)
     summary = {
         "model": str(out),
         "data": str(data_dir),
@@ -213,6 +207,18 @@ def train(
     }
     out.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def describe_dataset(data_dir: str | Path) -> str:
+    """What the model was trained on, for its metadata: the dataset's own description
+    (``dataset.json``: generator, seed, images) when it has one, else its directory name."""
+    info = Path(data_dir) / INFO
+    if info.is_file():
+        try:
+            return json.dumps(json.loads(info.read_text()), sort_keys=True)
+        except json.JSONDecodeError:
+            pass
+    return Path(data_dir).name
 
 
 def _predict(torch: Any, model: Any, X: Any) -> np.ndarray:
