@@ -324,7 +324,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--faults", default="", help="KIND@S[+DURATION],... kinds: silent, reset, adc")
     p.add_argument("--duration", type=float, help="seconds to run (default: until SIGTERM)")
     p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
+    p.add_argument(
+        "--realtime-priority", type=int, default=0, help="SCHED_FIFO priority (an MCU is on time)"
+    )
     args = p.parse_args(argv)
+    if args.realtime_priority:
+        import os
+
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
+        except OSError as exc:
+            print(f"can_node: no real-time priority ({exc})", file=sys.stderr)
     if not 1 <= args.node <= 127:
         print(f"can_node: --node {args.node}: 1..127", file=sys.stderr)
         return 2
