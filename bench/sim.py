@@ -70,6 +70,8 @@ def bench_physics_only(seconds: float) -> dict[str, float]:
     drv.move_to((r, 0.0, zs - 0.30), speed=0.2, spindle=True)
     steps = round(seconds / 0.01)
     wall = 0.0
+    chunks = []  # wall time of each simulated second: the fastest is the least disturbed
+    chunk = 0.0
     for k in range(steps):
         ang = (k + 1) * 0.01 * 1.0 / r  # 1 mm/s along the circle
         z = float(scorer.surface_z(world, r * math.cos(ang), r * math.sin(ang))) - 0.33
@@ -81,8 +83,18 @@ def bench_physics_only(seconds: float) -> dict[str, float]:
         )
         t0 = time.perf_counter()
         world.step(0.01)
-        wall += time.perf_counter() - t0
-    return {"sim_s": seconds, "wall_s": wall, "us_per_sim_ms": wall / seconds * 1e3}
+        dt = time.perf_counter() - t0
+        wall += dt
+        chunk += dt
+        if (k + 1) % 100 == 0:
+            chunks.append(chunk)
+            chunk = 0.0
+    return {
+        "sim_s": seconds,
+        "wall_s": wall,
+        "us_per_sim_ms": wall / seconds * 1e3,
+        "us_per_sim_ms_best_second": min(chunks) * 1e3 if chunks else math.nan,
+    }
 
 
 def bench_palpation(seconds: float) -> dict[str, float]:
@@ -215,7 +227,8 @@ def main() -> int:
     e = r["trial_estimate"]
     lines = [
         f"physics, drilling   {r['drilling_physics']['us_per_sim_ms']:6.1f} us/simulated ms"
-        " (world.step only)",
+        f" (world.step only; least disturbed second"
+        f" {r['drilling_physics']['us_per_sim_ms_best_second']:.1f})",
         f"  with the script   {r['drilling_scripted']['us_per_sim_ms']:6.1f} us/simulated ms",
         f"physics, palpation  {r['palpation_physics']['us_per_sim_ms']:6.1f} us/simulated ms",
         f"physics, idle       {r['idle_physics']['us_per_sim_ms']:6.1f} us/simulated ms",

@@ -217,10 +217,17 @@ class DrillContact:
         interval where g changes sign and solve the linear piece there.
         """
         keep = (a > 0) & (cap > 0)
-        x1 = np.sort(a[keep])
-        if x1.size == 0:
+        ak, ck = a[keep], cap[keep]
+        if ak.size == 0:
             return 0.0
-        x2 = np.sort(a[keep] - cap[keep])
+        x2 = ak - ck
+        if x2.max() <= 0.0:
+            # The ball reaches past no cell's bone (the usual case): V(w) = sum((a - w)+), and
+            # the root of this water-filling problem is max_k S_k / (k + cc) over the k largest.
+            top = np.sort(ak)[::-1]
+            return float(min(np.max(np.cumsum(top) / (np.arange(1, top.size + 1) + cc)), w_hi))
+        x1 = np.sort(ak)
+        x2 = np.sort(x2)
         n = x1.size
         s1 = np.concatenate([np.cumsum(x1[::-1])[::-1], [0.0]])
         s2 = np.concatenate([np.cumsum(x2[::-1])[::-1], [0.0]])

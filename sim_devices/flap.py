@@ -101,8 +101,14 @@ class FlapModel:
 
     def compliance_at(self, px: float, py: float) -> float:
         """Vertical compliance of the flap (mm/N) for a point load at (px, py)."""
-        v = np.array([1.0, px, py])
-        return float(v @ self.kinv() @ v)
+        k = self.kinv()  # symmetric: v^T K^-1 v with v = (1, px, py), in scalars (hot path)
+        return float(
+            k[0, 0]
+            + 2 * (k[0, 1] * px + k[0, 2] * py)
+            + k[1, 1] * px * px
+            + 2 * k[1, 2] * px * py
+            + k[2, 2] * py * py
+        )
 
     def is_free(self) -> bool:
         return not bool(np.any(self.groove.remaining() > 0.0))
