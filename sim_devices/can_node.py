@@ -339,7 +339,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"can_node: --node {args.node}: 1..127", file=sys.stderr)
         return 2
     try:
-        bus = can.Bus(interface=args.interface, channel=args.channel)
+        from ards.sampler.can_bus import open_can_bus  # isolates udp_multicast groups
+
+        bus = open_can_bus(args.interface, args.channel)
     except Exception as exc:
         print(f"can_node: cannot open {args.interface}:{args.channel}: {exc}", file=sys.stderr)
         return 2

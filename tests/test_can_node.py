@@ -260,3 +260,20 @@ def test_bus_errors_are_counted_and_the_bus_reopened() -> None:
     seqs = [m.seq for m in force]
     assert seqs == sorted(set(seqs))
     node_bus.shutdown()
+
+
+def test_udp_multicast_groups_are_isolated() -> None:
+    """Linux hands a socket every group joined on its port unless told not to; two emulated
+    buses on different groups must not hear each other."""
+    from ards.sampler.can_bus import open_can_bus
+
+    tag = uuid.uuid4().int
+    g1, g2 = f"239.255.{tag % 200 + 20}.{tag % 97 + 1}", f"239.255.{tag % 200 + 20}.{tag % 97 + 2}"
+    tx, rx_same, rx_other = (open_can_bus("udp_multicast", g) for g in (g1, g1, g2))
+    try:
+        tx.send(can.Message(arbitration_id=0x181, data=b"\x00" * 8, is_extended_id=False))
+        assert rx_same.recv(1.0) is not None
+        assert rx_other.recv(0.2) is None
+    finally:
+        for bus in (tx, rx_same, rx_other):
+            bus.shutdown()

@@ -104,8 +104,10 @@ def build_source(
         ), None
     import can
 
+    from ards.sampler.can_bus import open_can_bus
+
     def open_bus() -> can.BusABC:
-        return can.Bus(interface=config.can_interface, channel=config.can_channel)
+        return open_can_bus(config.can_interface, config.can_channel)
 
     try:
         open_bus().shutdown()  # fail early with a clear reason
