@@ -313,6 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--interface", default="udp_multicast", help="python-can interface")
     p.add_argument("--channel", default="239.255.42.1", help="python-can channel / group")
+    p.add_argument("--port", type=int, default=0, help="udp_multicast UDP port (0: default)")
     p.add_argument("--node", type=int, default=1, help="node id 1..127")
     p.add_argument("--rate", type=int, default=128, help="sample rate until told otherwise")
     p.add_argument("--gain", type=float, default=4.096, help="ADC full scale, V")
@@ -341,7 +342,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from ards.sampler.can_bus import open_can_bus  # isolates udp_multicast groups
 
-        bus = open_can_bus(args.interface, args.channel)
+        bus = open_can_bus(
+            args.interface, args.channel, **({"port": args.port} if args.port else {})
+        )
     except Exception as exc:
         print(f"can_node: cannot open {args.interface}:{args.channel}: {exc}", file=sys.stderr)
         return 2

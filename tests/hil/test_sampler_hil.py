@@ -156,12 +156,16 @@ def start_node(group: str, *args: str) -> subprocess.Popen[str]:
 
 def run_can(udpm_url: str, suffix: str, node_args: list[str], seconds: float) -> tuple:
     group = can_group()
-    node = start_node(group, "--clock-error", "0.004", "--duration", str(seconds + 2), *node_args)
+    port = str(random.randint(30000, 39999))  # a port of its own: other emulated buses stay away
+    node = start_node(
+        group, "--port", port, "--clock-error", "0.004", "--duration", str(seconds + 2),
+        *node_args,
+    )  # fmt: skip
     time.sleep(0.3)
     listener = Listener(udpm_url, suffix)
     proc = start_sampler(
         udpm_url, suffix, "--source", "can", "--can-interface", "udp_multicast",
-        "--can-channel", group, "--duration", str(seconds),
+        "--can-channel", group, "--can-port", port, "--duration", str(seconds),
     )  # fmt: skip
     out, _ = listener.follow(proc, timeout=seconds + 20)
     node_out, node_err = node.communicate(timeout=seconds + 20)

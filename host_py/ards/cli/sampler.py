@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import signal
 import sys
 import time
@@ -21,6 +20,7 @@ from typing import Any
 from ards.cli import CliError
 from ards.config import ConfigError, from_mapping, load_toml, to_mapping
 from ards.lcm_bus import Bus, add_lcm_arguments
+from ards.realtime import set_realtime
 from ards.sampler.config import (
     ADS1115_GAINS,
     ADS1115_INPUTS,
@@ -51,6 +51,7 @@ CONFIG_OPTIONS: dict[str, dict[str, Any]] = {
     "can_interface": {"help": "python-can interface (default socketcan)"},
     "can_channel": {"help": "python-can channel (default can0)"},
     "can_node": {"type": int, "help": "sensor node id (default 1)"},
+    "can_port": {"type": int, "help": "udp_multicast only: UDP port (default 0: python-can's)"},
     "stuck_seconds": {"type": float, "help": "report a value unchanged this long (default 2)"},
     "realtime_priority": {
         "type": int,
@@ -98,13 +99,6 @@ def load_config(args: argparse.Namespace) -> SamplerConfig:
         raise ConfigError(f"option {exc}") from None
 
 
-def set_realtime(priority: int) -> None:
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError) as exc:
-        print(f"sampler: no real-time priority ({exc}); running normally", file=sys.stderr)
-
-
 def run(args: argparse.Namespace) -> int:
     config = load_config(args)
     if args.duration is not None and args.duration <= 0:
@@ -123,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     except (RuntimeError, ValueError) as exc:
         raise CliError(str(exc)) from None
     if config.realtime_priority:
-        set_realtime(config.realtime_priority)
+        set_realtime(config.realtime_priority, "sampler")
     bus = Bus(args.lcm_url, args.channel_suffix, clock=time.monotonic)
     sampler = Sampler(source, bus, config, clock=time.monotonic)
 

@@ -37,6 +37,7 @@ class SamplerConfig:
     can_interface: str = "socketcan"
     can_channel: str = "can0"
     can_node: int = field(default=1, metadata={"min": 1, "max": 127})
+    can_port: int = field(default=0, metadata={"min": 0, "max": 65535})  # udp_multicast; 0: default
     # Fault handling
     stuck_seconds: float = field(default=2.0, metadata={"min": 0.0})  # 0 disables the check
     tare_seconds: float = field(default=0.5, metadata={"min": 0.0})  # window averaged by tare

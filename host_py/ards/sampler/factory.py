@@ -107,7 +107,8 @@ def build_source(
     from ards.sampler.can_bus import open_can_bus
 
     def open_bus() -> can.BusABC:
-        return open_can_bus(config.can_interface, config.can_channel)
+        extra = {"port": config.can_port} if config.can_port else {}
+        return open_can_bus(config.can_interface, config.can_channel, **extra)
 
     try:
         open_bus().shutdown()  # fail early with a clear reason
