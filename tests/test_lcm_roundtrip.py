@@ -11,6 +11,7 @@ from pathlib import Path
 import lcm
 import pytest
 from ards import channels
+from ards.lcm_bus import lcm_tool
 
 # What tests/cpp/lcm_publish_all.cpp puts in each message.
 EXPECTED: dict[str, dict[str, object]] = {
@@ -165,12 +166,12 @@ def test_cpp_to_python_over_udpm(build_dir: Path, suffix: str, udpm_url: str) ->
 
 @pytest.mark.hil
 def test_lcm_logger_records_and_logplayer_replays(
-    build_dir: Path, suffix: str, udpm_url: str, venv_bin: Path, tmp_path: Path
+    build_dir: Path, suffix: str, udpm_url: str, tmp_path: Path
 ) -> None:
     log_path = tmp_path / "run.lcmlog"
     logger = subprocess.Popen(
         [
-            venv_bin / "lcm-logger",
+            lcm_tool("lcm-logger"),
             f"--lcm-url={udpm_url}",
             f"--channel=.*{suffix}",
             "-f",
@@ -199,7 +200,7 @@ def test_lcm_logger_records_and_logplayer_replays(
     replayed: set[str] = set()
     lc.subscribe(f".*{suffix}", lambda full, data: replayed.add(full.removesuffix(suffix)))
     player = subprocess.Popen(
-        [venv_bin / "lcm-logplayer", f"--lcm-url={replay_url}", "-s", "4", str(log_path)]
+        [lcm_tool("lcm-logplayer"), f"--lcm-url={replay_url}", "-s", "4", str(log_path)]
     )
     deadline = time.monotonic() + 15
     while replayed != set(EXPECTED) and time.monotonic() < deadline:

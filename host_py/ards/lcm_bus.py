@@ -29,6 +29,19 @@ MULTICAST_FIX = "ip link set lo multicast on && ip route add 239.255.0.0/16 dev 
 log = logging.getLogger(__name__)
 
 
+def lcm_tool(name: str) -> str:
+    """Path of one of the lcm wheel's programs (lcm-logger, lcm-logplayer, lcm-gen).
+
+    The wheel's console scripts are Python wrappers that start the real binary as a child, so
+    a signal to the wrapper would orphan it; run the binary itself."""
+    from pathlib import Path
+
+    path = Path(lcm.__file__).resolve().parent.parent / "bin" / name
+    if not path.exists():
+        raise FileNotFoundError(f"{name} is not in the lcm wheel at {path}")
+    return str(path)
+
+
 class LcmOpenError(RuntimeError):
     """LCM could not be opened at the given URL; the message says how to fix it."""
 

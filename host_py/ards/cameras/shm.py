@@ -110,6 +110,9 @@ class ShmReader:
         if name not in _CREATED_HERE:
             resource_tracker.unregister(self.shm._name, "shared_memory")  # type: ignore[attr-defined]
         head = HEADER.unpack_from(self.shm.buf, 0)
+        while head[0] == 0 and time.monotonic() < deadline:  # created, header not yet written
+            time.sleep(0.01)
+            head = HEADER.unpack_from(self.shm.buf, 0)
         if head[0] != MAGIC or head[1] != VERSION:
             raise ValueError(f"shared memory {name!r} is not an ARDS camera segment (v{VERSION})")
         n = head[2]

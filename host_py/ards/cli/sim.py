@@ -25,6 +25,7 @@ from typing import Any
 from ards.cli import CliError
 from ards.config import load_toml
 from ards.lcm_bus import Bus, add_lcm_arguments
+from ards.realtime import set_realtime
 
 
 def _world(args: argparse.Namespace, start_time: float = 0.0) -> Any:
@@ -72,7 +73,7 @@ def run_arm(args: argparse.Namespace) -> int:
         files_dir=args.files_out,
         score_out=args.score_out,
     )
-    extras.start()
+    set_realtime(args.realtime_priority, "ards sim arm")
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("now", True))
     end = None if args.duration is None else start + args.duration
@@ -90,6 +91,7 @@ def run_arm(args: argparse.Namespace) -> int:
             world.run_until(now)
             if node is not None:
                 node.step()
+            extras.pump()
             bus.handle(0.002)
             bus.drain()
             if now >= next_report:
@@ -180,6 +182,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="write the calibration files (mscs.yaml, overview.json, sampler.toml)",
     )
     a.add_argument("--score-out", metavar="FILE", help="write the ground-truth score at exit")
+    a.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority of the physics/arm/CAN loop (0 = normal)",
+    )
     a.set_defaults(func=run_arm)
 
     s = ssub.add_parser("scenarios", help="list the scenarios")

@@ -10,6 +10,7 @@ import time
 
 from ards.cli import CliError
 from ards.lcm_bus import Bus, add_lcm_arguments
+from ards.realtime import set_realtime
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
 
     rate = LiveRater(LatestImage(overview), calib, tip, CompletionRater(args.model))
     supervisor = Supervisor(bus, cfg, rate, clock)
+    set_realtime(args.realtime_priority, "supervisor")
     stop = threading.Event()
     if args.keys or sys.stdin.isatty():
         terminal_commands(functools.partial(Bus, args.lcm_url, args.channel_suffix), stop)
@@ -91,4 +93,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--summary", help="write the outcome as JSON to this file at the end")
     p.add_argument("--max-wall-s", type=float, help="stop the trial after this many seconds")
     p.add_argument("--quiet", action="store_true", help="no 1 Hz status line")
+    p.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority (0 = normal); the force watchdog is only 3 samples long",
+    )
     p.set_defaults(func=run)

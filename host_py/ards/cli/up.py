@@ -20,7 +20,7 @@ from pathlib import Path
 
 from ards.cli import CliError
 from ards.config import load_toml
-from ards.lcm_bus import Bus, add_lcm_arguments
+from ards.lcm_bus import Bus, add_lcm_arguments, lcm_tool
 
 
 def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
@@ -30,72 +30,35 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
     can_group = f"239.255.{random.randint(2, 250)}.{random.randint(2, 250)}"
     stereo_shm, overview_shm = f"ards_{tag}_stereo", f"ards_{tag}_overview"
     lcm = ["--lcm-url", args.lcm_url, "--channel-suffix", suffix]
-    world = ards_argv(
-        "sim",
-        "arm",
-        "--scenario",
-        args.scenario,
-        "--seed",
-        str(args.seed),
-        *lcm,
-        "--can",
-        f"udp_multicast:{can_group}",
-        "--stereo-shm",
-        stereo_shm,
-        "--overview-shm",
-        overview_shm,
-        "--files-out",
-        str(run_dir),
-        "--score-out",
-        str(run_dir / "score.json"),
-    )
+    rt = str(args.realtime_priority)
+    world = ards_argv("sim", "arm", "--scenario", args.scenario, "--seed", str(args.seed), *lcm)
+    world += ["--can", f"udp_multicast:{can_group}", "--stereo-shm", stereo_shm]
+    world += ["--overview-shm", overview_shm, "--files-out", str(run_dir)]
+    world += ["--score-out", str(run_dir / "score.json"), "--realtime-priority", rt]
     for fault in args.fault or []:
         world += ["--fault", fault]
-    supervisor = ards_argv(
-        "supervisor",
-        *lcm,
-        "--overview",
-        f"shm:{overview_shm}",
-        "--overview-calib",
-        str(run_dir / "overview.json"),
-        "--summary",
-        str(run_dir / "supervisor.json"),
-    )
+    # The sampler and the supervisor run SCHED_FIFO above the world: the force watchdog is
+    # three samples (23 ms) long.
+    sampler = ards_argv("sampler", "--source", "can", "--can-interface", "udp_multicast")
+    sampler += ["--can-channel", can_group, "--config", str(run_dir / "sampler.toml"), *lcm]
+    sampler += ["--realtime-priority", str(args.realtime_priority + 10)]
+    vision = ards_argv("vision", *lcm, "--stereo", f"shm:{stereo_shm}")
+    vision += ["--calib", str(run_dir / "mscs.yaml")]
+    if args.record_frames:
+        vision += ["--record", str(run_dir / "frames")]
+    supervisor = ards_argv("supervisor", *lcm, "--overview", f"shm:{overview_shm}")
+    supervisor += ["--overview-calib", str(run_dir / "overview.json")]
+    supervisor += ["--summary", str(run_dir / "supervisor.json")]
+    supervisor += ["--realtime-priority", str(args.realtime_priority + 5)]
     if args.workflow_config:
         supervisor += ["--config", args.workflow_config]
-    record = ["--record", str(run_dir / "frames")] if args.record_frames else []
     if args.max_wall_s:
         supervisor += ["--max-wall-s", str(args.max_wall_s)]
     return [
         logger_spec(args.lcm_url, suffix, run_dir),
         ProcSpec("world", world, critical=True, wait_for=[run_dir / "sampler.toml"]),
-        ProcSpec(
-            "sampler",
-            ards_argv(
-                "sampler",
-                "--source",
-                "can",
-                "--can-interface",
-                "udp_multicast",
-                "--can-channel",
-                can_group,
-                "--config",
-                str(run_dir / "sampler.toml"),
-                *lcm,
-            ),
-        ),
-        ProcSpec(
-            "vision",
-            ards_argv(
-                "vision",
-                *lcm,
-                "--stereo",
-                f"shm:{stereo_shm}",
-                "--calib",
-                str(run_dir / "mscs.yaml"),
-                *record,
-            ),
-        ),
+        ProcSpec("sampler", sampler),
+        ProcSpec("vision", vision),
         ProcSpec("supervisor", supervisor, ends_run=True),
     ]
 
@@ -103,7 +66,7 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
 def logger_spec(url: str, suffix: str, run_dir: Path):
     from ards.rig.launcher import ProcSpec
 
-    logger = str(Path(sys.executable).parent / "lcm-logger")
+    logger = lcm_tool("lcm-logger")
     regex = f".*{suffix}" if suffix else ".*"
     # lcm-logger flushes every 100 ms by default: a crash loses at most that much.
     return ProcSpec(
@@ -173,6 +136,9 @@ def run(args: argparse.Namespace) -> int:
         specs, url, suffix = rig_specs(args.config, run_dir)
     bus = Bus(url, suffix, clock=time.monotonic)
     health = HealthMonitor(bus, time.monotonic)
+    for spec in specs:
+        if spec.name == "supervisor":
+            spec.gate = health.streams_steady
     launcher = Launcher(specs, run_dir)
     next_line = [time.monotonic() + 1.0]
 
@@ -237,5 +203,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the run's result as JSON")
     p.add_argument("--quiet", action="store_true", help="no health line")
+    p.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=20,
+        help="SCHED_FIFO priority of the simulated world (sampler +10, supervisor +5; "
+        "0 = normal scheduling for all)",
+    )
     add_lcm_arguments(p)
     p.set_defaults(func=run)

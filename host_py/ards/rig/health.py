@@ -43,6 +43,13 @@ class HealthMonitor:
             q.popleft()
         return len(q) / self.window_s
 
+    def streams_steady(self, force_hz: float = 110.0, arm_hz: float = 80.0) -> bool:
+        """The supervisor should start only on a rig whose force and arm streams run (the vision
+        service publishes only after the supervisor asks it for a baseline)."""
+        return (
+            self.rate_hz(channels.FORCE) >= force_hz and self.rate_hz(channels.ARM_STATE) >= arm_hz
+        )
+
     def workflow_phase(self) -> int | None:
         wf = self.latest.get(channels.WORKFLOW)
         return None if wf is None else wf.phase

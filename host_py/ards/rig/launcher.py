@@ -8,6 +8,7 @@ the supervisor exits (the trial ended), on Ctrl-C / SIGTERM, or when a process m
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
@@ -29,6 +30,9 @@ class ProcSpec:
     ends_run: bool = False  # its exit is the normal end of the run (the supervisor)
     start_delay_s: float = 0.0  # wait after starting it before the next one
     wait_for: list[Path] = field(default_factory=list)  # files it writes before the next starts
+    # Start only once this says the rig is ready (e.g. the sensor streams are steady).
+    gate: Callable[[], bool] | None = None
+    gate_timeout_s: float = 60.0
     env: dict[str, str] = field(default_factory=dict)
 
 
@@ -50,9 +54,21 @@ class Launcher:
         self.children: list[Child] = []
         self.end_reason = ""
 
-    def start(self) -> None:
+    def start(self, tick: Callable[[], None] | None = None) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         for spec in self.specs:
+            if spec.gate is not None:
+                deadline = time.monotonic() + spec.gate_timeout_s
+                while not spec.gate():
+                    reason = self.check()
+                    if reason or time.monotonic() > deadline:
+                        raise RuntimeError(
+                            f"not starting {spec.name}: {reason or 'the rig did not become ready'}"
+                        )
+                    if tick is not None:
+                        tick()
+                    else:
+                        time.sleep(0.05)
             log_path = self.run_dir / f"{spec.name}.log"
             out = log_path.open("wb")
             env = os.environ | spec.env | {"PYTHONUNBUFFERED": "1"}
@@ -105,7 +121,11 @@ class Launcher:
         old_int = signal.signal(signal.SIGINT, on_signal)
         old_term = signal.signal(signal.SIGTERM, on_signal)
         try:
-            self.start()
+            try:
+                self.start(tick)
+            except RuntimeError as exc:
+                self.end_reason = str(exc)
+                return self.end_reason
             while True:
                 if interrupted["why"]:
                     self.end_reason = f"{interrupted['why']} received"
@@ -127,14 +147,17 @@ class Launcher:
     def stop(self, grace_s: float = 5.0) -> None:
         for c in reversed(self.children):
             if c.alive:
-                c.proc.send_signal(signal.SIGTERM)
+                # The whole process group: a console-script wrapper's own child goes too.
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(c.proc.pid, signal.SIGTERM)
         deadline = time.monotonic() + grace_s
         for c in reversed(self.children):
             try:
                 c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 log.warning("%s did not stop in %.0f s: killing it", c.spec.name, grace_s)
-                os.killpg(c.proc.pid, signal.SIGKILL)
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(c.proc.pid, signal.SIGKILL)
                 c.proc.wait()
 
 

@@ -1,18 +1,16 @@
 """What the simulated rig process adds for ``ards up --sim``: cameras into shared memory, the
 calibration files a rig would have (MSCS YAML, overview camera model, the load cell's
 calibration for the sampler), and the ground-truth score written when it ends (for the report).
+
+The cameras render in a process of their own (``sim_devices.render_mirror``), so rendering never
+delays the physics, the arm or the CAN node of the world process.
 """
 
 from __future__ import annotations
 
 import json
-import sys
-import threading
-import time
 from pathlib import Path
 from typing import Any
-
-from ards.rig.camera_pump import CameraPump
 
 
 class SimRigExtras:
@@ -28,18 +26,16 @@ class SimRigExtras:
     ) -> None:
         self.world = world
         self.score_out = score_out
-        self.pumps: list[CameraPump] = []
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        if stereo_shm:
-            self.pumps.append(CameraPump(world.stereo_camera(fps=20.0), stereo_shm, stereo=True))
-        if overview_shm:
-            # 4K renders are costly; the supervisor needs one per drilling cycle, not 30 Hz.
-            self.pumps.append(
-                CameraPump(world.overview_camera(fps=overview_hz), overview_shm, stereo=False)
-            )
+        self.renderer = None
         if files_dir:
             self.write_files(Path(files_dir))
+        if stereo_shm or overview_shm:
+            from sim_devices.render_mirror import RenderProcess
+
+            # 4K renders are costly; the supervisor needs one per drilling cycle, not 30 Hz.
+            self.renderer = RenderProcess(
+                world, stereo_shm=stereo_shm, overview_shm=overview_shm, overview_hz=overview_hz
+            )
 
     def write_files(self, out: Path) -> None:
         from sim_devices.devices import make_loadcell
@@ -53,26 +49,13 @@ class SimRigExtras:
             f"sensitivity = {cell.sensitivity_v_per_n!r}\noffset = {cell.offset_v!r}\n"
         )
 
-    def start(self) -> None:
-        """Render in a thread of its own, so a 50 ms render never stalls the arm or the CAN node
-        (numpy and OpenCV release the GIL while they work)."""
-        if not self.pumps:
-            return
-        sys.setswitchinterval(0.0005)
-        self._thread = threading.Thread(target=self._loop, name="camera-pump", daemon=True)
-        self._thread.start()
-
-    def _loop(self) -> None:
-        while not self._stop.is_set():
-            if not any(p.pump() for p in self.pumps):
-                time.sleep(0.002)
+    def pump(self) -> None:
+        if self.renderer is not None:
+            self.renderer.pump()
 
     def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-        for p in self.pumps:
-            p.close()
+        if self.renderer is not None:
+            self.renderer.close()
         if self.score_out:
             from sim_devices.scorer import score
 

@@ -1,0 +1,149 @@
+"""Render the simulated cameras in a process of their own, from snapshots of the world.
+
+The simulated rig runs its physics, arm and CAN node in real time; a 50 ms stereo render in the
+same process would hold the GIL and delay the force stream past the supervisor's 23 ms watchdog.
+So the world process sends a small snapshot of what the cameras see (time, arm tip, flap
+displacement, clamp force, groove state) to a renderer process, which keeps a *mirror* world
+built from the same scenario and seed (same egg, same textures), copies the snapshot into it and
+renders through the ordinary camera sources into shared memory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+from typing import Any
+
+import numpy as np
+
+
+def snapshot(world: Any, with_groove: bool) -> dict[str, Any]:
+    snap: dict[str, Any] = {
+        "t": world.t,
+        "q": np.array(world._q, copy=True),
+        "f_now": tuple(world._f_now),
+        "tip": tuple(world.arm.tip()),
+    }
+    if with_groove:
+        g = world._groove
+        snap["groove"] = {
+            "depth": g.depth.copy(),
+            "floor": g.floor.copy(),
+            "fractured": g.fractured.copy(),
+            "structure_version": g.structure_version,
+        }
+    return snap
+
+
+def apply(world: Any, snap: dict[str, Any]) -> None:
+    world.t = snap["t"]
+    world._q = snap["q"]
+    world._f_now = snap["f_now"]
+    tip = snap["tip"]
+    world.arm.tip = lambda: tip  # the mirror's arm never moves by itself
+    groove = snap.get("groove")
+    if groove is not None:
+        g = world._groove
+        g.depth = groove["depth"]
+        g.floor = groove["floor"]
+        g.fractured = groove["fractured"]
+        g.structure_version = groove["structure_version"]
+
+
+def render_worker(
+    conn: Any,
+    scenario: str,
+    seed: int,
+    config: Any,
+    faults: list[Any],
+    stereo_shm: str | None,
+    overview_shm: str | None,
+    overview_hz: float,
+) -> None:
+    from ards.rig.camera_pump import CameraPump
+
+    from sim_devices.faults import FaultSchedule
+    from sim_devices.world import World
+
+    world = World(scenario, seed, config=config)
+    world.faults = FaultSchedule(list(faults))  # the same faults (camera_freeze) as the world
+    pumps = []
+    if stereo_shm:
+        pumps.append(CameraPump(world.stereo_camera(fps=20.0), stereo_shm, stereo=True))
+    if overview_shm:
+        pumps.append(CameraPump(world.overview_camera(fps=overview_hz), overview_shm, stereo=False))
+    try:
+        while True:
+            snap = conn.recv()
+            while conn.poll():  # only the newest snapshot matters
+                newer = conn.recv()
+                if newer is None:
+                    return
+                if snap is not None and "groove" in snap and "groove" not in newer:
+                    newer["groove"] = snap["groove"]
+                snap = newer
+            if snap is None:
+                return
+            apply(world, snap)
+            for p in pumps:
+                p.pump()
+    except (EOFError, KeyboardInterrupt):
+        pass
+    finally:
+        for p in pumps:
+            p.close()
+
+
+class RenderProcess:
+    """The world side: starts the renderer and feeds it snapshots at ``snapshot_hz``."""
+
+    def __init__(
+        self,
+        world: Any,
+        *,
+        stereo_shm: str | None,
+        overview_shm: str | None,
+        overview_hz: float = 1.0,
+        snapshot_hz: float = 40.0,
+    ) -> None:
+        self.world = world
+        self.period = 1.0 / snapshot_hz
+        self._next = -1e18
+        self._groove_version = (-1, -1)
+        ctx = mp.get_context("spawn")  # a clean interpreter: no LCM threads or FIFO inherited
+        self.conn, child = ctx.Pipe()
+        faults = list(world.faults.specs)
+        self.proc = ctx.Process(
+            target=render_worker,
+            args=(
+                child,
+                world.scenario.name,
+                world.seed,
+                world.config,
+                faults,
+                stereo_shm,
+                overview_shm,
+                overview_hz,
+            ),
+            name="sim-cameras",
+            daemon=True,
+        )
+        self.proc.start()
+
+    def pump(self) -> None:
+        w = self.world
+        if w.t < self._next:
+            return
+        self._next = w.t + self.period
+        g = w._groove
+        version = (g.version, g.structure_version)
+        with_groove = version != self._groove_version
+        self._groove_version = version
+        self.conn.send(snapshot(w, with_groove))
+
+    def close(self) -> None:
+        with contextlib.suppress(BrokenPipeError, OSError):
+            self.conn.send(None)
+        self.proc.join(timeout=5.0)
+        if self.proc.is_alive():
+            self.proc.terminate()
