@@ -185,5 +185,6 @@ def score(world: World) -> TrialScore:
         case=case,
         max_contact_force_n=tr.max_force_n,
         off_path_cut_s=world._contact.off_path_cut_s,
-        events=[f"{e.t:.2f} s {e.kind}: {e.detail}" for e in tr.events],
+        events=[f"{e.t:.2f} s {e.kind}: {e.detail}" for e in tr.events]
+        + ([f"... and {tr.events_dropped} more fracture events"] if tr.events_dropped else []),
     )

@@ -40,9 +40,13 @@ class WorldEvent:
     detail: str
 
 
+MAX_EVENTS = 500  # a long trial's fracture events are merged past this
+
+
 @dataclass
 class _Truth:
     events: list[WorldEvent] = field(default_factory=list)
+    events_dropped: int = 0
     cracked: bool = False
     crushed: bool = False
     membrane_torn: bool = False
@@ -180,9 +184,14 @@ class World:
                 res.force_n = force
                 self._f_now = (self.t, force)
                 tr.palpation_failures += failures
-                tr.events.append(
-                    WorldEvent(self.t, "fracture", f"{failures} ligament bins failed under load")
-                )
+                if len(tr.events) < MAX_EVENTS:
+                    tr.events.append(
+                        WorldEvent(
+                            self.t, "fracture", f"{failures} ligament bins failed under load"
+                        )
+                    )
+                else:
+                    tr.events_dropped += 1
             self._q = q
             edge = abs(q[0]) + math.hypot(q[1], q[2]) * self._flap.radius
             if edge > self.config.flap.membrane_tear_mm and not tr.membrane_torn:
