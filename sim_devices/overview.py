@@ -95,11 +95,8 @@ class ShellLook:
     pores_per_mm2: float = 6.0  # small dark pores
     speckles_per_mm2: float = 0.0  # brown-egg speckles
     speckle_bgr: tuple[float, float, float] = (110.0, 130.0, 165.0)
-    see_through_bgr: tuple[float, float, float] = (
-        120.0,
-        120.0,
-        150.0,
-    )  # membrane under a thin shell
+    # The membrane and contents seen through a thin shell.
+    see_through_bgr: tuple[float, float, float] = (120.0, 120.0, 150.0)
     see_through_strength: float = 0.85  # how much the floor takes the see-through colour at 0.8
     dust: float = 0.25  # bone dust on the groove rims (0 = clean)
 
@@ -228,7 +225,7 @@ class OverviewRenderer:
 
     The static part (shell, lighting, texture) is computed once; ``render`` adds the groove for
     the given completion state, the optional drill bit, a small lighting flicker and sensor
-    noise, in roughly 0.1-0.2 s per frame.
+    noise: about 0.07 s per frame on one free core (set-up: about 0.4 s per egg).
     """
 
     calib: OverviewCalibration = field(default_factory=default_camera)

@@ -181,3 +181,18 @@ def test_dataset_and_train_bad_input(tmp_path: Path, capsys) -> None:
         capsys, ["completion", "train", "--data", str(tmp_path), "--out", str(tmp_path / "m.txt")]
     )
     assert "expected a .onnx" in msg
+
+
+def test_train_without_torch_says_how_to_get_it(tmp_path: Path, capsys, monkeypatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "torch", None)  # as on CI: `import torch` fails
+    msg = one_line_error(
+        capsys, ["completion", "train", "--data", str(tmp_path), "--out", str(tmp_path / "m.onnx")]
+    )
+    assert "training needs PyTorch" in msg and ".[train]" in msg
+
+
+def test_completion_without_action_shows_help(capsys) -> None:
+    assert run(["completion"]) == 2
+    assert "dataset" in capsys.readouterr().out

@@ -227,3 +227,9 @@ def test_write_dataset_matches_the_format(tmp_path: Path) -> None:
     assert np.allclose([s.levels for s in samples], direct, atol=1e-5)
     with pytest.raises(ValueError, match="exists"):
         write_dataset(tmp_path / "ds", images=1, seed=31)
+    # Reproducible from the seed, byte for byte.
+    write_dataset(tmp_path / "again", images=1, seed=31, images_per_egg=2)
+    first = (tmp_path / "ds" / "annotations.jsonl").read_text().splitlines()[0]
+    assert (tmp_path / "again" / "annotations.jsonl").read_text().strip() == first
+    png = "img_00000.png"
+    assert (tmp_path / "again" / png).read_bytes() == (tmp_path / "ds" / png).read_bytes()
