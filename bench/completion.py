@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -21,14 +22,18 @@ from ards.completion.patches import extract_patches, to_input
 from sim_devices.overview import labelled_frames
 
 
-def timed(fn, reps: int) -> tuple[np.ndarray, object]:
-    out = fn()  # warm-up
-    times = []
+def interleaved(fns: dict[str, object], reps: int) -> dict[str, np.ndarray]:
+    """Times each function once per round, ``reps`` rounds, so that load from other processes
+    on the shared machine hits every path alike."""
+    for fn in fns.values():
+        fn()  # warm-up
+    times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(reps):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return np.asarray(times), out
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append((time.perf_counter() - t0) * 1e3)
+    return {name: np.asarray(t) for name, t in times.items()}
 
 
 def stats(ms: np.ndarray) -> dict[str, float]:
@@ -56,24 +61,30 @@ def main() -> int:
 
     rater = CompletionRater(args.model, threads=args.threads)
     spec = rater.spec
-    print(f"timing {args.reps} frames per path...", file=sys.stderr)
-    t_extract, patches = timed(lambda: extract_patches(img, pts, spec), args.reps)
-    t_ort_infer, _ = timed(lambda: rater.rate_patches(patches), args.reps)
-    t_ort, lv_ort = timed(lambda: rater.rate(img, pts), args.reps)
+    patches = extract_patches(img, pts, spec)
 
     cv2.setNumThreads(args.threads)
     net = cv2.dnn.readNetFromONNX(str(args.model))
 
-    def cv_rate() -> np.ndarray:
-        net.setInput(to_input(extract_patches(img, pts, spec)))
+    def cv_infer(p: np.ndarray) -> np.ndarray:
+        net.setInput(to_input(p))
         return np.clip(net.forward().reshape(-1), 0, 1)
 
-    def cv_infer() -> np.ndarray:
-        net.setInput(to_input(patches))
-        return net.forward()
-
-    t_cv_infer, _ = timed(cv_infer, args.reps)
-    t_cv, lv_cv = timed(cv_rate, args.reps)
+    lv_ort = rater.rate(img, pts)
+    lv_cv = cv_infer(extract_patches(img, pts, spec))
+    print(f"timing {args.reps} rounds...", file=sys.stderr)
+    t = interleaved(
+        {
+            "extract": lambda: extract_patches(img, pts, spec),
+            "ort_infer": lambda: rater.rate_patches(patches),
+            "ort_frame": lambda: rater.rate(img, pts),
+            "cv_infer": lambda: cv_infer(patches),
+            "cv_frame": lambda: cv_infer(extract_patches(img, pts, spec)),
+        },
+        args.reps,
+    )
+    t_extract, t_ort_infer, t_ort = t["extract"], t["ort_infer"], t["ort_frame"]
+    t_cv_infer, t_cv = t["cv_infer"], t["cv_frame"]
 
     result = {
         "frame": f"{img.shape[1]}x{img.shape[0]}",
@@ -87,6 +98,7 @@ def main() -> int:
         "opencv_dnn": {"infer": stats(t_cv_infer), "frame": stats(t_cv)},
         "max_abs_diff_ort_vs_cv": float(np.abs(np.asarray(lv_ort) - np.asarray(lv_cv)).max()),
         "versions": {"opencv": cv2.__version__, "onnxruntime": _ort_version()},
+        "load_average_1min": round(os.getloadavg()[0], 2),  # the machine is shared
     }
     if args.json:
         print(json.dumps(result, indent=2))
@@ -104,6 +116,7 @@ def main() -> int:
             )
         print(f"  max |onnxruntime - opencv| = {result['max_abs_diff_ort_vs_cv']:.2e}")
         print(f"  (first frame render incl. egg set-up: {render_ms:.0f} ms)")
+        print(f"  (load average while timing: {result['load_average_1min']})")
     return 0
 
 
