@@ -45,10 +45,11 @@ def test_default_model_is_shipped() -> None:
     assert (path.parent / "MODEL_CARD.md").is_file()
 
 
-def test_held_out_accuracy_below_80_percent(held_out, record_property) -> None:
+def test_held_out_accuracy_below_80_percent(held_out, record_property, capsys) -> None:
     true, pred, frame_avg_err = held_out
     m = band_metrics(true, pred)
-    print("\nheld-out eggs, shipped model:\n" + format_table(m))
+    with capsys.disabled():  # the figures belong in every test log, passing or not
+        print(f"\nheld-out eggs (dataset seed {HELD_OUT_SEED}), shipped model:\n{format_table(m)}")
     record_property("mae_below_80", m["below_80"]["mae"])
     record_property("mae_above_80", m["above_80"]["mae"])
     assert m["below_80"]["count"] >= 300
