@@ -178,6 +178,31 @@ def render_frames(n: int, seed: int, tmp: Path):
     return path, initial, frames, truth
 
 
+def time_renderer(seed: int, reps: int = 20) -> dict[str, dict[str, float]]:
+    """sim_devices.mscs: a stereo pair with a deflected flap, the drill bit, noise and gain, as a
+    full render and through the ``changed`` fast path (only the window around the path)."""
+    calib = mscs.simulated_calibration()
+    grid = mscs.TaskGrid.covering(calib)
+    scene = mscs.GrooveScene()
+    renderer = mscs.StereoRenderer(calib, grid, scene.shell(grid), seed=seed)
+    colour = scene.colour(grid, seed)
+    h = scene.height(grid, deflection_mm=0.2)
+    res = grid.res_mm
+    rows = slice(round((-4.8 - grid.y0_mm) / res), round((4.8 - grid.y0_mm) / res))
+    cols = slice(round((-4.8 - grid.x0_mm) / res), round((4.8 - grid.x0_mm) / res))
+    drill = mscs.DrillBit((1.0, 0.5, float(h[rows, cols].max())))
+    renderer.render(colour, h)
+    out = {}
+    for name, changed in (("full", None), ("changed_region", (rows, cols))):
+        ms = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            renderer.render(colour, h, drill=drill, gain=1.02, noise_sigma=2.0, changed=changed)
+            ms.append((time.perf_counter() - t0) * 1e3)
+        out[name] = summarise(ms)
+    return out
+
+
 def summarise(ms: list[float]) -> dict[str, float]:
     a = np.asarray(ms)
     return {
@@ -252,6 +277,8 @@ def main() -> int:
     ref.set_baseline(*initial)
     ref.process(*frames[0])  # warm-up
     py = [ref.process(*f) for f in frames]
+    log("renderer (sim_devices.mscs)")
+    render_ms = time_renderer(args.seed)
     diffs = [abs(c.d_mean_mm - p["d_mean_mm"]) for c, p in zip(cpp["results"], py)]
     err_cpp = [abs(c.d_mean_mm - t) for c, t in zip(cpp["results"], truth)]
     err_py = [abs(p["d_mean_mm"] - t) for p, t in zip(py, truth)]
@@ -280,6 +307,7 @@ def main() -> int:
             for c, p in zip(cpp["results"], py)
         ),
         "frames_compared": len(frames),
+        "renderer_ms_per_pair": render_ms,
     }
     if args.json:
         print(json.dumps(out))
@@ -302,6 +330,11 @@ def main() -> int:
             f"dD agreement: max |C++ - Python| = {agree['max_abs_diff']:.4f} mm over "
             f"{len(frames)} frames; vs truth: C++ max {vs['cpp_max']:.4f}, "
             f"Python max {vs['python_max']:.4f} mm"
+        )
+        rm = out["renderer_ms_per_pair"]
+        print(
+            f"renderer: {rm['full']['median_ms']:.1f} ms per pair full, "
+            f"{rm['changed_region']['median_ms']:.1f} ms with the changed-region fast path"
         )
         print(f"(load average {out['load_average_1min']} on {out['cores']} cores while measuring)")
     return 0

@@ -416,6 +416,8 @@ class StereoRenderer:
         self.height_iterations = height_iterations
         self.rng = np.random.default_rng(seed)
         self._noise: dict[float, np.ndarray] = {}
+        self._last: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # last full render, per camera
+        self._windows: dict[tuple[int, ...], tuple[slice, slice]] = {}
 
     # -- public ---------------------------------------------------------------------------------
 
@@ -432,11 +434,15 @@ class StereoRenderer:
         drill: DrillBit | None = None,
         gain: float = 1.0,
         noise_sigma: float = 0.0,
+        changed: tuple[slice, slice] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Left and right images (H x W x 3 uint8 BGR) of the scene.
 
         ``colour``: uint8 BGR on the grid; ``height``: float32 mm on the grid, None for the base
         surface; ``gain``: lighting gain (1 = nominal); ``noise_sigma``: sensor noise, grey levels.
+        ``changed``: (row slice, column slice) of the grid outside which colour and height are
+        what they were in the last render without ``changed``; only the pixels that can see that
+        region are then recomputed (the fast path for a scene that changes around the window).
         """
         if colour.shape[:2] != self.grid.shape or colour.ndim != 3 or colour.dtype != np.uint8:
             raise ValueError(f"colour must be uint8 {self.grid.shape} x 3, got {colour.shape}")
@@ -445,26 +451,56 @@ class StereoRenderer:
             if height.shape != self.grid.shape:
                 raise ValueError(f"height has shape {height.shape}, grid is {self.grid.shape}")
         return (
-            self._render_one(0, colour, height, drill, gain, noise_sigma),
-            self._render_one(1, colour, height, drill, gain, noise_sigma),
+            self._render_one(0, colour, height, drill, gain, noise_sigma, changed),
+            self._render_one(1, colour, height, drill, gain, noise_sigma, changed),
         )
 
     def surface_hits(
         self, cam: int, height: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Ray parameter t and grid coordinates of each pixel's hit with ``height`` (diagnostic)."""
-        c = self.cams[cam]
-        if height is None:
-            return c.t0, c.gx0, c.gy0
-        height = np.ascontiguousarray(height, np.float32)
-        gx, gy, t = c.gx0, c.gy0, c.t0
-        for _ in range(self.height_iterations):
-            hz = cv2.remap(height, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            t = cv2.multiply(cv2.subtract(hz, float(c.cz)), c.inv_dz)
-            gx, gy = c.grid_xy(t)
-        return t, gx, gy
+        return self._hits(cam, height, (slice(None), slice(None)))
 
     # -- internals ------------------------------------------------------------------------------
+
+    def _hits(
+        self, cam: int, height: np.ndarray | None, win: tuple[slice, slice]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """t and grid coordinates of the hits of the pixels in the image window ``win``."""
+        c = self.cams[cam]
+        gx, gy, t = c.gx0[win], c.gy0[win], c.t0[win]
+        if height is None:
+            return t, gx, gy
+        bx, by, inv_dz = c.bx[win], c.by[win], c.inv_dz[win]
+        for _ in range(self.height_iterations):
+            hz = cv2.remap(height, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            t = cv2.multiply(cv2.subtract(hz, float(c.cz)), inv_dz)
+            # cv2 arithmetic: threaded and about 3x faster than numpy temporaries at this size.
+            gx = cv2.add(cv2.multiply(t, bx), float(c.ax))
+            gy = cv2.add(cv2.multiply(t, by), float(c.ay))
+        return t, gx, gy
+
+    def _window_for(self, cam: int, changed: tuple[slice, slice]) -> tuple[slice, slice]:
+        """The image window of the pixels whose surface can lie in the grid region ``changed``."""
+        rows, cols = self.grid.shape
+        r0, r1, _ = changed[0].indices(rows)
+        c0, c1, _ = changed[1].indices(cols)
+        key = (cam, r0, r1, c0, c1)
+        win = self._windows.get(key)
+        if win is None:
+            m = 1.0 / self.grid.res_mm  # 1 mm: far more than any ray moves for a height change
+            c = self.cams[cam]
+            inside = (c.gx0 > c0 - m) & (c.gx0 < c1 + m) & (c.gy0 > r0 - m) & (c.gy0 < r1 + m)
+            ys, xs = np.nonzero(inside)
+            if ys.size == 0:
+                win = (slice(0, 0), slice(0, 0))
+            else:
+                win = (
+                    slice(int(ys.min()), int(ys.max()) + 1),
+                    slice(int(xs.min()), int(xs.max()) + 1),
+                )
+            self._windows[key] = win
+        return win
 
     def _render_one(
         self,
@@ -474,9 +510,22 @@ class StereoRenderer:
         drill: DrillBit | None,
         gain: float,
         noise_sigma: float,
+        changed: tuple[slice, slice] | None,
     ) -> np.ndarray:
-        t, gx, gy = self.surface_hits(cam, height)
-        img = cv2.remap(colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        cached = self._last.get(cam)
+        if changed is None or cached is None:
+            t, gx, gy = self._hits(cam, height, (slice(None), slice(None)))
+            img = cv2.remap(colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            self._last[cam] = (img.copy(), t.copy())
+        else:
+            img, t = cached[0].copy(), cached[1].copy()
+            win = self._window_for(cam, changed)
+            if win[0].stop > win[0].start:
+                tw, gx, gy = self._hits(cam, height, win)
+                t[win] = tw
+                img[win] = cv2.remap(
+                    colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+                )
         if drill is not None:
             self._draw_shadow(cam, img, t, drill, height)
             self._draw_drill(cam, img, t, drill)
@@ -485,21 +534,27 @@ class StereoRenderer:
         if self.blur_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), self.blur_sigma_px)
         if noise_sigma > 0:
-            img = cv2.add(img, self._noise_view(noise_sigma, img.shape), dtype=cv2.CV_8U)
+            img = self._add_noise(img, noise_sigma)
         return img
 
-    def _noise_view(self, sigma: float, shape: tuple[int, ...]) -> np.ndarray:
-        """A window of a seeded noise bank: fresh noise per frame without drawing 1.5 M normals."""
+    def _add_noise(self, img: np.ndarray, sigma: float) -> np.ndarray:
+        """Sensor noise from a window of a seeded bank: fresh noise per frame without drawing
+        1.5 M normals. The bank holds the positive and negative parts as uint8, so adding it is
+        two saturating uint8 operations."""
         bank = self._noise.get(sigma)
         pad = 64
-        h, w = shape[0], shape[1]
+        h, w = img.shape[0], img.shape[1]
         if bank is None:
-            draw = self.rng.standard_normal((3, h + pad, w + pad, 3), dtype=np.float32)
-            bank = np.rint(draw * sigma).astype(np.int16)
+            draw = np.rint(
+                self.rng.standard_normal((3, h + pad, w + pad, 3), dtype=np.float32) * sigma
+            )
+            draw = np.clip(draw, -255, 255)
+            bank = np.stack([np.maximum(draw, 0), np.maximum(-draw, 0)]).astype(np.uint8)
             self._noise[sigma] = bank
-        k = int(self.rng.integers(bank.shape[0]))
+        k = int(self.rng.integers(bank.shape[1]))
         oy, ox = (int(v) for v in self.rng.integers(0, pad, size=2))
-        return bank[k, oy : oy + h, ox : ox + w]
+        win = (k, slice(oy, oy + h), slice(ox, ox + w))
+        return cv2.subtract(cv2.add(img, bank[0][win]), bank[1][win])
 
     def _bbox(self, cam: int, pts: np.ndarray, pad: int) -> tuple[int, int, int, int] | None:
         px = self.calib.project(cam, pts)
@@ -572,7 +627,7 @@ class StereoRenderer:
     ) -> None:
         tx, ty, tz = drill.tip_mm
         r = drill.radius_mm
-        lx, ly, lz = self.light
+        lx, ly, lz = (float(v) for v in self.light)
         lh2 = lx * lx + ly * ly
         top = tz + drill.length_mm
         hmap = self.base if height is None else height
@@ -592,8 +647,8 @@ class StereoRenderer:
             return
         x0, x1, y0, y1 = box
         c = self.cams[cam]
-        d = c.dirs[y0:y1, x0:x1].astype(np.float64)
-        p = c.origin + t_surf[y0:y1, x0:x1, None].astype(np.float64) * d
+        d = c.dirs[y0:y1, x0:x1]
+        p = c.origin.astype(np.float32) + t_surf[y0:y1, x0:x1, None] * d
         wx, wy = tx - p[..., 0], ty - p[..., 1]
         proj = wx * lx + wy * ly
         s_star = proj / lh2

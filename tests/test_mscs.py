@@ -123,3 +123,24 @@ def test_colour_and_height_shapes_are_checked(scene):
         renderer.render(np.zeros((10, 10, 3), np.uint8))
     with pytest.raises(ValueError, match="height"):
         renderer.render(np.zeros((*grid.shape, 3), np.uint8), np.zeros((5, 5), np.float32))
+
+
+def test_changed_region_fast_path_matches_a_full_render(scene):
+    grid, base, renderer = scene
+    x, y = grid.coords()
+    colour = mscs.shell_texture(grid, seed=5)
+    renderer.render(colour, base)  # the full render the fast path builds on
+    r0, r1 = round((-5 - grid.y0_mm) / grid.res_mm), round((5 - grid.y0_mm) / grid.res_mm)
+    c0, c1 = round((-5 - grid.x0_mm) / grid.res_mm), round((5 - grid.x0_mm) / grid.res_mm)
+    box = (slice(r0, r1), slice(c0, c1))
+    height = base.copy()
+    bump = np.broadcast_to((x**2 + y**2) < 9.0, grid.shape)
+    height[bump] -= 0.25
+    colour2 = colour.copy()
+    colour2[bump] = (colour2[bump] * 0.8).astype(np.uint8)
+    fast = renderer.render(colour2, height, changed=box)
+    renderer._last.clear()
+    full = renderer.render(colour2, height)
+    for a, b in zip(fast, full):
+        assert int(np.abs(a.astype(int) - b.astype(int)).max()) <= 1
+    assert np.any(fast[0] != renderer.render(colour)[0])  # the change is visible

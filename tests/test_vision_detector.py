@@ -204,3 +204,23 @@ def test_bad_config_is_refused_naming_the_field(rig):
     cfg.stereo.sgbm.num_disparities = 40
     with pytest.raises(ConfigError, match="num_disparities = 40"):
         DeflectionDetector(rig.vcalib, cfg)
+
+
+def test_threads_may_share_a_detector(rig, detector):
+    """process() only reads the detector and releases the GIL: concurrent calls give the same
+    results as sequential ones."""
+    import threading
+
+    frames = [rig.frame(deflection_mm=d) for d in (0.05, 0.2)]
+    sequential = [detector.process(*f).d_mean_mm for f in frames]
+    out: dict[int, float] = {}
+
+    def work(i: int) -> None:
+        out[i] = detector.process(*frames[i]).d_mean_mm
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert [out[0], out[1]] == sequential
