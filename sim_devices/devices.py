@@ -61,7 +61,10 @@ def make_can_node(world: World, bus: Any, **kwargs: Any) -> Any:
     from sim_devices.can_node import CanSensorNode
 
     cell = make_loadcell(world)
-    node = CanSensorNode(bus, cell.volts, clock=world.clock, **kwargs)
+    # A real-time rig passes its wall clock: the node's conversions then keep their own pace
+    # rather than the world's 10 ms physics steps (the load cell reads the force at that time).
+    clock = kwargs.pop("clock", world.clock)
+    node = CanSensorNode(bus, cell.volts, clock=clock, **kwargs)
     node.loadcell = cell
 
     def on_fault(spec: Any) -> None:

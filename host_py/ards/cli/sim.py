@@ -63,7 +63,7 @@ def run_arm(args: argparse.Namespace) -> int:
             raise CliError(
                 f"--can {args.can!r}: expected INTERFACE:CHANNEL, e.g. udp_multicast:239.255.1.2"
             )
-        node = world.can_node(can.Bus(interface=iface, channel=channel))
+        node = world.can_node(can.Bus(interface=iface, channel=channel), clock=time.monotonic)
     from ards.rig.sim_extras import SimRigExtras
 
     extras = SimRigExtras(
