@@ -56,14 +56,15 @@ def run_arm(args: argparse.Namespace) -> int:
     world.attach_bus(bus)
     node = None
     if args.can:
-        import can
+        from ards.sampler.can_bus import open_can_bus
 
         iface, _, channel = args.can.partition(":")
         if not channel:
             raise CliError(
                 f"--can {args.can!r}: expected INTERFACE:CHANNEL, e.g. udp_multicast:239.255.1.2"
             )
-        node = world.can_node(can.Bus(interface=iface, channel=channel), clock=time.monotonic)
+        # IP_MULTICAST_ALL off: hear only our own group, not other runs on the same port.
+        node = world.can_node(open_can_bus(iface, channel), clock=time.monotonic)
     from ards.rig.sim_extras import SimRigExtras
 
     extras = SimRigExtras(
