@@ -99,7 +99,7 @@ class StraightforwardDetector:
             mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
         )
         self.min_disp = round(d_c) - num // 2
-        self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * seg.erode_px + 1,) * 2)
+        self.kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * seg.erode_px + 1,) * 2)
         self.base_depth: np.ndarray | None = None
         self.base_shell: np.ndarray | None = None
 

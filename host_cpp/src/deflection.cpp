@@ -314,7 +314,8 @@ DeflectionResult DeflectionDetector::process(const cv::Mat& left, const cv::Mat&
   }
   if (params_.erode_px > 0) {
     const int k = 2 * params_.erode_px + 1;
-    cv::erode(shell, shell, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+    // A square like the depth window: a kept pixel's whole window lies on shell.
+    cv::erode(shell, shell, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k)));
   }
   cv::Mat markers(shell.size(), CV_32S, cv::Scalar(0));
   markers.setTo(1, inner_seed_ & shell);

@@ -144,10 +144,11 @@ void window_mean(const cv::Mat& src, cv::Mat& dst, int radius) {
 // instead the residual a neighbour x' computed with its own d(x') is carried to the centre's
 // d(x) to first order, e_x(x') = e(x') + Lx(x') (d(x) - d(x')), which makes the step
 //     d(x) <- [S(Lx^2 d) - S(Lx e)] / S(Lx^2)        (S: window sum)
-// so each step needs one warp of the right image along its rows and one window filter. Coarse
-// levels warp linearly, the full-resolution level (`final_level`) with Lanczos-4 (params.lanczos;
-// linear otherwise); its last step also yields the quality maps: window SSD / window variance of
-// the left image (`ratio`) and that variance (`variance`).
+// so each step needs one warp of the right image along its rows and one window filter. In the
+// linear regime one step lands on the optimum, so all steps warp linearly except the last one at
+// full resolution (`final_level`), which warps with Lanczos-4 (params.lanczos) to remove the
+// interpolation bias and also yields the quality maps: window SSD / window variance of the left
+// image (`ratio`) and that variance (`variance`).
 void refine_level(const Level& lv, cv::Mat& d, const RefineParams& p, bool final_level, cv::Mat& ratio,
                   cv::Mat& variance) {
   const cv::Mat Lo = lv.L(lv.out);
@@ -159,7 +160,7 @@ void refine_level(const Level& lv, cv::Mat& d, const RefineParams& p, bool final
   cv::Mat Rw, acc, sums;
   for (int it = 0; it < p.iterations; ++it) {
     const bool last = final_level && it == p.iterations - 1;
-    warp_rows(lv.R, lv.out, d, final_level && p.lanczos, Rw);
+    warp_rows(lv.R, lv.out, d, last && p.lanczos, Rw);  // one step from near the optimum suffices
     const int cn = last ? 3 : 2;
     acc.create(rows, cols, CV_MAKETYPE(CV_32F, cn));
     parallel_rows(rows, [&](int y0, int y1) {
