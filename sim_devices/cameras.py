@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 GROOVE_SHALLOW_BGR = np.array([205.0, 208.0, 212.0], np.float32)  # cut bone, chalky
 GROOVE_DEEP_BGR = np.array([138.0, 132.0, 150.0], np.float32)  # membrane through thin bone
 ROI_RADIUS_MM = 4.8
+ANIMATE_HALF_MM = 8.5  # the detector's 6.5 mm crop half side plus SGBM's disparity margin
 
 
 @dataclass
@@ -185,7 +186,14 @@ class StereoCameraSource:
         grid: Any = None,
         seed: int | None = None,
         noise_sigma: float | None = None,
+        animate_half_mm: float | None = ANIMATE_HALF_MM,
     ) -> None:
+        """``animate_half_mm``: after the first frame, only the pixels that see the square of this
+        half side around the window are rendered anew (the renderer's changed-region path); the
+        rest of the image keeps the first frame's pixels. The Deflection Detector reads only its
+        crop (6.5 mm half side by default, plus the disparity margin), so this saves ~2/3 of the
+        render without changing what it sees. None renders every pixel of every frame; a rig
+        whose detector crop is larger must raise it."""
         from sim_devices.mscs import DrillBit, StereoRenderer, TaskGrid, simulated_calibration
 
         self.world = world
@@ -197,6 +205,15 @@ class StereoCameraSource:
             self.calibration, self.grid, self.scene.base_height, seed=seed
         )
         self._DrillBit = DrillBit
+        self._animate: tuple[slice, slice] | None = None
+        self._rendered_once = False
+        if animate_half_mm is not None:
+            g = self.grid
+            c0 = max(int((-animate_half_mm - g.x0_mm) / g.res_mm), 0)
+            c1 = min(int((animate_half_mm - g.x0_mm) / g.res_mm) + 2, g.shape[1])
+            r0 = max(int((-animate_half_mm - g.y0_mm) / g.res_mm), 0)
+            r1 = min(int((animate_half_mm - g.y0_mm) / g.res_mm) + 2, g.shape[0])
+            self._animate = (slice(r0, r1), slice(c0, c1))
         cam = world.config.camera
         self.noise_sigma = cam.stereo_noise_sd if noise_sigma is None else noise_sigma
         self._rng = np.random.default_rng([seed, 0x57E])
@@ -218,8 +235,15 @@ class StereoCameraSource:
         height, colour = self.scene.update()
         tip = self.world.arm.tip()
         drill = self._DrillBit(tip_mm=tip, radius_mm=self.drill_radius_mm)
+        changed = self._animate if self._rendered_once else None
+        self._rendered_once = True
         return self.renderer.render(
-            colour, height, drill=drill, gain=self._next_gain(), noise_sigma=self.noise_sigma
+            colour,
+            height,
+            drill=drill,
+            gain=self._next_gain(),
+            noise_sigma=self.noise_sigma,
+            changed=changed,
         )
 
     def read(self) -> StereoFrame | None:
