@@ -165,7 +165,7 @@ def test_planner_descent_per_cycle_follows_the_damper_and_counts_cycles() -> Non
     z1 = planner.update(levels)
     assert planner.cycle == 1
     assert np.all(z1[:4] == 0.0)  # rated complete: held
-    assert np.allclose(z1[4:], -0.05)
+    assert np.allclose(z1[4:], -planner.cfg.damper.far.step_mm)
     wp = planner.path().waypoints()
     assert wp.shape == (N * 8 + 1, 3) and np.allclose(wp[0], wp[-1])
     with pytest.raises(ValueError, match="32 completion levels"):

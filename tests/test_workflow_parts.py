@@ -75,7 +75,7 @@ def test_planner_seed_follows_a_pre_drilled_groove_at_its_best_cut_level() -> No
     levels = np.full(32, 0.9)
     levels[5] = 0.4  # a bridge
     z = p.seed(levels)
-    assert z[5] == pytest.approx(-0.9 * cfg.seed_thickness_mm)  # the bridge is below the path
+    assert z[5] == pytest.approx(-0.9 * cfg.thickness_min_mm)  # the bridge is below the path
     assert np.allclose(z, z[0]) and p.cycle == 0
     assert np.all(p.seed(np.zeros(32)) == z)  # never raises a point
     fresh = TrajectoryPlanner(cfg, np.zeros(32))

@@ -71,7 +71,9 @@ def test_attached_flap_is_palpated_repeat_drilled_and_ends_done() -> None:
     trajs = rig.published[channels.TRAJECTORY]
     repeat = [m for m in trajs if m.cycle > rated[-1]]
     assert len(repeat) == 10
-    assert all(m.z_mm == repeat[0].z_mm for m in repeat)
+    # the damper went on (recognition suspended): the path only ever went down
+    zr = np.array([m.z_mm for m in repeat])
+    assert np.all(np.diff(zr, axis=0) <= 1e-12)
     # the gate: palpation began at the first rated cycle at or above 80 %
     avgs = [m.average for m in rig.published[channels.COMPLETION] if m.cycle > 0]
     assert avgs[-1] >= 0.8 and all(a < 0.8 for a in avgs[:-1])
@@ -81,6 +83,16 @@ def test_attached_flap_is_palpated_repeat_drilled_and_ends_done() -> None:
     # the force limit held in palpation: at most one force-sample period of overshoot
     overshoot = rig.egg.k_contact * 0.05 / 128
     assert rig.max_palpation_force <= 0.40 + overshoot + 1e-3
+
+
+def test_the_papers_repeat_drilling_keeps_the_latest_path_unchanged() -> None:
+    cfg = fast_config(drilling={"repeat_descends": False})
+    rig = FakeRig(cfg=cfg, egg=FakeEgg(initial_fraction=0.9))
+    run_until_phase(rig, Phase.REPEAT_DRILLING)
+    rig.run(300, until=lambda: rig.sup.phase is not Phase.REPEAT_DRILLING)
+    trajs = rig.published[channels.TRAJECTORY]
+    assert len(trajs) == 10 and all(m.z_mm == trajs[0].z_mm for m in trajs)
+    assert rig.sup.phase is Phase.PALPATION and rig.sup.state.palpation_round == 2
 
 
 def test_press_stops_on_the_force_sample_that_reached_the_limit() -> None:
@@ -130,9 +142,10 @@ def test_touch_off_finds_the_surface_without_being_told() -> None:
     run_until_phase(rig, Phase.DRILLING)
     planner = rig.sup.planner
     truth = np.array([rig.egg.surface(x, y) for x, y in zip(planner.x, planner.y)])
-    # the contact threshold (0.05 N on an 8 N/mm shell) biases it low by ~6 um
+    # the contact threshold (0.05 N on the fake's soft 8 N/mm shell) biases the touches low by
+    # ~6 um, and the rings lie outside the circle, so the fit extrapolates inward a little
     err = planner.surface - truth
-    assert np.all(np.abs(err) < 0.008), err
+    assert np.all(np.abs(err) < 0.015), err
     assert np.all(planner.floor == pytest.approx(planner.surface - 0.45))
     # the egg's tilt and curvature are in the fit, not assumed
     assert np.ptp(planner.surface) > 0.1

@@ -27,6 +27,8 @@ SUBCOMMANDS: list[str] = [
     "supervisor",
     "up",
     "replay",
+    "trial",
+    "campaign",
 ]
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ards.planner.damper import DamperConfig, DamperMode, ModeGains, descend, modes
 from ards.planner.spline import ClosedConstrainedSpline, kruger_slopes
+from ards.planner.thickness import ThicknessEstimateConfig, estimate_thickness
 from ards.planner.trajectory import (
     Path,
     PlannerConfig,
@@ -20,8 +21,10 @@ __all__ = [
     "ModeGains",
     "Path",
     "PlannerConfig",
+    "ThicknessEstimateConfig",
     "TrajectoryPlanner",
     "descend",
+    "estimate_thickness",
     "kruger_slopes",
     "modes",
     "point_index_at",

@@ -54,9 +54,9 @@ class DamperConfig:
     near_level: float = field(default=0.5, metadata={"min": 0.0, "max": 1.0})
     fine_level: float = field(default=0.8, metadata={"min": 0.0, "max": 1.0})
     hold_level: float = field(default=0.97, metadata={"min": 0.0, "max": 1.0})
-    far: ModeGains = field(default_factory=lambda: ModeGains(0.05, 0.5))
-    near: ModeGains = field(default_factory=lambda: ModeGains(0.03, 0.35))
-    fine: ModeGains = field(default_factory=lambda: ModeGains(0.015, 0.25))
+    far: ModeGains = field(default_factory=lambda: ModeGains(0.015, 0.5))
+    near: ModeGains = field(default_factory=lambda: ModeGains(0.012, 0.4))
+    fine: ModeGains = field(default_factory=lambda: ModeGains(0.010, 0.35))
 
     def validate(self) -> None:
         if not self.near_level <= self.fine_level <= self.hold_level:
@@ -110,5 +110,6 @@ def descend(
     step = np.array([cfg.gains(DamperMode(k)).step_mm for k in range(4)])[m]
     eta = np.array([cfg.gains(DamperMode(k)).eta for k in range(4)])[m]
     new_z = z - np.minimum(step, eta * d)
-    # The bound already keeps new_z >= floor; the clamp also lifts a point that started below it.
-    return np.maximum(new_z, floor), m
+    # The bound keeps new_z >= floor; a point already below this floor (it was allowed deeper
+    # before) holds where it is: the damper never lifts the path.
+    return np.where(z < floor, z, np.maximum(new_z, floor)), m

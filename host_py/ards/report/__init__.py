@@ -4,7 +4,7 @@ phase timeline, PNG plots and a JSON summary."""
 from __future__ import annotations
 
 from ards.report.record import TrialRecord
-from ards.report.summary import PhaseSpan, TrialSummary, summarise, timeline
+from ards.report.summary import PhaseSpan, TrialSummary, summarise, summary_from_dict, timeline
 from ards.report.table import PAPER, campaign_figures, comparison_table, trial_table
 from ards.report.write import report_markdown, write_report
 
@@ -17,6 +17,7 @@ __all__ = [
     "comparison_table",
     "report_markdown",
     "summarise",
+    "summary_from_dict",
     "timeline",
     "trial_table",
     "write_report",

@@ -151,3 +151,27 @@ def summarise(
         palpation=palpation_rounds(rec, t0),
         extra=dict(extra or {}),
     )
+
+
+def summary_from_dict(d: dict[str, Any]) -> TrialSummary:
+    """A TrialSummary back from its ``to_dict()`` or a trial's ``--json`` object (the fields a
+    campaign table needs; the timeline and palpation rounds are kept if present)."""
+    return TrialSummary(
+        scenario=d.get("scenario", ""),
+        seed=int(d.get("seed", 0)),
+        outcome=d.get("outcome") or "unfinished",
+        successful=d.get("successful"),
+        detachable=d.get("detachable"),
+        total_time_s=float(d.get("total_time_s", 0.0)),
+        palpation_time_s=float(d.get("palpation_time_s", 0.0)),
+        palpation_share=float(d.get("palpation_share", 0.0)),
+        palpation_rounds=int(d.get("palpation_rounds", 0)),
+        repeat_drilling_rounds=int(d.get("repeat_drilling_rounds", 0)),
+        drilling_cycles=int(d.get("drilling_cycles", 0)),
+        average_completion=float(d.get("average_completion", 0.0)),
+        max_force_n=float(d.get("max_force_n", 0.0)),
+        max_palpation_force_n=float(d.get("max_palpation_force_n", 0.0)),
+        wall_time_s=float(d.get("wall_time_s", 0.0)),
+        message=d.get("message", ""),
+        case=d.get("case"),
+    )

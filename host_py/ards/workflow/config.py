@@ -25,9 +25,9 @@ class TouchOffConfig:
     # Ring radii beyond the drilling circle's radius: on the outer shell, clear of the groove.
     ring_offsets_mm: list[float] = field(default_factory=lambda: [0.8, 1.6])
     centre: bool = False  # also touch the circle's centre (the flap: only on an undrilled egg)
-    speed_mm_s: float = field(default=0.2, metadata=POSITIVE)
+    speed_mm_s: float = field(default=0.25, metadata=POSITIVE)
     contact_force_n: float = field(default=0.05, metadata=POSITIVE)  # |Fz| that means contact
-    start_above_mm: float = field(default=0.5, metadata=POSITIVE)  # above the predicted surface
+    start_above_mm: float = field(default=0.3, metadata=POSITIVE)  # above the predicted surface
     clearance_mm: float = field(default=1.0, metadata=POSITIVE)  # travel height between points
     max_travel_mm: float = field(default=2.5, metadata=POSITIVE)  # give up below start - this
     z_min_mm: float = -2.5  # nothing below this is commanded before the surface is known
@@ -50,7 +50,7 @@ class MotionConfig:
     # is not part of the initial depth.
     park_xy_mm: list[float] = field(default_factory=lambda: [0.0, -10.0])
     travel_speed_mm_s: float = field(default=5.0, metadata=POSITIVE)
-    approach_speed_mm_s: float = field(default=1.0, metadata=POSITIVE)  # near the surface
+    approach_speed_mm_s: float = field(default=2.0, metadata=POSITIVE)  # near the surface
     position_tol_mm: float = field(default=0.01, metadata=POSITIVE)
     settle_s: float = field(default=0.2, metadata={"min": 0.0})
     move_timeout_s: float = field(default=5.0, metadata=POSITIVE)  # beyond distance / speed
@@ -64,7 +64,9 @@ class MotionConfig:
 
 @dataclass
 class DrillingConfig:
-    feed_mm_s: float = field(default=2.0, metadata=POSITIVE)  # along the path, spindle on
+    # Along the path, spindle on. Bone goes at a rate set by the thrust (Preston), so the thrust
+    # of a pass grows with feed x the damper's step: 1 mm/s with 0.015 mm keeps it near 0.5 N.
+    feed_mm_s: float = field(default=1.0, metadata=POSITIVE)
     plunge_mm_s: float = field(default=0.1, metadata=POSITIVE)  # down into the groove
     lookahead_mm: float = field(default=0.3, metadata=POSITIVE)  # path follower carrot distance
     # The CNN rates with the bit out of the way: lifted, over rate_xy_mm (the flap's centre is
@@ -72,11 +74,21 @@ class DrillingConfig:
     lift_for_rating_mm: float = field(default=0.5, metadata={"min": 0.0})
     rate_xy_mm: list[float] = field(default_factory=lambda: [0.0, 0.0])
     # Rate the specimen once before the first cycle: a partly drilled one starts at its groove
-    # (planner.seed_thickness_mm) and goes straight to palpation if already past the gate.
+    # (planner.seed_quantile) and goes straight to palpation if already past the gate.
     rate_before_drilling: bool = True
     completion_gate: float = field(default=0.80, metadata={"min": 0.0, "max": 1.0})
     repeat_cycles: int = field(default=10, metadata={"min": 1})
+    # The paper repeats the latest path unchanged, relying on bone the elastic shell left behind.
+    # When the groove follows the path closely (a light thrust leaves little behind), the path
+    # at the 80 % gate is about as deep as the groove and repeating it removes nothing; so by
+    # default each repeat cycle still lowers the points by the damper (on the last ratings,
+    # recognition suspended) toward the floor set from the estimated thickness. False: the
+    # paper's unchanged path.
+    repeat_descends: bool = True
     cycle_timeout_s: float = field(default=120.0, metadata=POSITIVE)
+    # Mean force at a point during a pass above which the drill was cutting bone there (the
+    # planner lets such a point below its safe floor; planner.thickness_min_mm).
+    contact_force_n: float = field(default=0.05, metadata=POSITIVE)
 
     def validate(self) -> None:
         if len(self.rate_xy_mm) != 2:
@@ -98,8 +110,12 @@ class PalpationConfig:
     )
     fixed_angles_deg: list[float] = field(default_factory=lambda: [45.0, 135.0, 225.0, 315.0])
     sector_offset_deg: float = 0.0
-    inset_mm: float = field(default=0.8, metadata={"min": 0.0})
-    start_above_mm: float = field(default=0.3, metadata=POSITIVE)  # press starts this high
+    # The detector measures the flap's mean deflection; a free flap pressed near its edge mostly
+    # tilts (the mean moves ~1/3 of the press point at 0.8 mm inside the path), nearer the
+    # centre it heaves (~1/2 at 1.6 mm inside), so the press goes 1.6 mm inside the path.
+    inset_mm: float = field(default=1.6, metadata={"min": 0.0})
+    # The press starts this high above the touched-off surface (known to ~0.01 mm).
+    start_above_mm: float = field(default=0.1, metadata=POSITIVE)
     retract_mm: float = field(default=1.0, metadata=POSITIVE)  # lift between points
     max_press_depth_mm: float = field(default=0.45, metadata=POSITIVE)  # below the surface
     detachable_frames: int = field(default=2, metadata={"min": 1})  # consecutive, to decide

@@ -123,6 +123,10 @@ class Supervisor:
         self.planner: TrajectoryPlanner | None = None
         self.surface: SurfaceModel | None = None
         self.levels = np.zeros(n)
+        self.contact: np.ndarray | None = None  # per point: bone felt in the last pass
+        self.pass_force = np.zeros(n)  # mean contact force per point in the last pass, N
+        self._pass_sum: np.ndarray | None = None  # force sums per point during a pass
+        self._pass_count = np.zeros(n)
         self.path: Path | None = None
         self.replan = True
         self.force_n = 0.0
@@ -197,6 +201,12 @@ class Supervisor:
         if reason and self.state.phase not in STOPPED:
             self._trip(reason)
             return
+        if self._pass_sum is not None and self.arm.state is not None:
+            x, y, _ = self.arm.tip
+            n = self._pass_sum.size
+            i = round(math.atan2(y, x) % (2 * math.pi) / (2 * math.pi / n)) % n
+            self._pass_sum[i] += self.force_n - self._air_zero
+            self._pass_count[i] += 1
         self._advance()
 
     def _on_arm_state(self, msg: Any) -> None:
@@ -276,10 +286,11 @@ class Supervisor:
         if phase is Phase.DRILLING:
             return self._drill_cycle(update=self.replan, rate=True)
         if phase is Phase.REPEAT_DRILLING:
-            return self._drill_cycle(update=False, rate=False)
+            return self._drill_cycle(update=self.cfg.drilling.repeat_descends, rate=False)
         return self._palpation_round()
 
     def _cancel_activity(self) -> None:
+        self._pass_sum = None
         act, self._activity = self._activity, None
         if act is not None:
             act.close()
@@ -479,7 +490,7 @@ class Supervisor:
         d, m = self.cfg.drilling, self.cfg.motion
         cycle = self.state.cycle + 1
         if update:
-            self.planner.update(self.levels)
+            self.planner.update(self.levels, rated=rate, contact=self.contact)
             self.replan = False
         if update or self.path is None:
             self.path = self.planner.path()
@@ -500,6 +511,8 @@ class Supervisor:
         last = len(wps) - 1
         self.arm.move_to(wps[k], d.feed_mm_s, spindle=True)
         deadline = self.now + d.cycle_timeout_s
+        n = self.cfg.planner.num_points
+        self._pass_sum, self._pass_count = np.zeros(n), np.zeros(n)
         while True:
             moved = False
             while k < last and self.arm.distance_to(wps[k]) < d.lookahead_mm:
@@ -512,6 +525,10 @@ class Supervisor:
             if self.now > deadline:
                 raise ActivityError(f"cycle {cycle} not finished after {d.cycle_timeout_s:g} s")
             yield
+        mean = self._pass_sum / np.maximum(self._pass_count, 1)
+        self.contact = mean > d.contact_force_n
+        self.pass_force = mean
+        self._pass_sum = None
         if not rate:
             return Event(EventKind.CYCLE_DONE, average=None)
         yield from self._move(

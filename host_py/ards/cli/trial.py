@@ -1,0 +1,80 @@
+"""``ards trial``: one whole simulated trial in the lockstep runtime, with a report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ards.cli import CliError
+
+
+def run(args: argparse.Namespace) -> int:
+    from ards.runtime.lockstep import LockstepConfig
+    from ards.runtime.trial import known_scenarios, run_trial, stderr_progress
+    from ards.workflow import load_config
+
+    if args.scenario not in known_scenarios():
+        raise CliError(f"--scenario {args.scenario!r}: one of {', '.join(known_scenarios())}")
+    if args.seed < 0:
+        raise CliError(f"--seed {args.seed}: must be >= 0")
+    cfg = load_config(args.config)  # ConfigError: one line naming the field
+    rt = LockstepConfig(
+        vision_monitor_hz=args.monitor_hz,
+        max_sim_time_s=args.max_sim_time,
+        progress_every_s=args.progress_every,
+    )
+    out = Path(args.out or f"out/trial-{args.scenario}-{args.seed}")
+    obj = run_trial(
+        args.scenario,
+        args.seed,
+        out,
+        config=cfg,
+        runtime=rt,
+        progress=None if args.quiet else stderr_progress(),
+        plots=not args.no_plots,
+    )
+    if args.json:
+        print(json.dumps(obj))
+    else:
+        ok = {True: "yes", False: "no", None: "?"}
+        print(
+            f"{obj['scenario']} seed {obj['seed']}: {obj['outcome']} "
+            f"(successful {ok[obj['successful']]}, detachable {ok[obj['detachable']]}), "
+            f"{obj['total_time_s']:.0f} s simulated, palpation {obj['palpation_time_s']:.0f} s "
+            f"({100 * obj['palpation_share']:.1f} %), max |Fz| {obj['max_force_n']:.3f} N, "
+            f"wall {obj['wall_time_s']:.1f} s"
+        )
+        print(f"report: {obj['report']}")
+    return 0 if obj["outcome"] is not None and obj["outcome"] != "unfinished" else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "trial",
+        help="one whole simulated drilling trial (lockstep runtime) with a report",
+        description="Run the supervisor on a simulated rig (world physics, sim arm, emulated "
+        "ADS1115 and sampler, simulated MSCS and the Deflection Detector, the overview camera "
+        "and the completion CNN) on a simulated clock, and write a report: Table-1 layout, "
+        "phase timeline, PNG plots, summary.json and an LCM log of every channel.",
+    )
+    p.add_argument("--scenario", default="fresh", help="scenario name (default fresh)")
+    p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
+    p.add_argument("--config", help="workflow TOML (default: the paper's values)")
+    p.add_argument("--out", help="report directory (default out/trial-SCENARIO-SEED)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--monitor-hz",
+        type=float,
+        default=2.0,
+        help="Deflection Detector rate outside palpation (the exception monitor; default 2)",
+    )
+    p.add_argument(
+        "--max-sim-time", type=float, default=8000.0, help="simulated seconds before giving up"
+    )
+    p.add_argument(
+        "--progress-every", type=float, default=30.0, help="progress line every N simulated s"
+    )
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(func=run)

@@ -1,0 +1,318 @@
+"""The lockstep runtime: one process, a memq:// Bus, a simulated clock, devices stepped in order.
+
+Every tick (one physics step of the world, 10 ms by default):
+
+1. the world's physics advances to the tick's end (the sim arm takes its due ARM_COMMANDs, moves,
+   publishes ARM_STATE);
+2. the force sampler steps from conversion to conversion of the emulated ADS1115 up to the tick's
+   end, the clock set to each conversion's time and the bus drained before it moves on, so the
+   supervisor handles every FORCE sample at the moment it was read (the force between physics
+   steps is the world's interpolation);
+3. the vision service reads the simulated MSCS and runs the Deflection Detector when a frame is
+   wanted: every frame (20 Hz) during palpation, a lower rate while drilling and otherwise
+   (``vision_monitor_hz``, stated in the report);
+4. the supervisor's ``step()``, then the bus is drained again.
+
+An ``lcm.EventLog`` of every logged channel is written as the trial runs. The supervisor is the
+same object the rig runs; it is handed a Bus, a clock and a ``rate()`` callable and cannot tell
+this runtime from the rig's. ``sim_devices`` objects are built here and plug in at the device
+boundaries (SMBus-like ADC, camera sources, the ARM_* channels); ground truth is read only by the
+scorer, after the trial.
+"""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ards import channels
+from ards.channels import message_class
+from ards.lcm_bus import Bus
+from ards.runtime.recorder import EventLogRecorder
+from ards.workflow import Supervisor, WorkflowConfig
+from ards.workflow.machine import Phase
+
+log = logging.getLogger(__name__)
+WorkflowMsg = message_class("workflow_state_t")
+
+
+class SimClock:
+    """The simulated clock every device and the supervisor read."""
+
+    def __init__(self, t: float = 0.0) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+    def set(self, t: float) -> None:
+        self.t = t
+
+
+@dataclass
+class LockstepConfig:
+    # The exception monitor's rate outside palpation (the detector is costly; the rig would run
+    # it on every frame, but a crack shows for seconds, not for one frame).
+    vision_monitor_hz: float = field(default=2.0, metadata={"min": 0.0})
+    vision_palpation_hz: float = field(default=20.0, metadata={"min": 0.1})
+    max_sim_time_s: float = field(default=8000.0, metadata={"min": 1.0})
+    progress_every_s: float = field(default=20.0, metadata={"min": 0.1})  # simulated seconds
+    osc_error: float | None = None  # the emulated ADC's oscillator error; None: from the seed
+
+
+@dataclass
+class TrialResult:
+    scenario: str
+    seed: int
+    outcome: str | None
+    sim_time_s: float
+    wall_time_s: float
+    log_path: Path
+    verdict: dict[str, Any]
+    phase_wall_s: dict[str, float]
+    phase_sim_s: dict[str, float]
+    vision_frames: dict[str, int]
+    supervisor: Supervisor
+    notes: list[str] = field(default_factory=list)
+
+
+class LockstepTrial:
+    """Build a simulated rig for one scenario and run the supervisor on it."""
+
+    def __init__(
+        self,
+        scenario: str = "fresh",
+        seed: int = 0,
+        *,
+        config: WorkflowConfig | None = None,
+        runtime: LockstepConfig | None = None,
+        log_path: str | Path | None = None,
+        progress: Callable[[LockstepTrial], None] | None = None,
+        world: Any = None,
+    ) -> None:
+        from sim_devices.world import World  # the runtime builds the sim; the workflow never does
+
+        self.cfg = config or WorkflowConfig()
+        self.rt = runtime or LockstepConfig()
+        self.scenario = scenario
+        self.seed = seed
+        self.progress = progress
+        self.world = world if world is not None else World(scenario, seed)
+        self.clock = SimClock(self.world.t)
+        self.tick_s = 1.0 / self.world.config.physics_hz
+        self.bus = Bus("memq://", "", clock=self.clock)
+        self.world.attach_bus(self.bus)
+        self._tmp = tempfile.TemporaryDirectory(prefix="ards-lockstep-")
+        self.log_path = Path(log_path) if log_path else Path(self._tmp.name) / "trial.lcmlog"
+        self.recorder = EventLogRecorder(self.bus, self.log_path, self.clock)
+        self.sampler = self._make_sampler()
+        self.vision, self.stereo = self._make_vision()
+        self.rate_fn = self._make_rater()
+        self.supervisor = Supervisor(self.bus, self.cfg, self.rate_fn, self.clock)
+        self._phase = Phase.IDLE
+        self.bus.subscribe(channels.WORKFLOW, self._on_workflow)
+        self.vision_frames = {"palpation": 0, "other": 0}
+        self._last_vision = -1e18
+        self.phase_wall_s: dict[str, float] = {}
+        self.phase_sim_s: dict[str, float] = {}
+        self.rating_wall_s = 0.0
+        self.ratings = 0
+        self.wall_start = time.perf_counter()
+
+    # --- assembly ---------------------------------------------------------------------------
+    def _make_sampler(self) -> Any:
+        from ards.sampler.ads1115 import Ads1115Source
+        from ards.sampler.config import SamplerConfig
+        from ards.sampler.core import Sampler
+        from sim_devices.ads1115 import Ads1115Emulator
+        from sim_devices.devices import make_loadcell
+
+        w = self.world
+        cell = make_loadcell(w)
+        osc = self.rt.osc_error
+        if osc is None:
+            osc = float(np.random.default_rng([self.seed, 0xAD5]).uniform(-0.08, 0.08))
+        # The chip runs on the runtime's clock, which the sampler moves conversion by conversion.
+        chip = Ads1115Emulator(cell.volts, clock=self.clock, osc_error=osc, sleep=lambda s: None)
+        for spec in w.faults.specs:
+            if spec.name == "sensor_dropout":
+                chip.inject("nack", at=spec.start_s, duration=spec.duration_s)
+        scfg = SamplerConfig(
+            source="sim", sensitivity=cell.sensitivity_v_per_n, offset=cell.offset_v
+        )
+        source = Ads1115Source(
+            chip,
+            address=scfg.address,
+            input=scfg.input,
+            gain=scfg.gain,
+            rate=scfg.rate,
+            ready="rdy",
+            rdy=chip.rdy,
+            clock=self.clock,
+            sleep=lambda s: None,
+            name="sim",
+        )
+        self.chip = chip
+        sampler = Sampler(source, self.bus, scfg, clock=self.clock)
+        sampler.start()
+        return sampler
+
+    def _make_vision(self) -> tuple[Any, Any]:
+        from ards.services.vision import VisionService
+        from ards.vision import (
+            DEFAULT_CONFIG_PATH,
+            DeflectionDetector,
+            StereoCalibration,
+            load_detector_config,
+        )
+
+        stereo = self.world.stereo_camera(fps=20.0)
+        calib_path = stereo.write_calibration(Path(self._tmp.name) / "mscs.yaml")
+        dcfg = load_detector_config(DEFAULT_CONFIG_PATH)
+        dcfg.classifier.threshold_mm = self.cfg.palpation.depth_threshold_mm
+        dcfg.path.radius_mm = self.cfg.planner.radius_mm
+        detector = DeflectionDetector(StereoCalibration.load(calib_path), dcfg)
+        service = VisionService(
+            self.bus, stereo, detector, self.clock, rate_hz=self.rt.vision_monitor_hz
+        )
+        return service, stereo
+
+    def _make_rater(self) -> Callable[[], list[float]]:
+        from ards.completion import (
+            CompletionRater,
+            OverviewCalibration,
+            points_clear_of_tool,
+            sample_points_px,
+        )
+
+        overview = self.world.overview_camera()
+        calib_path = overview.write_calibration(Path(self._tmp.name) / "overview.json")
+        points = sample_points_px(OverviewCalibration.load(calib_path))
+        rater = CompletionRater()
+        previous = np.zeros(self.cfg.planner.num_points)
+
+        def rate() -> list[float]:
+            # The rig's rater: the latest 4K frame, the CNN, and the points the shank hides keep
+            # their last level. The tip comes from ARM_STATE, as on the rig.
+            t0 = time.perf_counter()
+            levels = rater.rate(overview.render_now(), points)
+            clear = points_clear_of_tool(np.asarray(self.supervisor.arm.tip))
+            levels = np.where(clear, levels, previous)
+            previous[:] = levels
+            self.rating_wall_s += time.perf_counter() - t0
+            self.ratings += 1
+            return [float(v) for v in levels]
+
+        return rate
+
+    # --- running ----------------------------------------------------------------------------
+    def _on_workflow(self, msg: Any) -> None:
+        self._phase = Phase(msg.phase)
+
+    def _drain_then_set(self, t: float) -> None:
+        self.bus.drain()  # deliver what the last conversion published at its own time
+        self.clock.set(t)
+
+    def _vision_step(self) -> None:
+        palpating = self._phase is Phase.PALPATION
+        hz = self.rt.vision_palpation_hz if palpating else self.rt.vision_monitor_hz
+        # Only read the camera when a frame is wanted: reading renders it.
+        if hz <= 0 or self.clock.t - self._last_vision < 1.0 / hz - 1e-9:
+            return
+        self.vision.set_rate(hz)
+        published = self.vision.step()
+        self._last_vision = self.clock.t
+        if published:
+            self.vision_frames["palpation" if palpating else "other"] += 1
+
+    def tick(self) -> None:
+        t1 = self.clock.t + self.tick_s
+        self.world.run_until(t1)
+        self.sampler.step_until(t1, self._drain_then_set)
+        self.clock.set(t1)
+        self.bus.drain()
+        self._vision_step()
+        self.bus.drain()
+        self.supervisor.step()
+        self.bus.drain()
+
+    def run(self) -> TrialResult:
+        from sim_devices import scorer
+
+        wall0 = self.wall_start = time.perf_counter()
+        t_start = self.clock.t
+        next_progress = t_start
+        self.supervisor.start()
+        self.bus.drain()
+        phase_name = self._phase.name.lower()
+        seg_wall, seg_sim = wall0, t_start
+        while not self.supervisor.finished:
+            if self.clock.t - t_start > self.rt.max_sim_time_s:
+                log.warning("lockstep: simulated time cap %.0f s reached", self.rt.max_sim_time_s)
+                break
+            self.tick()
+            name = self._phase.name.lower()
+            if name != phase_name:
+                now = time.perf_counter()
+                self.phase_wall_s[phase_name] = (
+                    self.phase_wall_s.get(phase_name, 0) + now - seg_wall
+                )
+                self.phase_sim_s[phase_name] = (
+                    self.phase_sim_s.get(phase_name, 0) + self.clock.t - seg_sim
+                )
+                phase_name, seg_wall, seg_sim = name, now, self.clock.t
+            if self.progress is not None and self.clock.t >= next_progress:
+                self.progress(self)
+                next_progress += self.rt.progress_every_s
+        # Let the retract and the last messages play out, then close the log.
+        for _ in range(int(0.5 / self.tick_s)):
+            self.tick()
+        now = time.perf_counter()
+        self.phase_wall_s[phase_name] = self.phase_wall_s.get(phase_name, 0) + now - seg_wall
+        self.phase_sim_s[phase_name] = self.phase_sim_s.get(phase_name, 0) + self.clock.t - seg_sim
+        self.recorder.close()
+        verdict = scorer.score(self.world).to_dict()
+        wall = time.perf_counter() - wall0
+        if self.progress is not None:
+            self.progress(self)
+        return TrialResult(
+            scenario=self.scenario,
+            seed=self.seed,
+            outcome=self.supervisor.outcome,
+            sim_time_s=self.clock.t - t_start,
+            wall_time_s=wall,
+            log_path=self.log_path,
+            verdict=verdict,
+            phase_wall_s=self.phase_wall_s,
+            phase_sim_s=self.phase_sim_s,
+            vision_frames=dict(self.vision_frames),
+            supervisor=self.supervisor,
+            notes=[
+                f"vision: every frame ({self.rt.vision_palpation_hz:g} Hz) during palpation, "
+                f"{self.rt.vision_monitor_hz:g} Hz otherwise (the exception monitor); "
+                f"{self.vision_frames['palpation']} + {self.vision_frames['other']} frames "
+                "processed",
+                f"completion ratings: {self.ratings}, {self.rating_wall_s:.1f} s wall",
+            ],
+        )
+
+    def close(self) -> None:
+        self._tmp.cleanup()
+
+
+def progress_line(trial: LockstepTrial) -> str:
+    s = trial.supervisor.state
+    wall = time.perf_counter() - trial.wall_start
+    return (
+        f"t={trial.clock.t:7.1f} s (wall {wall:5.1f} s)  {s.phase.name.lower():<15} "
+        f"cycle {s.cycle:3d}  "
+        f"avg {100 * s.average:5.1f} %  palp {s.palpation_round}  rep {s.repeat_round}  "
+        f"F {trial.supervisor.force_n:+.3f} N  {trial.supervisor.detail or s.message}"
+    )
