@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import threading
 from typing import Any
 
 import numpy as np
@@ -129,6 +130,14 @@ class RenderProcess:
             daemon=True,
         )
         self.proc.start()
+        # A sender thread: a 0.5 MB snapshot can block on the pipe while the renderer is busy,
+        # and the world's loop (arm, CAN node) must never wait for it.
+        self._latest: dict[str, Any] | None = None
+        self._pending_groove: dict[str, Any] | None = None
+        self._wake = threading.Condition()
+        self._closing = False
+        self._sender = threading.Thread(target=self._send_loop, name="snapshots", daemon=True)
+        self._sender.start()
 
     def pump(self) -> None:
         w = self.world
@@ -139,9 +148,33 @@ class RenderProcess:
         version = (g.version, g.structure_version)
         with_groove = version != self._groove_version
         self._groove_version = version
-        self.conn.send(snapshot(w, with_groove))
+        snap = snapshot(w, with_groove)
+        with self._wake:
+            if "groove" in snap:
+                self._pending_groove = snap["groove"]
+            self._latest = snap
+            self._wake.notify()
+
+    def _send_loop(self) -> None:
+        while True:
+            with self._wake:
+                while self._latest is None and not self._closing:
+                    self._wake.wait()
+                if self._latest is None:
+                    return
+                snap, self._latest = self._latest, None
+                if self._pending_groove is not None:  # a skipped snapshot's groove still counts
+                    snap["groove"], self._pending_groove = self._pending_groove, None
+            try:
+                self.conn.send(snap)
+            except (BrokenPipeError, OSError):
+                return
 
     def close(self) -> None:
+        with self._wake:
+            self._closing = True
+            self._wake.notify()
+        self._sender.join(timeout=5.0)
         with contextlib.suppress(BrokenPipeError, OSError):
             self.conn.send(None)
         self.proc.join(timeout=5.0)

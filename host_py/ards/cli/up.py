@@ -54,6 +54,8 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
         supervisor += ["--config", args.workflow_config]
     if args.max_wall_s:
         supervisor += ["--max-wall-s", str(args.max_wall_s)]
+    if args.wait_for_start:
+        supervisor += ["--wait-for-start"]
     return [
         logger_spec(args.lcm_url, suffix, run_dir),
         ProcSpec("world", world, critical=True, wait_for=[run_dir / "sampler.toml"]),
@@ -195,6 +197,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--workflow-config", help="workflow TOML for the supervisor")
     p.add_argument("--max-wall-s", type=float, help="stop the trial after this many seconds")
+    p.add_argument(
+        "--wait-for-start",
+        action="store_true",
+        help="(--sim) the supervisor waits for a start command (SUPERVISOR_COMMAND)",
+    )
     p.add_argument("--out", help="run directory (default out/up-TIMESTAMP)")
     p.add_argument(
         "--record-frames",
