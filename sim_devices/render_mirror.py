@@ -61,11 +61,13 @@ def render_worker(
     overview_shm: str | None,
     overview_hz: float,
 ) -> None:
+    from ards.realtime import set_normal
     from ards.rig.camera_pump import CameraPump
 
     from sim_devices.faults import FaultSchedule
     from sim_devices.world import World
 
+    set_normal()  # a spawned child inherits the world's SCHED_FIFO: rendering must not have it
     world = World(scenario, seed, config=config)
     world.faults = FaultSchedule(list(faults))  # the same faults (camera_freeze) as the world
     pumps = []

@@ -52,6 +52,9 @@ def _world(args: argparse.Namespace, start_time: float = 0.0) -> Any:
 def run_arm(args: argparse.Namespace) -> int:
     start = time.monotonic()
     world = _world(args, start_time=start)
+    # Before LCM starts its receive thread, so that thread is real-time too (the camera process
+    # started below lowers itself back to normal scheduling).
+    set_realtime(args.realtime_priority, "ards sim arm")
     bus = Bus(args.lcm_url, args.channel_suffix, clock=world.clock)
     world.attach_bus(bus)
     node = None
@@ -74,7 +77,6 @@ def run_arm(args: argparse.Namespace) -> int:
         files_dir=args.files_out,
         score_out=args.score_out,
     )
-    set_realtime(args.realtime_priority, "ards sim arm")
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("now", True))
     end = None if args.duration is None else start + args.duration

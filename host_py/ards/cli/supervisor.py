@@ -28,6 +28,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config)
     clock = time.monotonic
+    set_realtime(args.realtime_priority, "supervisor")  # before LCM's receive thread starts
     bus = Bus(args.lcm_url, args.channel_suffix, clock=clock)
     try:
         overview = open_overview(
@@ -43,7 +44,6 @@ def run(args: argparse.Namespace) -> int:
 
     rate = LiveRater(LatestImage(overview), calib, tip, CompletionRater(args.model))
     supervisor = Supervisor(bus, cfg, rate, clock)
-    set_realtime(args.realtime_priority, "supervisor")
     stop = threading.Event()
     if args.keys or sys.stdin.isatty():
         terminal_commands(functools.partial(Bus, args.lcm_url, args.channel_suffix), stop)
