@@ -124,7 +124,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", help="workflow TOML (default: the paper's values)")
     p.add_argument("--out", help="output directory (default out/campaign-SEED)")
     p.add_argument("--json", action="store_true", help="print every trial and the figures as JSON")
-    p.add_argument("--monitor-hz", type=float, default=2.0, help="detector rate outside palpation")
+    p.add_argument("--monitor-hz", type=float, default=1.0, help="detector rate outside palpation")
     p.add_argument("--no-plots", action="store_true", help="skip each trial's PNG plots")
     p.add_argument("--quiet", action="store_true", help="only one line per finished trial")
     p.set_defaults(func=run)

@@ -66,8 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--monitor-hz",
         type=float,
-        default=2.0,
-        help="Deflection Detector rate outside palpation (the exception monitor; default 2)",
+        default=1.0,
+        help="Deflection Detector rate outside palpation (the exception monitor; default 1)",
     )
     p.add_argument(
         "--max-sim-time", type=float, default=8000.0, help="simulated seconds before giving up"

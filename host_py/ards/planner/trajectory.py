@@ -34,7 +34,7 @@ class PlannerConfig:
     thickness_nominal_mm: float = field(default=0.35, metadata={"min": 0.0})
     thickness_max_mm: float = field(default=0.40, metadata={"min": 0.0})
     floor_margin_mm: float = field(default=0.05, metadata={"min": 0.0})
-    through_margin_mm: float = field(default=0.01, metadata={"min": 0.0})
+    through_margin_mm: float = field(default=0.015, metadata={"min": 0.0})
     thickness: ThicknessEstimateConfig = field(default_factory=ThicknessEstimateConfig)
     # A specimen rated before the first cycle (already partly drilled) starts from a path at a
     # uniform depth below the surface: the level of its best-cut points (the seed_quantile of the

@@ -8,9 +8,10 @@ Every tick (one physics step of the world, 10 ms by default):
    end, the clock set to each conversion's time and the bus drained before it moves on, so the
    supervisor handles every FORCE sample at the moment it was read (the force between physics
    steps is the world's interpolation);
-3. the vision service reads the simulated MSCS and runs the Deflection Detector when a frame is
-   wanted: every frame (20 Hz) during palpation, a lower rate while drilling and otherwise
-   (``vision_monitor_hz``, stated in the report);
+3. the vision stage reads the simulated MSCS when a frame is wanted (every frame, 20 Hz, during
+   palpation; ``vision_monitor_hz`` otherwise, stated in the report) and runs the Deflection
+   Detector on a worker thread; its DEFLECTION goes out ``vision_latency_s`` of simulated time
+   after the frame was taken (vision_pipeline.py);
 4. the supervisor's ``step()``, then the bus is drained again.
 
 An ``lcm.EventLog`` of every logged channel is written as the trial runs. The supervisor is the
@@ -60,8 +61,11 @@ class SimClock:
 class LockstepConfig:
     # The exception monitor's rate outside palpation (the detector is costly; the rig would run
     # it on every frame, but a crack shows for seconds, not for one frame).
-    vision_monitor_hz: float = field(default=2.0, metadata={"min": 0.0})
+    vision_monitor_hz: float = field(default=1.0, metadata={"min": 0.0})
     vision_palpation_hz: float = field(default=20.0, metadata={"min": 0.1})
+    # Frame capture to DEFLECTION on the simulated clock: the detector's processing time on the
+    # rig (about 20-40 ms) rounded up to one frame period.
+    vision_latency_s: float = field(default=0.05, metadata={"min": 0.0})
     max_sim_time_s: float = field(default=8000.0, metadata={"min": 1.0})
     progress_every_s: float = field(default=20.0, metadata={"min": 0.1})  # simulated seconds
     osc_error: float | None = None  # the emulated ADC's oscillator error; None: from the seed
@@ -80,6 +84,9 @@ class TrialResult:
     phase_sim_s: dict[str, float]
     vision_frames: dict[str, int]
     supervisor: Supervisor
+    stage_wall_s: dict[str, float] = field(default_factory=dict)
+    rating_wall_s: float = 0.0
+    ratings: int = 0
     notes: list[str] = field(default_factory=list)
 
 
@@ -119,6 +126,14 @@ class LockstepTrial:
         self._phase = Phase.IDLE
         self.bus.subscribe(channels.WORKFLOW, self._on_workflow)
         self.vision_frames = {"palpation": 0, "other": 0}
+        # Wall time per stage of the tick (the supervisor's reaction to FORCE samples is in
+        # "sampler+force handling"; the completion CNN runs inside "supervisor").
+        self.stage_wall = {
+            "world": 0.0,
+            "sampler+force handling": 0.0,
+            "vision": 0.0,
+            "supervisor": 0.0,
+        }
         self._last_vision = -1e18
         self.phase_wall_s: dict[str, float] = {}
         self.phase_sim_s: dict[str, float] = {}
@@ -165,7 +180,7 @@ class LockstepTrial:
         return sampler
 
     def _make_vision(self) -> tuple[Any, Any]:
-        from ards.services.vision import VisionService
+        from ards.runtime.vision_pipeline import PipelinedVision
         from ards.vision import (
             DEFAULT_CONFIG_PATH,
             DeflectionDetector,
@@ -179,8 +194,8 @@ class LockstepTrial:
         dcfg.classifier.threshold_mm = self.cfg.palpation.depth_threshold_mm
         dcfg.path.radius_mm = self.cfg.planner.radius_mm
         detector = DeflectionDetector(StereoCalibration.load(calib_path), dcfg)
-        service = VisionService(
-            self.bus, stereo, detector, self.clock, rate_hz=self.rt.vision_monitor_hz
+        service = PipelinedVision(
+            self.bus, stereo, detector, self.clock, latency_s=self.rt.vision_latency_s
         )
         return service, stereo
 
@@ -223,25 +238,35 @@ class LockstepTrial:
     def _vision_step(self) -> None:
         palpating = self._phase is Phase.PALPATION
         hz = self.rt.vision_palpation_hz if palpating else self.rt.vision_monitor_hz
-        # Only read the camera when a frame is wanted: reading renders it.
-        if hz <= 0 or self.clock.t - self._last_vision < 1.0 / hz - 1e-9:
-            return
-        self.vision.set_rate(hz)
-        published = self.vision.step()
-        self._last_vision = self.clock.t
-        if published:
-            self.vision_frames["palpation" if palpating else "other"] += 1
+        # Only read the camera when a frame is wanted (reading renders it). The new frame is
+        # rendered before the last one's result is collected, so the two overlap in time.
+        if hz > 0 and self.clock.t - self._last_vision >= 1.0 / hz - 1e-9:
+            if self.vision.capture():
+                self.vision_frames["palpation" if palpating else "other"] += 1
+            self._last_vision = self.clock.t
+        self.vision.publish_due()
 
     def tick(self) -> None:
+        pc = time.perf_counter
+        w = self.stage_wall
+        t0 = pc()
         t1 = self.clock.t + self.tick_s
         self.world.run_until(t1)
+        t_a = pc()
         self.sampler.step_until(t1, self._drain_then_set)
         self.clock.set(t1)
         self.bus.drain()
+        t_b = pc()
         self._vision_step()
         self.bus.drain()
+        t_c = pc()
         self.supervisor.step()
         self.bus.drain()
+        t_d = pc()
+        w["world"] += t_a - t0
+        w["sampler+force handling"] += t_b - t_a
+        w["vision"] += t_c - t_b
+        w["supervisor"] += t_d - t_c
 
     def run(self) -> TrialResult:
         from sim_devices import scorer
@@ -277,6 +302,8 @@ class LockstepTrial:
         now = time.perf_counter()
         self.phase_wall_s[phase_name] = self.phase_wall_s.get(phase_name, 0) + now - seg_wall
         self.phase_sim_s[phase_name] = self.phase_sim_s.get(phase_name, 0) + self.clock.t - seg_sim
+        self.vision.close()
+        self.bus.drain()
         self.recorder.close()
         verdict = scorer.score(self.world).to_dict()
         wall = time.perf_counter() - wall0
@@ -294,6 +321,9 @@ class LockstepTrial:
             phase_sim_s=self.phase_sim_s,
             vision_frames=dict(self.vision_frames),
             supervisor=self.supervisor,
+            stage_wall_s=dict(self.stage_wall),
+            rating_wall_s=self.rating_wall_s,
+            ratings=self.ratings,
             notes=[
                 f"vision: every frame ({self.rt.vision_palpation_hz:g} Hz) during palpation, "
                 f"{self.rt.vision_monitor_hz:g} Hz otherwise (the exception monitor); "

@@ -88,7 +88,7 @@ class DrillingConfig:
     cycle_timeout_s: float = field(default=120.0, metadata=POSITIVE)
     # Mean force at a point during a pass above which the drill was cutting bone there (the
     # planner lets such a point below its safe floor; planner.thickness_min_mm).
-    contact_force_n: float = field(default=0.05, metadata=POSITIVE)
+    contact_force_n: float = field(default=0.02, metadata=POSITIVE)
 
     def validate(self) -> None:
         if len(self.rate_xy_mm) != 2:

@@ -547,6 +547,10 @@ class Supervisor:
         top = max(float(self.planner.surface.max()), self.surface.at(x, y))
         z = self.surface.at(x, y) + d.lift_for_rating_mm
         yield from self._lift_and_travel(x, y, z, top + d.lift_for_rating_mm)
+        # In the air and still: refresh the force zero (the load cell drifts over a trial), which
+        # the cutting-force profile and the guarded moves are measured against.
+        yield from self._sleep(self.cfg.motion.settle_s + self.cfg.palpation.zero_window_s)
+        self._air_zero = self._force_zero(self.cfg.palpation.zero_window_s)
         levels = np.asarray(self.rate_fn(), dtype=float)
         n = self.cfg.planner.num_points
         if levels.shape != (n,) or not np.all(np.isfinite(levels)):
