@@ -107,3 +107,12 @@ def test_config_errors_name_field_and_value(tmp_path: Path, text: str, message: 
     f.write_text(text)
     with pytest.raises(ConfigError, match=message):
         load_config(f)
+
+
+def test_surface_fit_falls_back_to_a_plane_on_a_single_ring() -> None:
+    ring = [(x, y, 0.1 * x - (x * x + y * y) / 40) for x, y in touch_off_points(6, [4.8], False)]
+    s = SurfaceModel.fit(ring)
+    assert not s.quadric  # one circle: the constant and the curvature are not separable
+    assert SurfaceModel.fit(ring, plane=True).coefficients == pytest.approx(s.coefficients)
+    # a plane through the ring still predicts the tilt there
+    assert s.at(-4.8, 0.0) == pytest.approx(-0.48 - 23.04 / 40, abs=1e-9)

@@ -27,7 +27,9 @@ class TouchOffConfig:
     centre: bool = False  # also touch the circle's centre (the flap: only on an undrilled egg)
     speed_mm_s: float = field(default=0.25, metadata=POSITIVE)
     contact_force_n: float = field(default=0.05, metadata=POSITIVE)  # |Fz| that means contact
-    start_above_mm: float = field(default=0.3, metadata=POSITIVE)  # above the predicted surface
+    # Above the predicted surface (the plane through the touches so far; on an egg it misses the
+    # ellipticity of the curvature by up to ~0.3 mm at these radii).
+    start_above_mm: float = field(default=0.45, metadata=POSITIVE)
     clearance_mm: float = field(default=1.0, metadata=POSITIVE)  # travel height between points
     max_travel_mm: float = field(default=2.5, metadata=POSITIVE)  # give up below start - this
     z_min_mm: float = -2.5  # nothing below this is commanded before the surface is known

@@ -23,15 +23,29 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 
+def spread_order(n: int) -> list[int]:
+    """Indices 0..n-1 of points evenly spaced on a circle, each next one as far as possible from
+    those taken (0, n/2, n/4, 3n/4, ...): the first three already span the ring, so a plane
+    through them predicts the rest well."""
+    order = [0]
+    while len(order) < n:
+        best = max(
+            (i for i in range(n) if i not in order),
+            key=lambda i: min(min((i - j) % n, (j - i) % n) for j in order),
+        )
+        order.append(best)
+    return order
+
+
 def touch_off_points(
     ring_points: int, radii_mm: list[float], centre: bool
 ) -> list[tuple[float, float]]:
-    """Where to touch: the centre first (if asked), then each ring counter-clockwise from +x,
-    ring j rotated by j / len(radii) of the angular step."""
+    """Where to touch: the centre first (if asked), then each ring in spread order, ring j
+    rotated by j / len(radii) of the angular step."""
     pts = [(0.0, 0.0)] if centre else []
     step = 2.0 * math.pi / ring_points
     for j, r in enumerate(radii_mm):
-        for k in range(ring_points):
+        for k in spread_order(ring_points):
             a = step * (k + j / len(radii_mm))
             pts.append((r * math.cos(a), r * math.sin(a)))
     return pts
@@ -55,11 +69,15 @@ class SurfaceModel:
         return len(self.coefficients) == 6
 
     @classmethod
-    def fit(cls, xyz: ArrayLike) -> SurfaceModel:
+    def fit(cls, xyz: ArrayLike, *, plane: bool = False) -> SurfaceModel:
+        """Least squares quadric, or plane if asked, with fewer than 6 points, or when the
+        points lie on a single circle about the origin (there the constant and the curvature
+        cannot be told apart)."""
         p = np.asarray(xyz, dtype=float).reshape(-1, 3)
         if p.shape[0] < 3:
             raise ValueError(f"need at least 3 touch-off points for a surface, got {p.shape[0]}")
-        quadric = p.shape[0] >= 6
+        radii = np.hypot(p[:, 0], p[:, 1])
+        quadric = not plane and p.shape[0] >= 6 and np.ptp(radii) > 1e-3
         a = _design(p[:, 0], p[:, 1], quadric)
         coef, *_ = np.linalg.lstsq(a, p[:, 2], rcond=None)
         res = p[:, 2] - a @ coef
