@@ -66,6 +66,9 @@ class CanSource:
         self._uptime_last: int | None = None
         self._node_errors_last: int | None = None
         self._resync_from: float | None = None  # last sample time before a reset or silence
+        self._node_us: int | None = None  # the node's clock, unwrapped, us
+        self._clock_offset: float | None = None  # host time - node time of the least-late frame
+        self._offset_at: float | None = None
         self._silent_reported = False
         self._reopen_at = 0.0
         self._backoff = 0.05
@@ -277,7 +280,32 @@ class CanSource:
             self.errors += 1
             self._health.error(now, f"node refused command {ack.command}: {ack.result.name}")
 
+    def _sample_time(self, t_us: int, now: float) -> float:
+        """The node's sample timestamp on this host's clock.
+
+        A frame can reach us late (a busy host, a node catching up after a stall), so the time
+        it arrived is not when it was sampled. The node's 24-bit microsecond clock is unwrapped
+        and mapped with the smallest arrival-minus-sample offset seen (the least-delayed frame),
+        which may grow by up to 1 % of elapsed time so that the node's clock error is followed.
+        """
+        if self._node_us is None:
+            self._node_us = t_us
+        else:
+            self._node_us = proto.extend(self._node_us, t_us, 24)
+        node_s = self._node_us * 1e-6
+        candidate = now - node_s
+        if self._clock_offset is None or self._offset_at is None:
+            self._clock_offset = candidate
+        else:
+            allowed = self._clock_offset + 0.01 * max(node_s - self._offset_at, 0.0)
+            self._clock_offset = min(candidate, allowed)
+        self._offset_at = node_s
+        return min(node_s + self._clock_offset, now)
+
     def _on_node_reset(self, now: float, why: str) -> None:
+        self._node_us = None  # a new boot starts a new node clock
+        self._clock_offset = None
+        self._offset_at = None
         self.node_resets += 1
         self._health.error(now, why)
         self._resync_from = self._last_sample_t
@@ -312,7 +340,7 @@ class CanSource:
         return Reading(
             raw=s.raw,
             volts=s.raw * self.lsb_volts,
-            t_read=now,
+            t_read=self._sample_time(s.t_us, now),
             lost_before=lost,
             saturated=bool(s.flags & proto.SAMPLE_SATURATED),
             degraded=self._health.recovering(now),
