@@ -3,7 +3,9 @@
 Definitions (the paper's, made concrete from the material left in the groove):
 
 * **detachable**: no bin of the path still holds bone (every bin cut through or fractured), so
-  the flap is free when drilling stops.
+  the flap is free when drilling stops. Bone thinner than ``SLIVER_MM`` (5 um) does not count:
+  a sliver that thin has no strength (drilling crumbles slivers below 25-40 um), and the flap
+  model keeps hinged ligaments whatever their thickness.
 * **removable**: forcible removal with tweezers succeeds: a 2.5 N load applied in turn at eight
   points 0.3 mm inside the flap's edge (the load case of prying it out) breaks every remaining
   ligament through the flap model's failure laws (a ligament of width b and bone h breaks above
@@ -27,6 +29,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from sim_devices.params import RING_BINS
+
+SLIVER_MM = 0.005  # remaining bone thinner than this does not hold the flap
 
 if TYPE_CHECKING:
     from sim_devices.world import World
@@ -100,7 +104,7 @@ def membrane_cut_mm(world: World) -> np.ndarray:
 
 def bridges(world: World) -> list[Bridge]:
     h = world._groove.remaining()
-    live = h > 0
+    live = holds(h)
     if not live.any():
         return []
     if live.all():
@@ -124,10 +128,15 @@ def bridges(world: World) -> list[Bridge]:
     return out
 
 
+def holds(remaining_mm: np.ndarray) -> np.ndarray:
+    """Bins whose remaining bone still holds the flap."""
+    return remaining_mm > SLIVER_MM
+
+
 def forcibly_removable(world: World) -> bool:
     """Would tweezers free the flap? Tried on a copy of the fracture state (world unchanged)."""
     g, flap = world._groove, world._flap
-    if not (g.remaining() > 0).any():
+    if not holds(g.remaining()).any():
         return True
     flap.refresh()  # the stiffness from the groove as it is now
     saved = (g.fractured.copy(), g.hinged.copy(), flap.q_set.copy())
@@ -138,7 +147,7 @@ def forcibly_removable(world: World) -> bool:
         for k in range(8):
             a = 2 * math.pi * k / 8
             flap.load(load, r * math.cos(a), r * math.sin(a))  # held force: tweezers
-            if not (g.remaining() > 0).any():
+            if not holds(g.remaining()).any():
                 return True
         return False
     finally:
@@ -156,7 +165,7 @@ def score(world: World) -> TrialScore:
     cut = g.membrane_cut
     damaged_bins = cut > cfg.membrane_tolerance_mm
     arc = g.r * 2 * math.pi / RING_BINS
-    detachable = not bool((h > 0).any())
+    detachable = not bool(holds(h).any())
     removable = detachable or forcibly_removable(world)
     membrane_damaged = bool(damaged_bins.any()) or tr.membrane_torn or tr.crushed
     successful = removable and not membrane_damaged
