@@ -27,9 +27,12 @@ class TouchOffConfig:
     centre: bool = False  # also touch the circle's centre (the flap: only on an undrilled egg)
     speed_mm_s: float = field(default=0.25, metadata=POSITIVE)
     contact_force_n: float = field(default=0.05, metadata=POSITIVE)  # |Fz| that means contact
-    # Above the predicted surface (the plane through the touches so far; on an egg it misses the
-    # ellipticity of the curvature by up to ~0.3 mm at these radii).
+    # Each touch starts this far above an upper bound of the surface there: the origin's height
+    # (the rings lie lower on a convex specimen; a 3 deg tilt lifts them at most 0.3 mm), or the
+    # plane through the touches so far plus prediction_margin_mm (a plane misses an egg's
+    # elliptic curvature by up to ~0.5 mm on the far side of the ring), whichever is lower.
     start_above_mm: float = field(default=0.45, metadata=POSITIVE)
+    prediction_margin_mm: float = field(default=0.3, metadata={"min": 0.0})
     clearance_mm: float = field(default=1.0, metadata=POSITIVE)  # travel height between points
     max_travel_mm: float = field(default=2.5, metadata=POSITIVE)  # give up below start - this
     z_min_mm: float = -2.5  # nothing below this is commanded before the surface is known

@@ -427,12 +427,16 @@ class Supervisor:
         contacts: list[tuple[float, float, float]] = []
         for i, (x, y) in enumerate(pts):
             self.detail = f"touch-off {i + 1}/{len(pts)}"
-            # Predict from what is known: the origin is on the surface; then a plane, a quadric.
-            predicted = (
-                SurfaceModel.fit(contacts).at(x, y)
-                if len(contacts) >= 3
-                else (contacts[-1][2] if contacts else 0.0)
-            )
+            # An upper bound of the surface here: the rings lie outside the circle's centre (the
+            # task origin, on the surface), lower than it on a convex specimen whose tilt is
+            # small; once three touches span the first ring, the plane through them plus a
+            # margin for the curvature it cannot hold; once the first ring is complete its plane
+            # alone (the outer rings lie lower than it).
+            predicted = 0.0
+            if len(contacts) >= 3:
+                plane = SurfaceModel.fit(contacts, plane=True).at(x, y)
+                margin = t.prediction_margin_mm if len(contacts) < t.ring_points else 0.0
+                predicted = min(plane + margin, 0.0)
             z = yield from self._touch(x, y, predicted)
             contacts.append((x, y, z))
         surface = SurfaceModel.fit(contacts)
