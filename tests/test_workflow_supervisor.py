@@ -95,25 +95,35 @@ def test_the_papers_repeat_drilling_keeps_the_latest_path_unchanged() -> None:
     assert rig.sup.phase is Phase.PALPATION and rig.sup.state.palpation_round == 2
 
 
-def test_press_stops_on_the_force_sample_that_reached_the_limit() -> None:
-    rig = FakeRig(egg=FakeEgg(initial_fraction=0.9))  # rated 90 %: palpation, flap attached
+@pytest.mark.parametrize("lead_s", [0.0, 0.03])
+def test_press_stops_on_the_force_sample_that_reaches_the_limit(lead_s: float) -> None:
+    # an attached flap, stiff (60 N/mm contact), and an arm that takes 20 ms to act on a command
+    cfg = fast_config(palpation={"stop_lead_s": lead_s})
+    egg = FakeEgg(initial_fraction=0.9, k_contact=60.0, k_attached=300.0)
+    rig = FakeRig(cfg=cfg, egg=egg, arm_latency_s=0.02)
     forces: list[tuple[int, float]] = []
     rig.bus.subscribe(channels.FORCE, lambda m: forces.append((m.utime, m.force_n)))
     run_until_phase(rig, Phase.REPEAT_DRILLING)
     limited = [p for p in rig.sup.presses if "force limit" in p.reason]
     assert len(limited) == 4
     t_palp = next(m.utime for m in rig.published[channels.WORKFLOW] if m.phase == Phase.PALPATION)
-    palpation_stops = [
+    stops = [
         c.utime for c in rig.arm.commands if c.mode == ArmCommand.MODE_STOP and c.utime >= t_palp
     ]
-    assert len(palpation_stops) == 4
-    for t_stop in palpation_stops:
+    assert len(stops) == 4
+    rate = 1 / (1 / 60.0 + 1 / 300.0) * 0.05  # N/s while pressing
+    for t_stop in stops:
         before = [f for t, f in forces if t <= t_stop]
-        # the stop went out with the first sample at the limit: the one before was below it
-        assert before[-1] >= 0.40 and before[-2] < 0.40
-        # and nothing later pushed harder than that sample plus the arm's deceleration
-        after = [f for t, f in forces if t_stop < t <= t_stop + 200_000]
-        assert max(after) <= before[-1] + 0.01
+        peak = max(f for t, f in forces if t_stop < t <= t_stop + 200_000)
+        # the stop went out with the sample it was decided on (the zero is ~0 in the air)
+        if lead_s == 0:
+            assert before[-1] >= 0.40 > before[-2]  # the first sample at the limit
+            # ... and the force rose on through the arm's 20 ms latency
+            assert peak == pytest.approx(before[-1] + rate * 0.02, abs=0.006)
+        else:
+            predicted = [f + rate * lead_s for f in before[-2:]]
+            assert predicted[1] >= 0.40 - 0.003 and predicted[0] < 0.40 + 0.003
+            assert peak <= 0.40 + 0.003  # the lead covered the latency
 
 
 def test_crack_while_drilling_stops_for_a_manual_check() -> None:

@@ -109,9 +109,13 @@ class FakeEgg:
 class FakeArm:
     """Moves the tip in a straight line at the commanded speed; publishes ARM_STATE."""
 
-    def __init__(self, bus: Bus, clock: FakeClock, tip=(0.0, 0.0, 5.0)) -> None:
+    def __init__(
+        self, bus: Bus, clock: FakeClock, tip=(0.0, 0.0, 5.0), latency_s: float = 0.0
+    ) -> None:
         self.bus = bus
         self.clock = clock
+        self.latency_s = latency_s
+        self._pending: list = []
         self.tip = np.array(tip, dtype=float)
         self.target = self.tip.copy()
         self.speed = 0.0
@@ -125,6 +129,12 @@ class FakeArm:
 
     def _on_command(self, msg) -> None:
         self.commands.append(msg)
+        if self.latency_s > 0:
+            self._pending.append((self.clock() + self.latency_s, msg))
+            return
+        self._apply(msg)
+
+    def _apply(self, msg) -> None:
         self.seq_ack = msg.seq
         self.mode = msg.mode
         self.spindle = msg.spindle_on
@@ -138,6 +148,8 @@ class FakeArm:
             self.speed = 10.0
 
     def step(self, dt: float) -> None:
+        while self._pending and self._pending[0][0] <= self.clock():
+            self._apply(self._pending.pop(0)[1])
         d = self.target - self.tip
         dist = float(np.linalg.norm(d))
         step = self.speed * dt
@@ -172,13 +184,14 @@ class FakeRig:
         egg: FakeEgg | None = None,
         dt: float = 0.002,
         vision_hz: float = 20.0,
+        arm_latency_s: float = 0.0,
     ) -> None:
         self.clock = FakeClock()
         self.bus = Bus("memq://", "", clock=self.clock)
         self.cfg = cfg or fast_config()
         self.egg = egg or FakeEgg()
         self.dt = dt
-        self.arm = FakeArm(self.bus, self.clock)
+        self.arm = FakeArm(self.bus, self.clock, latency_s=arm_latency_s)
         self.sup = Supervisor(self.bus, self.cfg, self.rate, self.clock)
         self.force_on = True
         self.vision_on = True

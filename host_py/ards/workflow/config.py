@@ -104,6 +104,10 @@ class DrillingConfig:
 class PalpationConfig:
     speed_mm_s: float = field(default=0.05, metadata=POSITIVE)  # |v_z| of the press
     force_limit_n: float = field(default=0.40, metadata=POSITIVE)  # |Fz|_max
+    # The press is stopped on the sample at which |Fz| plus its rise over this lead reaches the
+    # limit: the arm stops 10-14 ms after a command and the force keeps rising until then (by
+    # ~0.1 N at an attached flap's ~70 N/mm). 0 = stop only once the sample itself is at 0.40 N.
+    stop_lead_s: float = field(default=0.03, metadata={"min": 0.0})
     depth_threshold_mm: float = field(default=0.12, metadata=POSITIVE)  # |dD|_max
     num_points: int = field(default=4, metadata={"min": 1})
     min_detachable: int = field(default=3, metadata={"min": 1})  # 3 of 4: the flap is free

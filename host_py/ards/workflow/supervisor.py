@@ -366,6 +366,18 @@ class Supervisor:
             f"{what}: the arm did not come to rest",
         )
 
+    def _force_slope(self, window_s: float) -> float:
+        """dF/dt over the last ``window_s`` of samples, N/s (0 with fewer than 3)."""
+        since = self.now - window_s
+        pts = [(t, f) for t, f in self._force_hist if t >= since]
+        if len(pts) < 3:
+            return 0.0
+        t = np.array([q[0] for q in pts])
+        f = np.array([q[1] for q in pts])
+        t = t - t.mean()
+        denom = float(t @ t)
+        return float(t @ (f - f.mean()) / denom) if denom > 0 else 0.0
+
     def _force_zero(self, window_s: float) -> float:
         since = self.now - window_s
         vals = [f for t, f in self._force_hist if t >= since]
@@ -615,9 +627,12 @@ class Supervisor:
         deadline = began + (s + p.start_above_mm - bottom_z) / p.speed_mm_s * 1.5 + 5.0
         while True:
             f = self.force_n - zero
-            if abs(f) >= p.force_limit_n:
-                self.arm.stop()  # on the FORCE sample that reached the limit
-                result, reason = NON_DETACHABLE, f"force limit: {f:+.3f} N"
+            # The limit is judged on the force the arm will have reached by the time it stops:
+            # this sample plus its rise over the stop lead (the arm's latency and one step).
+            rise = max(self._force_slope(0.04) * math.copysign(1.0, f), 0.0) * p.stop_lead_s
+            if abs(f) + rise >= p.force_limit_n:
+                self.arm.stop()  # on this FORCE sample
+                result, reason = NON_DETACHABLE, f"force limit: {f:+.3f} N (+{rise:.3f} N rising)"
                 break
             d = self.deflection
             if self._deflection_count != seen and d is not None:
