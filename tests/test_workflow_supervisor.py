@@ -226,3 +226,16 @@ def test_rater_output_is_checked() -> None:
     rig.sup.rate_fn = rig.rate
     assert rig.run_trial(60) == "aborted"
     assert "completion rater gave (7,)" in rig.sup.state.message
+
+
+def test_feed_slows_in_proportion_when_the_thrust_is_over_its_target() -> None:
+    rig = FakeRig(egg=FakeEgg(thrust_n=1.6))  # twice the 0.8 N target whenever it cuts
+    run_until_phase(rig, Phase.DRILLING)
+    rig.run(2.0)
+    feed = rig.cfg.drilling.feed_mm_s
+    cutting = [
+        c.max_speed_mm_s
+        for c in rig.arm.commands[-20:]
+        if c.mode == ArmCommand.MODE_MOVE_TO and c.spindle_on
+    ]
+    assert cutting and all(v == pytest.approx(feed * 0.8 / 1.6, rel=0.05) for v in cutting)

@@ -74,6 +74,10 @@ class DrillingConfig:
     feed_mm_s: float = field(default=1.0, metadata=POSITIVE)
     plunge_mm_s: float = field(default=0.1, metadata=POSITIVE)  # down into the groove
     lookahead_mm: float = field(default=0.3, metadata=POSITIVE)  # path follower carrot distance
+    # Above this thrust the feed drops in proportion (thrust_target / thrust), down to
+    # min_feed_fraction of feed_mm_s: a burr meeting a bridge slows instead of pushing harder.
+    thrust_target_n: float = field(default=0.8, metadata=POSITIVE)
+    min_feed_fraction: float = field(default=0.2, metadata={"min": 0.01, "max": 1.0})
     # The CNN rates with the bit out of the way: lifted, over rate_xy_mm (the flap's centre is
     # clear of all 32 points), lift_for_rating_mm above the surface there.
     lift_for_rating_mm: float = field(default=0.5, metadata={"min": 0.0})

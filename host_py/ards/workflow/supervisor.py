@@ -525,7 +525,8 @@ class Supervisor:
         self.detail = f"cycle {cycle}: drilling"
         k = 1
         last = len(wps) - 1
-        self.arm.move_to(wps[k], d.feed_mm_s, spindle=True)
+        feed = d.feed_mm_s
+        self.arm.move_to(wps[k], feed, spindle=True)
         deadline = self.now + d.cycle_timeout_s
         n = self.cfg.planner.num_points
         self._pass_sum, self._pass_count = np.zeros(n), np.zeros(n)
@@ -534,8 +535,15 @@ class Supervisor:
             while k < last and self.arm.distance_to(wps[k]) < d.lookahead_mm:
                 k += 1
                 moved = True
-            if moved:
-                self.arm.move_to(wps[k], d.feed_mm_s, spindle=True)
+            # Bone goes at a rate set by the thrust, so where the burr meets more bone than the
+            # step planned for (a bridge), feeding slower lets it cut at a bounded thrust.
+            thrust = self.force_n - self._air_zero
+            want = d.feed_mm_s * min(
+                1.0, max(d.min_feed_fraction, d.thrust_target_n / max(thrust, 1e-6))
+            )
+            if moved or abs(want - feed) > 0.2 * feed:
+                feed = want
+                self.arm.move_to(wps[k], feed, spindle=True)
             if k == last and self.arm.arrived(wps[k], m.position_tol_mm):
                 break
             if self.now > deadline:
