@@ -137,8 +137,6 @@ class LockstepTrial:
         self._last_vision = -1e18
         self.phase_wall_s: dict[str, float] = {}
         self.phase_sim_s: dict[str, float] = {}
-        self.rating_wall_s = 0.0
-        self.ratings = 0
         self.wall_start = time.perf_counter()
 
     # --- assembly ---------------------------------------------------------------------------
@@ -200,32 +198,19 @@ class LockstepTrial:
         return service, stereo
 
     def _make_rater(self) -> Callable[[], list[float]]:
-        from ards.completion import (
-            CompletionRater,
-            OverviewCalibration,
-            points_clear_of_tool,
-            sample_points_px,
-        )
+        # The rig's rater (ards.completion.live): the latest 4K frame, the CNN, and the points
+        # the shank hides keep their last level. The tip comes from ARM_STATE, as on the rig.
+        from ards.completion import CompletionRater, OverviewCalibration
+        from ards.completion.live import LiveRater
 
         overview = self.world.overview_camera()
         calib_path = overview.write_calibration(Path(self._tmp.name) / "overview.json")
-        points = sample_points_px(OverviewCalibration.load(calib_path))
-        rater = CompletionRater()
-        previous = np.zeros(self.cfg.planner.num_points)
-
-        def rate() -> list[float]:
-            # The rig's rater: the latest 4K frame, the CNN, and the points the shank hides keep
-            # their last level. The tip comes from ARM_STATE, as on the rig.
-            t0 = time.perf_counter()
-            levels = rater.rate(overview.render_now(), points)
-            clear = points_clear_of_tool(np.asarray(self.supervisor.arm.tip))
-            levels = np.where(clear, levels, previous)
-            previous[:] = levels
-            self.rating_wall_s += time.perf_counter() - t0
-            self.ratings += 1
-            return [float(v) for v in levels]
-
-        return rate
+        return LiveRater(
+            overview.render_now,
+            OverviewCalibration.load(calib_path),
+            lambda: self.supervisor.arm.tip,
+            CompletionRater(),
+        )
 
     # --- running ----------------------------------------------------------------------------
     def _on_workflow(self, msg: Any) -> None:
@@ -322,14 +307,14 @@ class LockstepTrial:
             vision_frames=dict(self.vision_frames),
             supervisor=self.supervisor,
             stage_wall_s=dict(self.stage_wall),
-            rating_wall_s=self.rating_wall_s,
-            ratings=self.ratings,
+            rating_wall_s=self.rate_fn.wall_s,
+            ratings=self.rate_fn.ratings,
             notes=[
                 f"vision: every frame ({self.rt.vision_palpation_hz:g} Hz) during palpation, "
                 f"{self.rt.vision_monitor_hz:g} Hz otherwise (the exception monitor); "
                 f"{self.vision_frames['palpation']} + {self.vision_frames['other']} frames "
                 "processed",
-                f"completion ratings: {self.ratings}, {self.rating_wall_s:.1f} s wall",
+                f"completion ratings: {self.rate_fn.ratings}, {self.rate_fn.wall_s:.1f} s wall",
             ],
         )
 
