@@ -43,7 +43,6 @@ class PipelinedVision:
         self.stats = VisionStats()
         self.has_baseline = False
         self._want_baseline = False
-        self._last_seq: int | None = None
         self._pending: deque[tuple[float, Any, Future[Any]]] = deque()
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="detector")
         bus.subscribe(channels.VISION_COMMAND, self._on_command)
@@ -57,14 +56,8 @@ class PipelinedVision:
         frame = self.source.read()
         if frame is None:
             return False
-        self.stats.frames_read += 1
-        if self._last_seq is not None:
-            if frame.seq == self._last_seq:
-                self.stats.frames_stale += 1
-                return False
-            if frame.seq > self._last_seq + 1:
-                self.stats.frames_dropped += frame.seq - self._last_seq - 1
-        self._last_seq = frame.seq
+        if not self.stats.count(frame):
+            return False
         if self._want_baseline:
             self.flush()  # results against the old baseline go out first
             self.detector.set_baseline(frame.left, frame.right)

@@ -49,6 +49,19 @@ class VisionStats:
     frames_stale: int = 0  # the same frame again (a frozen camera)
     frames_skipped: int = 0  # read but not processed because of the rate limit
     no_baseline: int = 0  # frames that came before a baseline was captured
+    last_seq: int | None = None
+
+    def count(self, frame: StereoFrame) -> bool:
+        """Count a frame just read: True if it is new, False if it repeats the last (stale)."""
+        self.frames_read += 1
+        if self.last_seq is not None:
+            if frame.seq == self.last_seq:
+                self.frames_stale += 1
+                return False
+            if frame.seq > self.last_seq + 1:
+                self.frames_dropped += frame.seq - self.last_seq - 1
+        self.last_seq = frame.seq
+        return True
 
 
 class VisionService:
@@ -70,7 +83,6 @@ class VisionService:
         self.stats = VisionStats()
         self.has_baseline = False
         self._want_baseline = False
-        self._last_seq: int | None = None
         self._last_processed_t = -1e18
         self._last_new_frame_t: float | None = None
         bus.subscribe(channels.VISION_COMMAND, self._on_command)
@@ -96,14 +108,8 @@ class VisionService:
         if frame is None:
             return False
         now = self.clock()
-        self.stats.frames_read += 1
-        if self._last_seq is not None:
-            if frame.seq == self._last_seq:
-                self.stats.frames_stale += 1
-                return False
-            if frame.seq > self._last_seq + 1:
-                self.stats.frames_dropped += frame.seq - self._last_seq - 1
-        self._last_seq = frame.seq
+        if not self.stats.count(frame):
+            return False
         self._last_new_frame_t = now
         if self._want_baseline:
             self.detector.set_baseline(frame.left, frame.right)
