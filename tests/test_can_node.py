@@ -162,6 +162,28 @@ def test_duplicate_frames_are_not_published_twice(rig: CanRig) -> None:
     assert len(seqs) == len(set(seqs)) and rig.source.ignored_samples == 1
 
 
+def test_a_frame_read_after_a_preemption_is_not_stamped_early(rig: CanRig) -> None:
+    """The sampler is preempted halfway through draining the bus while the node keeps sending:
+    no sample may be stamped before the node actually took it."""
+    sampled_at: dict[int, float] = {}  # seq -> host time of the node's sample slot
+    inner_recv = rig.host_bus.recv
+
+    def preempted_recv(timeout: float | None = None) -> can.Message | None:
+        msg = inner_recv(timeout)
+        if msg is not None and msg.arbitration_id >> 7 == proto.Function.SAMPLE:
+            frame = proto.decode(msg.arbitration_id, bytes(msg.data))
+            sampled_at[frame.seq] = rig.node._host_time(frame.t_us)  # < 16 s: no wrap
+            rig.node.step_until(rig.clock.t + 0.012, rig.clock.set)  # 12 ms away, node runs on
+        return msg
+
+    rig.host_bus.recv = preempted_recv  # type: ignore[method-assign]
+    rig.sampler.start()
+    rig.run(1.0)
+    assert len(rig.force) > 100
+    early = [m.seq for m in rig.force if m.utime_sample / 1e6 < sampled_at[m.seq & 0xFFFF] - 1e-5]
+    assert not early, f"stamped before the sample was taken: {early[:5]}"
+
+
 def test_set_rate_reaches_the_node(rig: CanRig) -> None:
     rig.sampler.start()
     rig.run(0.5)

@@ -206,6 +206,9 @@ class CanSource:
                     break
                 if msg is None:
                     break
+                # A frame read now may have come in after `now` was taken (this loop can be
+                # preempted): stamping it with the older time would map its sample too early.
+                now = self.clock()
             reading = self._on_message(msg, now)
             if reading is not None:
                 readings.append(reading)
