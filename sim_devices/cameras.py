@@ -125,11 +125,16 @@ class StereoScene:
         self.band_shell = self.base_colour.reshape(-1, 3)[self.band_flat].astype(np.float32)
         self._colour_floor: np.ndarray | None = None
         self._colour_structure = -1
+        self._depth: tuple[int, np.ndarray] | None = None  # (groove version, band depth)
 
     def _band_depth(self) -> np.ndarray:
-        d = self.world._groove.depth
-        i, j, f = self.band_bin, self.band_j, self.band_f
-        return d[i, j] * (1 - f) + d[i, j + 1] * f
+        """The groove's depth at each band cell (float32), recomputed only when it changed."""
+        g = self.world._groove
+        if self._depth is None or self._depth[0] != g.version:
+            d = g.depth
+            i, j, f = self.band_bin, self.band_j, self.band_f
+            self._depth = (g.version, (d[i, j] * (1 - f) + d[i, j + 1] * f).astype(np.float32))
+        return self._depth[1]
 
     def update(self) -> tuple[np.ndarray, np.ndarray]:
         w = self.world
@@ -139,7 +144,7 @@ class StereoScene:
             self._shift = shift
             cv2.subtract(self.base_height, float(shift), dst=self.height)
         roi_h = self.base_roi_h - np.float32(self._shift)
-        depth = self._band_depth().astype(np.float32)
+        depth = self._band_depth()
         roi_h[self.band] -= depth
         q = w._flap_q()
         if abs(q[0]) + abs(q[1]) + abs(q[2]) > 0:

@@ -416,7 +416,12 @@ class StereoRenderer:
         self.height_iterations = height_iterations
         self.rng = np.random.default_rng(seed)
         self._noise: dict[float, np.ndarray] = {}
-        self._last: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # last full render, per camera
+        # Per camera: the last full render (raw image, t, grid hits), its post-processed image
+        # (made at the first changed-region render) and the window's hits of the last frame.
+        self._last: dict[int, tuple[np.ndarray, ...]] = {}
+        self._last_gain_noise: dict[int, tuple[float, float]] = {}
+        self._last_out: dict[int, np.ndarray] = {}
+        self._warm: dict[int, tuple[tuple[slice, slice], np.ndarray, np.ndarray, np.ndarray]] = {}
         self._windows: dict[tuple[int, ...], tuple[slice, slice]] = {}
 
     # -- public ---------------------------------------------------------------------------------
@@ -443,6 +448,12 @@ class StereoRenderer:
         ``changed``: (row slice, column slice) of the grid outside which colour and height are
         what they were in the last render without ``changed``; only the pixels that can see that
         region are then recomputed (the fast path for a scene that changes around the window).
+        On that path each pixel's ray hit starts from where it was in the last frame and takes
+        one fixed-point step: for a scene that changes a little from frame to frame (a flap
+        pressed, a groove deepened) that tracks the surface closer than ``height_iterations``
+        steps from the base surface, and a sudden change is caught up over a few frames. Outside
+        the recomputed pixels (and the drill bit's) the image, its lighting gain and its noise
+        are the last full render's.
         """
         if colour.shape[:2] != self.grid.shape or colour.ndim != 3 or colour.dtype != np.uint8:
             raise ValueError(f"colour must be uint8 {self.grid.shape} x 3, got {colour.shape}")
@@ -464,15 +475,23 @@ class StereoRenderer:
     # -- internals ------------------------------------------------------------------------------
 
     def _hits(
-        self, cam: int, height: np.ndarray | None, win: tuple[slice, slice]
+        self,
+        cam: int,
+        height: np.ndarray | None,
+        win: tuple[slice, slice],
+        start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        iterations: int | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """t and grid coordinates of the hits of the pixels in the image window ``win``."""
+        """t and grid coordinates of the hits of the pixels in the image window ``win``, by
+        ``iterations`` fixed-point steps from ``start`` (t, grid x, y; the base surface's hits)."""
         c = self.cams[cam]
-        gx, gy, t = c.gx0[win], c.gy0[win], c.t0[win]
+        t, gx, gy = c.t0[win], c.gx0[win], c.gy0[win]
         if height is None:
             return t, gx, gy
+        if start is not None:
+            t, gx, gy = start
         bx, by, inv_dz = c.bx[win], c.by[win], c.inv_dz[win]
-        for _ in range(self.height_iterations):
+        for _ in range(self.height_iterations if iterations is None else iterations):
             hz = cv2.remap(height, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             t = cv2.multiply(cv2.subtract(hz, float(c.cz)), inv_dz)
             # cv2 arithmetic: threaded and about 3x faster than numpy temporaries at this size.
@@ -516,19 +535,37 @@ class StereoRenderer:
         if changed is None or cached is None:
             t, gx, gy = self._hits(cam, height, (slice(None), slice(None)))
             img = cv2.remap(colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            self._last[cam] = (img.copy(), t.copy())
-        else:
-            img, t = cached[0].copy(), cached[1].copy()
-            win = self._window_for(cam, changed)
-            if win[0].stop > win[0].start:
-                tw, gx, gy = self._hits(cam, height, win)
-                t[win] = tw
-                img[win] = cv2.remap(
-                    colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-                )
+            self._last[cam] = (img.copy(), t.copy(), gx, gy)
+            self._last_gain_noise[cam] = (gain, noise_sigma)
+            self._last_out.pop(cam, None)
+            self._warm.pop(cam, None)
+            if drill is not None:
+                self._draw_shadow(cam, img, t, drill, height)
+                self._draw_drill(cam, img, t, drill)
+            return self._post_process(img, gain, noise_sigma)
+        img, t = cached[0].copy(), cached[1].copy()
+        win = self._window_for(cam, changed)
+        boxes = []
+        if win[0].stop > win[0].start:
+            warm = self._warm.get(cam)
+            if warm is not None and warm[0] == win:
+                tw, gx, gy = self._hits(cam, height, win, start=warm[1:], iterations=1)
+            else:  # from the full render's hits
+                start = (cached[1][win], cached[2][win], cached[3][win])
+                tw, gx, gy = self._hits(cam, height, win, start=start)
+            self._warm[cam] = (win, tw, gx, gy)
+            t[win] = tw
+            img[win] = cv2.remap(colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            boxes.append((win[1].start, win[1].stop, win[0].start, win[0].stop))
         if drill is not None:
-            self._draw_shadow(cam, img, t, drill, height)
-            self._draw_drill(cam, img, t, drill)
+            boxes.append(self._draw_shadow(cam, img, t, drill, height))
+            boxes.append(self._draw_drill(cam, img, t, drill))
+        return self._post_process_region(
+            cam, img, [b for b in boxes if b is not None], gain, noise_sigma
+        )
+
+    def _post_process(self, img: np.ndarray, gain: float, noise_sigma: float) -> np.ndarray:
+        """Lighting gain, optics blur and sensor noise."""
         if gain != 1.0:
             img = cv2.convertScaleAbs(img, alpha=gain)
         if self.blur_sigma_px > 0:
@@ -536,6 +573,32 @@ class StereoRenderer:
         if noise_sigma > 0:
             img = self._add_noise(img, noise_sigma)
         return img
+
+    def _post_process_region(
+        self,
+        cam: int,
+        img: np.ndarray,
+        boxes: list[tuple[int, int, int, int]],
+        gain: float,
+        noise_sigma: float,
+    ) -> np.ndarray:
+        """The last full render's post-processed image with the bounding box of ``boxes``
+        (x0, x1, y0, y1) of ``img`` post-processed anew: the blur reads a margin around it."""
+        out = self._last_out.get(cam)
+        if out is None:
+            out = self._post_process(self._last[cam][0].copy(), *self._last_gain_noise[cam])
+            self._last_out[cam] = out
+        out = out.copy()
+        if not boxes:
+            return out
+        h, w = img.shape[:2]
+        m = math.ceil(4 * self.blur_sigma_px) + 1 if self.blur_sigma_px > 0 else 0
+        x0, y0 = min(b[0] for b in boxes), min(b[2] for b in boxes)
+        x1, y1 = max(b[1] for b in boxes), max(b[3] for b in boxes)
+        ex0, ey0, ex1, ey1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, w), min(y1 + m, h)
+        sub = self._post_process(img[ey0:ey1, ex0:ex1], gain, noise_sigma)
+        out[y0:y1, x0:x1] = sub[y0 - ey0 : y1 - ey0, x0 - ex0 : x1 - ex0]
+        return out
 
     def _add_noise(self, img: np.ndarray, sigma: float) -> np.ndarray:
         """Sensor noise from a window of a seeded bank: fresh noise per frame without drawing
@@ -567,7 +630,10 @@ class StereoRenderer:
             return None
         return x0, x1, y0, y1
 
-    def _draw_drill(self, cam: int, img: np.ndarray, t_surf: np.ndarray, drill: DrillBit) -> None:
+    def _draw_drill(
+        self, cam: int, img: np.ndarray, t_surf: np.ndarray, drill: DrillBit
+    ) -> tuple[int, int, int, int] | None:
+        """Draw the bit where it hides the surface; returns the box (x0, x1, y0, y1) drawn in."""
         tx, ty, tz = drill.tip_mm
         r = drill.radius_mm
         ring = np.array(
@@ -581,7 +647,7 @@ class StereoRenderer:
         )
         box = self._bbox(cam, pts, 4)
         if box is None:
-            return
+            return None
         x0, x1, y0, y1 = box
         c = self.cams[cam]
         d = c.dirs[y0:y1, x0:x1].astype(np.float64)
@@ -605,7 +671,7 @@ class StereoRenderer:
         t_hit = np.where(side, t_in, (top - o[2]) / d[..., 2])
         occl = (side | through_top) & (t_hit < t_surf[y0:y1, x0:x1])
         if not occl.any():
-            return
+            return None
         # Steel: shading from the surface normal, flutes as a helical stripe for some texture.
         p = o + t_hit[..., None] * d
         nx, ny = (p[..., 0] - tx) / r, (p[..., 1] - ty) / r
@@ -616,6 +682,7 @@ class StereoRenderer:
         patch = img[y0:y1, x0:x1]
         val = np.stack([grey * 1.02, grey, grey * 0.97], axis=-1)
         patch[occl] = np.clip(val[occl], 0, 255).astype(np.uint8)
+        return box
 
     def _draw_shadow(
         self,
@@ -624,7 +691,8 @@ class StereoRenderer:
         t_surf: np.ndarray,
         drill: DrillBit,
         height: np.ndarray | None,
-    ) -> None:
+    ) -> tuple[int, int, int, int] | None:
+        """Darken the surface in the bit's shadow; returns the box (x0, x1, y0, y1) drawn in."""
         tx, ty, tz = drill.tip_mm
         r = drill.radius_mm
         lx, ly, lz = (float(v) for v in self.light)
@@ -644,7 +712,7 @@ class StereoRenderer:
                 ends.append([tx - s * lx + ox, ty - s * ly + oy, zs])
         box = self._bbox(cam, np.array(ends), 6)
         if box is None or lh2 < 1e-12:
-            return
+            return None
         x0, x1, y0, y1 = box
         c = self.cams[cam]
         d = c.dirs[y0:y1, x0:x1]
@@ -655,9 +723,11 @@ class StereoRenderer:
         dist2 = wx * wx + wy * wy - proj * proj / lh2
         z_star = p[..., 2] + s_star * lz
         shadow = (dist2 < r * r) & (s_star > 0) & (z_star >= tz) & (z_star <= top)
-        if shadow.any():
-            patch = img[y0:y1, x0:x1]
-            patch[shadow] = (patch[shadow].astype(np.float32) * self.shadow_gain).astype(np.uint8)
+        if not shadow.any():
+            return None
+        patch = img[y0:y1, x0:x1]
+        patch[shadow] = (patch[shadow].astype(np.float32) * self.shadow_gain).astype(np.uint8)
+        return box
 
 
 # ---------------------------------------------------------------------------------------------

@@ -31,6 +31,7 @@ def snapshot(world: Any, with_groove: bool) -> dict[str, Any]:
             "depth": g.depth.copy(),
             "floor": g.floor.copy(),
             "fractured": g.fractured.copy(),
+            "version": g.version,
             "structure_version": g.structure_version,
         }
     return snap
@@ -48,6 +49,7 @@ def apply(world: Any, snap: dict[str, Any]) -> None:
         g.depth = groove["depth"]
         g.floor = groove["floor"]
         g.fractured = groove["fractured"]
+        g.version = groove["version"]  # the cameras' scene recomputes the groove on a new one
         g.structure_version = groove["structure_version"]
 
 

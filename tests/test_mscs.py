@@ -144,3 +144,28 @@ def test_changed_region_fast_path_matches_a_full_render(scene):
     for a, b in zip(fast, full):
         assert int(np.abs(a.astype(int) - b.astype(int)).max()) <= 1
     assert np.any(fast[0] != renderer.render(colour)[0])  # the change is visible
+
+
+def test_changed_region_frames_track_a_gradually_pressed_flap(calib, scene):
+    """Frame after frame the fast path's hits start from the last frame's: a flap pressed a
+    little each frame stays at least as close to the converged surface as a full render."""
+    grid, base, _ = scene
+    x, y = grid.coords()
+    colour = mscs.shell_texture(grid, seed=5)
+    fast_r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.7, seed=3)
+    full_r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.7, seed=3)
+    exact_r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.7, height_iterations=12)
+    r = np.hypot(*np.broadcast_arrays(x, y))
+    u = np.clip((r - 4.0) / 0.25, -1.0, 1.0)
+    groove = (0.3 * np.cos(np.pi * u / 2) ** 2).astype(np.float32)  # a smooth 0.3 mm groove
+    box = tuple(slice(round((-6 - o) / grid.res_mm), round((6 - o) / grid.res_mm)) for o in
+                (grid.y0_mm, grid.x0_mm))  # fmt: skip
+    fast_r.render(colour, base - groove)
+    for k in range(1, 13):
+        height = (base - groove - 0.01 * k * (r < 4.0)).astype(np.float32)
+        fast = fast_r.render(colour, height, changed=box)[0].astype(int)
+        full = full_r.render(colour, height)[0].astype(int)
+        exact = exact_r.render(colour, height)[0].astype(int)
+        err_fast = np.abs(fast - exact)[:, 200:760].max()
+        err_full = np.abs(full - exact)[:, 200:760].max()
+        assert err_fast <= max(err_full, 1), k
