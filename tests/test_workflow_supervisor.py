@@ -126,6 +126,17 @@ def test_press_stops_on_the_force_sample_that_reaches_the_limit(lead_s: float) -
             assert peak <= 0.40 + 0.003  # the lead covered the latency
 
 
+def test_bursty_force_delivery_does_not_fake_a_rising_force() -> None:
+    """A loaded host delivers FORCE in bursts: the slope behind the predictive stop is taken over
+    the samples' own times, so noise in a burst does not look like a steep rise."""
+    cfg = fast_config(safety={"force_timeout_periods": 20.0})  # the bursts are 60 ms apart
+    rig = FakeRig(
+        cfg=cfg, egg=FakeEgg(initial_fraction=1.0), force_noise_sd=0.003, force_burst_s=0.06
+    )
+    assert rig.run_trial(200) == "done", [p.reason for p in rig.sup.presses]
+    assert all(p.result == WorkflowMsg.RESULT_DETACHABLE for p in rig.sup.presses)
+
+
 def test_crack_while_drilling_stops_for_a_manual_check() -> None:
     rig = FakeRig(egg=FakeEgg(crack_at=100.0 + 20.0))  # fresh egg, crack mid-drilling
     assert rig.run_trial(200) == "stopped_for_manual_check"

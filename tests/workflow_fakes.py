@@ -185,7 +185,12 @@ class FakeRig:
         dt: float = 0.002,
         vision_hz: float = 20.0,
         arm_latency_s: float = 0.0,
+        force_noise_sd: float = 0.0,
+        force_burst_s: float = 0.0,
     ) -> None:
+        """``force_burst_s``: FORCE samples are held and delivered together every so often, a
+        tenth of a millisecond apart (a loaded host catching up), stamped with their sample
+        times; ``force_noise_sd``: the load cell's noise, N."""
         self.clock = FakeClock()
         self.bus = Bus("memq://", "", clock=self.clock)
         self.cfg = cfg or fast_config()
@@ -199,6 +204,11 @@ class FakeRig:
         self.force_offset = 0.0
         self.force_n = 0.0
         self.force_seq = 0
+        self.force_noise_sd = force_noise_sd
+        self.force_burst_s = force_burst_s
+        self._held: list = []
+        self._next_burst = self.clock.t + force_burst_s
+        self._rng = np.random.default_rng(7)
         self.frame_seq = 0
         self.baseline = False
         self._next_force = self.clock.t
@@ -229,9 +239,21 @@ class FakeRig:
         m.seq = self.force_seq
         m.raw = 0
         m.volts = 0.0
-        m.force_n = value
+        m.force_n = value + (self._rng.normal(0, self.force_noise_sd) if self.force_noise_sd else 0)
         m.status = 0
-        self.bus.publish(channels.FORCE, m)
+        if self.force_burst_s > 0:
+            self._held.append(m)
+        else:
+            self.bus.publish(channels.FORCE, m)
+
+    def _deliver_held_force(self) -> None:
+        for m in self._held:
+            self.clock.t += 1e-4
+            m.utime = int(self.clock.t * 1e6)
+            self.bus.publish(channels.FORCE, m)
+            self.bus.drain()
+            self.sup.step()
+        self._held.clear()
 
     def publish_frame(self) -> None:
         m = Deflection()
@@ -264,6 +286,9 @@ class FakeRig:
             self._next_force += 1 / 128
             if self.force_on:
                 self.publish_force(self.force_n + self.force_offset)
+        if self.force_burst_s > 0 and t >= self._next_burst:
+            self._next_burst += self.force_burst_s
+            self._deliver_held_force()
         if t >= self._next_frame:
             self._next_frame += 1 / self.vision_hz
             if self.vision_on:

@@ -130,7 +130,9 @@ class Supervisor:
         self.path: Path | None = None
         self.replan = True
         self.force_n = 0.0
-        self._force_hist: deque[tuple[float, float]] = deque(maxlen=512)  # (time, force_n)
+        # (sample time, force_n): slopes and means are taken over the samples' own times, which
+        # a late or bursty delivery (a loaded host, a network hiccup) does not distort.
+        self._force_hist: deque[tuple[float, float]] = deque(maxlen=512)
         self._air_zero = 0.0
         self.deflection: Any = None  # latest deflection_t
         self._deflection_count = 0
@@ -196,7 +198,7 @@ class Supervisor:
     def _on_force(self, msg: Any) -> None:
         now = self.now
         self.force_n = float(msg.force_n)
-        self._force_hist.append((now, self.force_n))
+        self._force_hist.append((msg.utime_sample * 1e-6, self.force_n))
         reason = self.safety.on_force(msg, now)
         if reason and self.state.phase not in STOPPED:
             self._trip(reason)
@@ -367,8 +369,11 @@ class Supervisor:
         )
 
     def _force_slope(self, window_s: float) -> float:
-        """dF/dt over the last ``window_s`` of samples, N/s (0 with fewer than 3)."""
-        since = self.now - window_s
+        """dF/dt over the last ``window_s`` of samples (by their sample times), N/s (0 with
+        fewer than 3)."""
+        if not self._force_hist:
+            return 0.0
+        since = self._force_hist[-1][0] - window_s
         pts = [(t, f) for t, f in self._force_hist if t >= since]
         if len(pts) < 3:
             return 0.0
@@ -379,7 +384,10 @@ class Supervisor:
         return float(t @ (f - f.mean()) / denom) if denom > 0 else 0.0
 
     def _force_zero(self, window_s: float) -> float:
-        since = self.now - window_s
+        """The mean force over the last ``window_s`` of samples (by their sample times)."""
+        if not self._force_hist:
+            return self.force_n
+        since = self._force_hist[-1][0] - window_s
         vals = [f for t, f in self._force_hist if t >= since]
         return float(np.mean(vals)) if vals else self.force_n
 
