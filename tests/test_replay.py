@@ -42,6 +42,18 @@ def test_replay_same_decisions_and_a_changed_rule_differs(tmp_path: Path) -> Non
     assert "palpation" in diff.recorded[i - 1].what or "palpation" in diff.recorded[i].what
 
 
+def test_a_log_stamped_on_another_clock_replays_the_same(tmp_path: Path) -> None:
+    """On the rig lcm-logger stamps events with the wall clock while the processes stamp their
+    messages with the monotonic clock; the replay runs on the supervisor's clock all the same."""
+    log = tmp_path / "trial.lcmlog"
+    cfg, _ = record_fake_trial(log)
+    wall_minus_monotonic_us = 1_765_000_000_000_000 + 12_345  # a 2025 epoch against ~100 s uptime
+    events = [(ts + wall_minus_monotonic_us, ch, d) for ts, ch, d in read_events(log, "")]
+    same = replay_workflow(events, copy.deepcopy(cfg), step_hz=500.0)
+    assert same.same_decisions, same.to_dict()
+    assert same.max_time_shift_s < 0.01
+
+
 def test_replay_cli_json(tmp_path: Path) -> None:
     log = tmp_path / "trial.lcmlog"
     record_fake_trial(log)

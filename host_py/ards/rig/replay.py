@@ -122,6 +122,17 @@ def read_events(path: str | Path, suffix: str) -> list[tuple[int, str, bytes]]:
     return out
 
 
+def log_clock_offset(events: list[tuple[int, str, bytes]]) -> float:
+    """Log time minus the supervisor's clock, s. The log is stamped by the logger (wall clock on
+    the rig, the simulated clock in the lockstep runtime), the messages by the processes'
+    clocks (monotonic on the rig), and the replayed supervisor compares both (a frame's time
+    with when it asked for a baseline): the replay runs on the supervisor's clock, taken as the
+    log time of each WORKFLOW message minus its own stamp at its least delayed."""
+    wf = channels.message_class("workflow_state_t")
+    gaps = [ts / 1e6 - wf.decode(d).utime / 1e6 for ts, ch, d in events if ch == channels.WORKFLOW]
+    return min(gaps) if gaps else 0.0
+
+
 def replay_workflow(
     events: list[tuple[int, str, bytes]],
     config: Any = None,
@@ -132,6 +143,8 @@ def replay_workflow(
 
     if not events:
         raise ValueError("the log has no ARDS channels (wrong --channel-suffix?)")
+    offset = log_clock_offset(events)
+    events = [(ts - round(offset * 1e6), ch, data) for ts, ch, data in events]
     t0 = events[0][0] / 1e6
     clock = SimClock(t0)
     bus = Bus("memq://", "", clock=clock)
