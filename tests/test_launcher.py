@@ -38,6 +38,16 @@ def test_a_critical_death_ends_the_run(tmp_path: Path) -> None:
     assert reason.startswith("world died (exit 3)")
 
 
+def test_a_process_with_restart_is_started_again_after_its_delay(tmp_path: Path) -> None:
+    code = "import time; print('up', flush=True); time.sleep(0.3)"  # dies after 0.3 s each time
+    flaky = ProcSpec("sampler", [PY, "-c", code], restart_after_s=0.2)
+    la = Launcher([flaky, sleeper("supervisor", 2.0, ends_run=True)], tmp_path)
+    assert la.run(poll_s=0.02) == "supervisor ended (exit 0)"
+    restarts = la.child("sampler").restarts
+    assert 2 <= restarts <= 5  # 0.3 s up + 0.2 s down: about 4 in 2 s
+    assert (tmp_path / "sampler.log").read_text().count("up") == restarts + 1  # one log, appended
+
+
 def test_stop_reaches_a_grandchild(tmp_path: Path) -> None:
     pidfile = tmp_path / "grandchild.pid"
     # A wrapper that starts its own long-running child (as the lcm wheel's console scripts do).

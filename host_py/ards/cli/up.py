@@ -59,7 +59,7 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
     return [
         logger_spec(args.lcm_url, suffix, run_dir),
         ProcSpec("world", world, critical=True, wait_for=[run_dir / "sampler.toml"]),
-        ProcSpec("sampler", sampler),
+        ProcSpec("sampler", sampler, restart_after_s=1.0),
         ProcSpec("vision", vision),
         ProcSpec("supervisor", supervisor, ends_run=True),
     ]
@@ -89,7 +89,7 @@ def rig_specs(path: str, run_dir: Path) -> tuple[list, str, str]:
     if cfg.arm_bridge.command:
         specs.append(ProcSpec("arm-bridge", cfg.arm_bridge.command, critical=True))
     if cfg.sampler.command:
-        specs.append(ProcSpec("sampler", cfg.sampler.command))
+        specs.append(ProcSpec("sampler", cfg.sampler.command, restart_after_s=1.0))
     vision = ards_argv(
         "vision",
         *lcm,

@@ -34,6 +34,9 @@ class ProcSpec:
     gate: Callable[[], bool] | None = None
     gate_timeout_s: float = 60.0
     env: dict[str, str] = field(default_factory=dict)
+    # Started again this long after it died (None: never), as systemd's Restart= does for the
+    # sampler on the Pi; the other processes are expected to pick it up again.
+    restart_after_s: float | None = None
 
 
 @dataclass
@@ -41,6 +44,8 @@ class Child:
     spec: ProcSpec
     proc: subprocess.Popen
     log_path: Path
+    restarts: int = 0
+    restart_at: float | None = None  # when a dead child with restart_after_s is started again
 
     @property
     def alive(self) -> bool:
@@ -70,19 +75,8 @@ class Launcher:
                     else:
                         time.sleep(0.05)
             log_path = self.run_dir / f"{spec.name}.log"
-            out = log_path.open("wb")
-            env = os.environ | spec.env | {"PYTHONUNBUFFERED": "1"}
-            proc = subprocess.Popen(
-                spec.argv,
-                stdout=out,
-                stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL,
-                env=env,
-                start_new_session=True,
-            )
-            out.close()
+            proc = self._spawn(spec, log_path, "wb")
             self.children.append(Child(spec, proc, log_path))
-            log.info("started %s (pid %d): %s", spec.name, proc.pid, " ".join(spec.argv))
             if spec.start_delay_s:
                 time.sleep(spec.start_delay_s)
             deadline = time.monotonic() + 60.0
@@ -91,11 +85,25 @@ class Launcher:
                     raise RuntimeError(f"{spec.name} did not write {spec.wait_for}; see {log_path}")
                 time.sleep(0.05)
 
+    def _spawn(self, spec: ProcSpec, log_path: Path, mode: str) -> subprocess.Popen:
+        env = os.environ | spec.env | {"PYTHONUNBUFFERED": "1"}
+        with log_path.open(mode) as out:
+            proc = subprocess.Popen(
+                spec.argv,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                env=env,
+                start_new_session=True,
+            )
+        log.info("started %s (pid %d): %s", spec.name, proc.pid, " ".join(spec.argv))
+        return proc
+
     def child(self, name: str) -> Child:
         return next(c for c in self.children if c.spec.name == name)
 
     def check(self) -> str | None:
-        """Why the run should end now, or None."""
+        """Why the run should end now, or None; starts again the children due for it."""
         for c in self.children:
             if c.alive:
                 continue
@@ -104,7 +112,23 @@ class Launcher:
                 return f"{c.spec.name} ended (exit {rc})"
             if c.spec.critical:
                 return f"{c.spec.name} died (exit {rc}); see {c.log_path}"
+            if c.spec.restart_after_s is not None:
+                self._restart_when_due(c)
         return None
+
+    def _restart_when_due(self, c: Child) -> None:
+        now = time.monotonic()
+        if c.restart_at is None:
+            assert c.spec.restart_after_s is not None
+            c.restart_at = now + c.spec.restart_after_s
+            log.warning(
+                "%s exited (%s); starting it again in %.1f s",
+                c.spec.name, c.proc.returncode, c.spec.restart_after_s,
+            )  # fmt: skip
+        elif now >= c.restart_at:
+            c.proc = self._spawn(c.spec, c.log_path, "ab")
+            c.restarts += 1
+            c.restart_at = None
 
     def status(self) -> str:
         return " ".join(

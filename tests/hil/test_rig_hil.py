@@ -1,0 +1,255 @@
+"""Hardware-in-loop: the whole simulated rig as `ards up --sim` starts it (world with the CAN
+node, sampler, vision service, supervisor, lcm-logger, each its own process, over udpm LCM on
+loopback), watched from here on the same channels.
+
+The watchdogs are the paper's on a host that wakes processes on time; on one that does not (a
+shared VM: ``bench/host_latency.py`` measures wake-ups up to a few hundred ms late here) they are
+widened to what the host can hold, and a reaction bound is the watchdog plus the host's slack:
+the test still shows that the stop comes from the watchdog, just not the 50 ms figure.
+
+The restarted-sampler test runs in every `make test` (about 30 s). The trial tests take minutes
+of real time each; they run when ``ARDS_RIG_HIL=1`` is set (`make test-rig`)."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from ards import channels
+from ards.lcm_bus import Bus
+
+pytestmark = pytest.mark.hil
+long_run = pytest.mark.skipif(
+    os.environ.get("ARDS_RIG_HIL") != "1", reason="minutes of real time: ARDS_RIG_HIL=1 runs it"
+)
+Command = channels.message_class("supervisor_command_t")
+Workflow = channels.message_class("workflow_state_t")
+ArmCommand = channels.message_class("arm_command_t")
+FORCE_PERIOD_S = 1 / 128
+
+
+def _sleeper(seconds: float, out: Any) -> None:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    worst, t_end = 0.0, time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        t0 = time.monotonic()
+        time.sleep(0.002)
+        worst = max(worst, time.monotonic() - t0 - 0.002)
+    out.put(worst)
+
+
+@pytest.fixture(scope="module")
+def host_slack_s() -> float:
+    """How late this host woke a real-time process in 3 s (three at once, as on the rig)."""
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    procs = [ctx.Process(target=_sleeper, args=(3.0, out)) for _ in range(3)]
+    for p in procs:
+        p.start()
+    worst = max(out.get(timeout=30) for _ in procs)
+    for p in procs:
+        p.join()
+    return worst
+
+
+@pytest.fixture(scope="module")
+def watchdogs(host_slack_s: float, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The workflow config for the run and the reaction bound for a lost stream."""
+    path = tmp_path_factory.mktemp("rig") / "workflow.toml"
+    if host_slack_s < 0.010:
+        path.write_text("")  # the paper's 3 periods, 0.25 s, 0.5 s
+        return {"config": path, "force_s": 3 * FORCE_PERIOD_S, "bound_s": 0.050}
+    force_s = max(1.0, 4 * host_slack_s)
+    path.write_text(
+        "# a host that wakes processes late: the watchdogs it can hold\n"
+        f"[safety]\nforce_timeout_periods = {force_s / FORCE_PERIOD_S:.0f}\n"
+        f"arm_state_timeout_s = {force_s}\npalpation_deflection_timeout_s = {force_s}\n"
+    )
+    return {"config": path, "force_s": force_s, "bound_s": force_s + max(0.05, 2 * host_slack_s)}
+
+
+class RigRun:
+    """`ards up --sim` in the background and a listener on its channels."""
+
+    def __init__(self, url: str, suffix: str, out: Path, config: Path, *args: str) -> None:
+        self.suffix, self.out = suffix, out
+        cmd = [sys.executable, "-m", "ards", "up", "--sim", "--lcm-url", url]
+        cmd += ["--channel-suffix", suffix, "--out", str(out), "--workflow-config", str(config)]
+        cmd += ["--json", "--quiet", *args]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.bus = Bus(url, suffix, clock=time.monotonic)
+        self.force: list[tuple[float, Any]] = []
+        self.deflection: list[tuple[float, Any]] = []
+        self.arm_commands: list[tuple[float, Any]] = []
+        self.workflow: list[Any] = []
+        self.workflow_t: list[float] = []
+        self.bus.subscribe(channels.FORCE, lambda m: self.force.append((time.monotonic(), m)))
+        self.bus.subscribe(
+            channels.DEFLECTION, lambda m: self.deflection.append((time.monotonic(), m))
+        )
+        self.bus.subscribe(
+            channels.ARM_COMMAND, lambda m: self.arm_commands.append((time.monotonic(), m))
+        )
+        self.bus.subscribe(channels.WORKFLOW, self._on_workflow)
+
+    def _on_workflow(self, msg: Any) -> None:
+        self.workflow.append(msg)
+        self.workflow_t.append(time.monotonic())
+
+    def phase_at(self, t: float) -> int | None:
+        i = next(
+            (k for k in range(len(self.workflow_t) - 1, -1, -1) if self.workflow_t[k] <= t), None
+        )
+        return None if i is None else self.workflow[i].phase
+
+    def wait(self, what: str, cond: Any, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not cond():
+            if self.proc.poll() is not None:
+                raise AssertionError(f"ards up ended while waiting for {what}: {self.finish()}")
+            if time.monotonic() > deadline:
+                raise AssertionError(f"no {what} within {timeout_s:.0f} s")
+            self.bus.handle(0.05)
+
+    def phase(self) -> int | None:
+        return self.workflow[-1].phase if self.workflow else None
+
+    def command(self, command: int) -> None:
+        msg = Command()
+        msg.utime = int(time.monotonic() * 1e6)
+        msg.command = command
+        msg.arg = "test"
+        self.bus.publish(channels.SUPERVISOR_COMMAND, msg)
+
+    def pid_of(self, name: str) -> int:
+        out = subprocess.run(
+            ["pgrep", "-f", f"ards {name} .*--channel-suffix {self.suffix}"],
+            capture_output=True,
+            text=True,
+        )
+        pids = [int(p) for p in out.stdout.split()]
+        assert len(pids) == 1, f"{name}: {pids}"
+        return pids[0]
+
+    def finish(self, timeout_s: float = 60.0) -> dict[str, Any]:
+        if self.proc.poll() is None:
+            self.command(Command.COMMAND_STOP)
+        try:
+            out, err = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.send_signal(signal.SIGINT)
+            out, err = self.proc.communicate(timeout=30)
+        self.bus.drain()
+        try:
+            return json.loads(out)
+        except json.JSONDecodeError:
+            return {"stdout": out[-2000:], "stderr": err[-2000:]}
+
+
+def test_a_restarted_sampler_is_picked_up_without_restarting_the_supervisor(
+    udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+) -> None:
+    run = RigRun(udpm_url, suffix, tmp_path / "run", watchdogs["config"], "--wait-for-start")
+    try:
+        run.wait("FORCE and WORKFLOW", lambda: len(run.force) > 100 and run.workflow, 90)
+        supervisor = run.pid_of("supervisor")
+        os.kill(run.pid_of("sampler"), signal.SIGKILL)
+        killed_at = time.monotonic()
+        run.wait("a second", lambda: time.monotonic() > killed_at + 1.0, 5)
+        n = len(run.force)
+        assert run.force[-1][0] < killed_at + 0.2, "FORCE went on after the sampler died"
+        run.wait("FORCE from the restarted sampler", lambda: len(run.force) > n + 100, 30)
+        assert run.pid_of("supervisor") == supervisor
+        run.command(Command.COMMAND_START)
+        run.wait("the trial to start", lambda: run.phase() == Workflow.PHASE_BASELINE, 15)
+        t_started = time.monotonic()
+        run.wait("5 s of the trial", lambda: time.monotonic() > t_started + 5.0, 30)
+        assert run.phase() == Workflow.PHASE_BASELINE, run.workflow[-1].message
+    finally:
+        result = run.finish()
+    assert result.get("supervisor", {}).get("trip_reason", "") == "", result
+
+
+def _stop_after(run: RigRun, t: float) -> float | None:
+    stops = (ArmCommand.MODE_STOP, ArmCommand.MODE_RETRACT)
+    return next((ts for ts, m in run.arm_commands if ts > t and m.mode in stops), None)
+
+
+@long_run
+def test_detachable_run_ends_done_and_replays_to_the_same_decisions(
+    udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+) -> None:
+    run = RigRun(
+        udpm_url, suffix, tmp_path / "run", watchdogs["config"], "--scenario", "detachable"
+    )
+    run.wait("the end of the trial", lambda: run.proc.poll() is not None, 600)
+    result = run.finish()
+    sup = result["supervisor"]
+    assert sup["outcome"] == "done" and sup["palpation_rounds"] == 1, result
+    assert sup["repeat_drilling_rounds"] == 0
+    log = str(tmp_path / "run" / "trial.lcmlog")
+    replay_cmd = [sys.executable, "-m", "ards", "replay", log, "--channel-suffix", suffix]
+    replay = subprocess.run(
+        [*replay_cmd, "--config", str(watchdogs["config"]), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    report = json.loads(replay.stdout)
+    assert report["same_decisions"], report
+    assert report["decisions"] >= 5
+
+
+@long_run
+def test_near_complete_attached_press_stops_at_the_force_limit_then_repeat_drills(
+    udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+) -> None:
+    run = RigRun(
+        udpm_url, suffix, tmp_path / "run", watchdogs["config"],
+        "--scenario", "near-complete-attached", "--seed", "1",
+    )  # fmt: skip
+    try:
+        run.wait("repeat drilling", lambda: run.phase() == Workflow.PHASE_REPEAT_DRILLING, 900)
+    finally:
+        run.finish()
+    results = [m for m in run.workflow if m.phase == Workflow.PHASE_PALPATION]
+    last = results[-1]
+    assert Workflow.RESULT_NON_DETACHABLE in list(last.palpation_result)
+    messages = {m.message for m in run.workflow}
+    assert any("force limit" in s for s in messages), sorted(messages)[-10:]
+    pressing = [m.force_n for ts, m in run.force if run.phase_at(ts) == Workflow.PHASE_PALPATION]
+    assert pressing and max(abs(f) for f in pressing) < 0.40 + 0.05  # + one period's rise
+
+
+@long_run
+@pytest.mark.parametrize("victim", ["sampler", "vision"])
+def test_losing_a_stream_during_palpation_stops_the_arm(
+    victim: str, udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+) -> None:
+    run = RigRun(
+        udpm_url, suffix, tmp_path / "run", watchdogs["config"], "--scenario", "detachable"
+    )
+    try:
+        run.wait("palpation", lambda: run.phase() == Workflow.PHASE_PALPATION, 400)
+        t_palpation = time.monotonic()
+        run.wait("the first descent", lambda: time.monotonic() > t_palpation + 3.0, 10)
+        os.kill(run.pid_of(victim), signal.SIGKILL)
+        stream = run.force if victim == "sampler" else run.deflection
+        t_kill = time.monotonic()
+        run.wait("the arm stop", lambda: _stop_after(run, t_kill) is not None, 30)
+    finally:
+        result = run.finish()
+    last = max(ts for ts, _ in stream if ts <= t_kill + 0.5)
+    reaction = _stop_after(run, t_kill) - last
+    assert reaction <= watchdogs["bound_s"], (reaction, watchdogs)
+    assert reaction >= watchdogs["force_s"] * 0.5 or victim == "vision"
+    sup = result.get("supervisor", {})
+    assert sup.get("outcome") == "aborted" and sup.get("trip_reason"), result
