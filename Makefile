@@ -12,7 +12,7 @@ PIP_EXTRAS ?= host,dev
 PYTEST_ARGS ?=
 DEMO_ARGS ?= --scenario near-complete-attached --seed 1 --out out/demo
 
-.PHONY: setup build demo test test-cpp test-py lint format clean
+.PHONY: setup build demo test test-cpp test-py test-rig lint format clean
 
 setup: $(VENV)/.ards-setup
 $(VENV)/.ards-setup: scripts/setup.sh pyproject.toml
@@ -47,6 +47,12 @@ test-cpp: build
 test-py: build
 	bash scripts/setup.sh >/dev/null
 	$(VENV)/bin/pytest $(PYTEST_ARGS)
+
+# The whole simulated rig in real time (`ards up --sim`): trials, lost streams, replay. Minutes of
+# wall time; on a host that wakes processes late the tests widen the watchdogs (see the module).
+test-rig: build
+	bash scripts/setup.sh >/dev/null
+	ARDS_RIG_HIL=1 $(VENV)/bin/pytest tests/hil/test_rig_hil.py -v -s $(PYTEST_ARGS)
 
 clean:
 	rm -rf build out $(VENV)

@@ -249,6 +249,9 @@ def test_losing_a_stream_during_palpation_stops_the_arm(
         result = run.finish()
     last = max(ts for ts, _ in stream if ts <= t_kill + 0.5)
     reaction = _stop_after(run, t_kill) - last
+    print(
+        f"\n{victim} killed: arm stop {reaction * 1e3:.0f} ms after its last message; {watchdogs}"
+    )
     assert reaction <= watchdogs["bound_s"], (reaction, watchdogs)
     assert reaction >= watchdogs["force_s"] * 0.5 or victim == "vision"
     sup = result.get("supervisor", {})
