@@ -8,10 +8,11 @@ Every tick (one physics step of the world, 10 ms by default):
    end, the clock set to each conversion's time and the bus drained before it moves on, so the
    supervisor handles every FORCE sample at the moment it was read (the force between physics
    steps is the world's interpolation);
-3. the vision stage reads the simulated MSCS when a frame is wanted (every frame, 20 Hz, during
-   palpation; ``vision_monitor_hz`` otherwise, stated in the report) and runs the Deflection
-   Detector on a worker thread; its DEFLECTION goes out ``vision_latency_s`` of simulated time
-   after the frame was taken (vision_pipeline.py);
+3. the vision stage takes a frame of the simulated MSCS when one is wanted (every frame, 20 Hz,
+   during palpation; ``vision_monitor_hz`` otherwise, stated in the report): a process of its
+   own renders it from a snapshot of the world and runs the Deflection Detector, and the
+   DEFLECTION goes out ``vision_latency_s`` (palpation) or ``vision_monitor_latency_s`` of
+   simulated time after the frame was taken (vision_pipeline.py);
 4. the supervisor's ``step()``, then the bus is drained again.
 
 An ``lcm.EventLog`` of every logged channel is written as the trial runs. The supervisor is the
@@ -66,6 +67,10 @@ class LockstepConfig:
     # Frame capture to DEFLECTION on the simulated clock: the detector's processing time on the
     # rig (about 20-40 ms) rounded up to one frame period.
     vision_latency_s: float = field(default=0.05, metadata={"min": 0.0})
+    # The exception monitor's frames: one monitor period, so that the vision process renders and
+    # detects while the world is stepped (a crack is then seen up to this much later than the
+    # rig would see it).
+    vision_monitor_latency_s: float = field(default=1.0, metadata={"min": 0.0})
     max_sim_time_s: float = field(default=8000.0, metadata={"min": 1.0})
     progress_every_s: float = field(default=20.0, metadata={"min": 0.1})  # simulated seconds
     osc_error: float | None = None  # the emulated ADC's oscillator error; None: from the seed
@@ -120,7 +125,7 @@ class LockstepTrial:
         self.log_path = Path(log_path) if log_path else Path(self._tmp.name) / "trial.lcmlog"
         self.recorder = EventLogRecorder(self.bus, self.log_path, self.clock)
         self.sampler = self._make_sampler()
-        self.vision, self.stereo = self._make_vision()
+        self.vision = self._make_vision()
         self.rate_fn = self._make_rater()
         self.supervisor = Supervisor(self.bus, self.cfg, self.rate_fn, self.clock)
         self._phase = Phase.IDLE
@@ -177,25 +182,17 @@ class LockstepTrial:
         sampler.start()
         return sampler
 
-    def _make_vision(self) -> tuple[Any, Any]:
+    def _make_vision(self) -> Any:
         from ards.runtime.vision_pipeline import PipelinedVision
-        from ards.vision import (
-            DEFAULT_CONFIG_PATH,
-            DeflectionDetector,
-            StereoCalibration,
-            load_detector_config,
-        )
+        from ards.vision import DEFAULT_CONFIG_PATH, load_detector_config
 
-        stereo = self.world.stereo_camera(fps=20.0)
-        calib_path = stereo.write_calibration(Path(self._tmp.name) / "mscs.yaml")
         dcfg = load_detector_config(DEFAULT_CONFIG_PATH)
         dcfg.classifier.threshold_mm = self.cfg.palpation.depth_threshold_mm
         dcfg.path.radius_mm = self.cfg.planner.radius_mm
-        detector = DeflectionDetector(StereoCalibration.load(calib_path), dcfg)
-        service = PipelinedVision(
-            self.bus, stereo, detector, self.clock, latency_s=self.rt.vision_latency_s
+        calib_path = Path(self._tmp.name) / "mscs.yaml"
+        return PipelinedVision(
+            self.bus, self.world, calib_path, dcfg, self.clock, self.rt.vision_latency_s
         )
-        return service, stereo
 
     def _make_rater(self) -> Callable[[], list[float]]:
         # The rig's rater (ards.completion.live): the latest 4K frame, the CNN, and the points
@@ -226,7 +223,8 @@ class LockstepTrial:
         # Only read the camera when a frame is wanted (reading renders it). The new frame is
         # rendered before the last one's result is collected, so the two overlap in time.
         if hz > 0 and self.clock.t - self._last_vision >= 1.0 / hz - 1e-9:
-            if self.vision.capture():
+            latency = self.rt.vision_latency_s if palpating else self.rt.vision_monitor_latency_s
+            if self.vision.capture(latency):
                 self.vision_frames["palpation" if palpating else "other"] += 1
             self._last_vision = self.clock.t
         self.vision.publish_due()
@@ -311,7 +309,8 @@ class LockstepTrial:
             ratings=self.rate_fn.ratings,
             notes=[
                 f"vision: every frame ({self.rt.vision_palpation_hz:g} Hz) during palpation, "
-                f"{self.rt.vision_monitor_hz:g} Hz otherwise (the exception monitor); "
+                f"{self.rt.vision_monitor_hz:g} Hz otherwise (the exception monitor, its "
+                f"results {self.rt.vision_monitor_latency_s:g} s after the frame); "
                 f"{self.vision_frames['palpation']} + {self.vision_frames['other']} frames "
                 "processed",
                 f"completion ratings: {self.rate_fn.ratings}, {self.rate_fn.wall_s:.1f} s wall",
@@ -319,6 +318,7 @@ class LockstepTrial:
         )
 
     def close(self) -> None:
+        self.vision.close()
         self._tmp.cleanup()
 
 

@@ -1,22 +1,31 @@
-"""The lockstep runtime's vision stage: the rig's vision service, pipelined over two cores.
+"""The lockstep runtime's vision stage: the rig's vision service, in a process of its own.
 
-On the rig the Deflection Detector runs in its own process and its result reaches the
-supervisor some milliseconds after the frame was taken. Here the same happens on the simulated
-clock: a frame is read from the camera source on the main thread (the render reads the world as
-it is at that moment), the detector runs on a worker thread (the C++ releases the GIL) while the
-main thread steps the world on, and the DEFLECTION message is published ``latency_s`` of
-simulated time after the frame's capture (one frame period by default), waiting for the worker
-only if it is not done by then. The message carries the frame's capture time and sequence number
-as the vision service's does (``ards.services.vision.to_message``), and VISION_COMMAND capture
-baseline is obeyed the same way: the next frame becomes the initial pair.
+On the rig the cameras and the Deflection Detector run in their own process and a result
+reaches the supervisor some milliseconds after the frame was taken. Here the same happens on the
+simulated clock. When a frame is wanted the main process sends a snapshot of the world as it is
+at that moment (``sim_devices.render_mirror``: time, flap pose, contact force, tip, and the
+groove when it changed) to a worker process, which applies it to its mirror of the world, reads
+its simulated MSCS (the render) and runs the detector, while the main process steps the world
+on. The DEFLECTION message is published ``latency_s`` of simulated time after the frame's
+capture (the caller picks it per frame), waiting for the worker only if it is not done by then.
+A second process, not a thread: rendering and detecting then never compete with the world for
+the interpreter lock, and a sparse frame (the exception monitor's) costs the main process only
+its snapshot.
+
+The message carries the frame's capture time and sequence number as the vision service's does
+(``ards.services.vision.to_message``), and VISION_COMMAND capture baseline is obeyed the same
+way: the next frame becomes the initial pair. The worker renders every frame in the order they
+were taken, so the sequence of images (lighting drift, noise) is what one camera would give.
 """
 
 from __future__ import annotations
 
 import logging
+import multiprocessing as mp
 from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 from ards import channels
@@ -26,71 +35,167 @@ from ards.services.vision import VisionStats, to_message, vision_command_t
 log = logging.getLogger(__name__)
 
 
+def _worker(
+    commands: Any, results: Any, world_args: tuple, calib_path: str, detector_config: Any
+) -> None:
+    """The vision process: a mirror world, its MSCS and a detector; one result per frame. The
+    detector runs on a thread of its own, so a frame is rendered while the last is detected."""
+    import queue
+    import threading
+
+    from ards.vision import DeflectionDetector, StereoCalibration
+    from sim_devices.faults import FaultSchedule
+    from sim_devices.render_mirror import apply
+    from sim_devices.world import World
+
+    scenario, seed, config, faults = world_args
+    world = World(scenario, seed, config=config)
+    world.faults = FaultSchedule(list(faults))  # camera_freeze as the main world has it
+    camera = world.stereo_camera(fps=20.0)
+    camera.write_calibration(calib_path)
+    detector = DeflectionDetector(StereoCalibration.load(calib_path), detector_config)
+    frames: queue.Queue[tuple[str, Any] | None] = queue.Queue(maxsize=2)
+
+    def detect() -> None:
+        while (item := frames.get()) is not None:
+            kind, frame = item
+            if kind == "stale":
+                results.send(None)  # a frozen camera's frame again: nothing to publish
+            elif kind == "baseline":
+                detector.set_baseline(frame.left, frame.right)
+            else:
+                results.send((frame.utime, frame.seq, detector.process(frame.left, frame.right)))
+
+    detector_thread = threading.Thread(target=detect, name="detector", daemon=True)
+    detector_thread.start()
+    results.send("ready")
+    stats = VisionStats()
+    try:
+        while (msg := commands.recv()) is not None:
+            kind, snap = msg
+            apply(world, snap)
+            frame = camera.read()
+            if frame is None or not stats.count(frame):
+                if kind == "frame":
+                    frames.put(("stale", None))
+                continue
+            frames.put((kind, frame))
+    except (EOFError, KeyboardInterrupt):
+        pass
+    frames.put(None)
+    detector_thread.join()
+    results.send(stats)
+
+
 class PipelinedVision:
     def __init__(
         self,
         bus: Bus,
-        source: Any,
-        detector: Any,
+        world: Any,
+        calib_path: Path,
+        detector_config: Any,
         clock: Callable[[], float],
         latency_s: float = 0.05,
     ) -> None:
+        """Starts the vision process on a mirror of ``world`` (built from its scenario, seed,
+        config and faults); it writes the MSCS calibration to ``calib_path``."""
         self.bus = bus
-        self.source = source
-        self.detector = detector
+        self.world = world
         self.clock = clock
         self.latency_s = latency_s
         self.stats = VisionStats()
         self.has_baseline = False
         self._want_baseline = False
-        self._pending: deque[tuple[float, Any, Future[Any]]] = deque()
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="detector")
+        self._groove_version: tuple[int, int] | None = None
+        self._pending: deque[float] = deque()  # publish times of the frames in the worker
+        ctx = mp.get_context("spawn")  # a clean interpreter: no LCM state, no threads
+        commands_in, self._commands = ctx.Pipe(duplex=False)
+        self._results, results_out = ctx.Pipe(duplex=False)
+        world_args = (world.scenario.name, world.seed, world.config, list(world.faults.specs))
+        self._proc = ctx.Process(
+            target=_worker,
+            args=(commands_in, results_out, world_args, str(calib_path), detector_config),
+            name="lockstep-vision",
+            daemon=True,
+        )
+        self._proc.start()
+        commands_in.close()
+        results_out.close()
+        if not self._results.poll(120.0) or self._results.recv() != "ready":
+            raise RuntimeError("the lockstep vision process did not start")
         bus.subscribe(channels.VISION_COMMAND, self._on_command)
 
     def _on_command(self, msg: Any) -> None:
         if msg.command == vision_command_t.COMMAND_CAPTURE_BASELINE:
             self._want_baseline = True
 
-    def capture(self) -> bool:
-        """Read a frame now and start the detector on it; True if a frame went to the detector."""
-        frame = self.source.read()
-        if frame is None:
-            return False
-        if not self.stats.count(frame):
-            return False
+    def _snapshot(self) -> dict[str, Any]:
+        from sim_devices.render_mirror import snapshot
+
+        g = self.world._groove
+        version = (g.version, g.structure_version)
+        snap = snapshot(self.world, with_groove=version != self._groove_version)
+        self._groove_version = version
+        return snap
+
+    def capture(self, latency_s: float | None = None) -> bool:
+        """Take a frame now and start the detector on it; True if a frame went to the detector.
+        Its DEFLECTION goes out ``latency_s`` (default: the constructor's) after the capture."""
         if self._want_baseline:
             self.flush()  # results against the old baseline go out first
-            self.detector.set_baseline(frame.left, frame.right)
+            self._commands.send(("baseline", self._snapshot()))
             self.has_baseline = True
             self._want_baseline = False
-            log.info("baseline captured from frame %d", frame.seq)
             return False
         if not self.has_baseline:
             self.stats.no_baseline += 1
             return False
-        fut = self._pool.submit(self.detector.process, frame.left, frame.right)
-        self._pending.append((frame.utime / 1e6 + self.latency_s, frame, fut))
+        self._commands.send(("frame", self._snapshot()))
+        latency = self.latency_s if latency_s is None else latency_s
+        due = self.world.t + latency
+        # Results go out in the order the frames were taken: one with a long latency (the
+        # monitor's) taken before this one goes out no later than this one.
+        self._pending = deque(min(t, due) for t in self._pending)
+        self._pending.append(due)
         return True
+
+    def _publish_next(self, now: float) -> None:
+        self._pending.popleft()
+        try:
+            reply = self._results.recv()
+        except EOFError:
+            raise RuntimeError(
+                "the lockstep vision process died (its traceback is above on stderr)"
+            ) from None
+        if reply is None:
+            return
+        utime, seq, result = reply
+        frame = SimpleNamespace(utime=utime, seq=seq)  # what to_message reads of a frame
+        self.bus.publish(channels.DEFLECTION, to_message(result, frame, int(now * 1e6)))
+        self.stats.frames_processed += 1
 
     def publish_due(self) -> int:
         """Publish every result whose time has come; returns how many."""
         n = 0
         now = self.clock()
-        while self._pending and self._pending[0][0] <= now + 1e-9:
-            _, frame, fut = self._pending.popleft()
-            self.bus.publish(channels.DEFLECTION, to_message(fut.result(), frame, int(now * 1e6)))
-            self.stats.frames_processed += 1
+        while self._pending and self._pending[0] <= now + 1e-9:
+            self._publish_next(now)
             n += 1
         return n
 
     def flush(self) -> None:
         while self._pending:
-            _, frame, fut = self._pending.popleft()
-            self.bus.publish(
-                channels.DEFLECTION, to_message(fut.result(), frame, int(self.clock() * 1e6))
-            )
-            self.stats.frames_processed += 1
+            self._publish_next(self.clock())
 
     def close(self) -> None:
+        if not self._proc.is_alive():
+            return
         self.flush()
-        self._pool.shutdown(wait=True)
+        self._commands.send(None)
+        worker_stats = self._results.recv()
+        self.stats.frames_read = worker_stats.frames_read
+        self.stats.frames_stale = worker_stats.frames_stale
+        self.stats.frames_dropped = worker_stats.frames_dropped
+        self._proc.join(timeout=10.0)
+        if self._proc.is_alive():
+            self._proc.terminate()
