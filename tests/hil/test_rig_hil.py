@@ -130,12 +130,17 @@ class RigRun:
         self.bus.publish(channels.SUPERVISOR_COMMAND, msg)
 
     def pid_of(self, name: str) -> int:
-        out = subprocess.run(
-            ["pgrep", "-f", f"ards {name} .*--channel-suffix {self.suffix}"],
-            capture_output=True,
-            text=True,
-        )
-        pids = [int(p) for p in out.stdout.split()]
+        """The pid of this run's ``ards NAME`` process (read from /proc: no procps needed)."""
+        pids = []
+        for entry in Path("/proc").iterdir():
+            try:
+                argv = (entry / "cmdline").read_bytes().split(b"\0")
+            except (OSError, ValueError):
+                continue
+            words = [a.decode(errors="replace") for a in argv]
+            ours = "ards" in words and self.suffix in words
+            if ours and words[words.index("ards") + 1 :][:1] == [name]:
+                pids.append(int(entry.name))
         assert len(pids) == 1, f"{name}: {pids}"
         return pids[0]
 
