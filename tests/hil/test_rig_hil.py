@@ -12,6 +12,7 @@ of real time each; they run when ``ARDS_RIG_HIL=1`` is set (`make test-rig`)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing as mp
 import os
@@ -37,7 +38,8 @@ FORCE_PERIOD_S = 1 / 128
 
 
 def _sleeper(seconds: float, out: Any) -> None:
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    with contextlib.suppress(PermissionError):  # not root: as the rig's processes then run
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
     worst, t_end = 0.0, time.monotonic() + seconds
     while time.monotonic() < t_end:
         t0 = time.monotonic()
