@@ -86,7 +86,10 @@ class RigRun:
         cmd = [sys.executable, "-m", "ards", "up", "--sim", "--lcm-url", url]
         cmd += ["--channel-suffix", suffix, "--out", str(out), "--workflow-config", str(config)]
         cmd += ["--json", "--quiet", *args]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        self.stderr_path = out.parent / f"{out.name}.stderr"  # a file: a pipe could fill and block
+        with self.stderr_path.open("w") as err:
+            self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True)
         self.bus = Bus(url, suffix, clock=time.monotonic)
         self.force: list[tuple[float, Any]] = []
         self.deflection: list[tuple[float, Any]] = []
@@ -150,15 +153,15 @@ class RigRun:
         if self.proc.poll() is None:
             self.command(Command.COMMAND_STOP)
         try:
-            out, err = self.proc.communicate(timeout=timeout_s)
+            out, _ = self.proc.communicate(timeout=timeout_s)
         except subprocess.TimeoutExpired:
             self.proc.send_signal(signal.SIGINT)
-            out, err = self.proc.communicate(timeout=30)
+            out, _ = self.proc.communicate(timeout=30)
         self.bus.drain()
         try:
             return json.loads(out)
         except json.JSONDecodeError:
-            return {"stdout": out[-2000:], "stderr": err[-2000:]}
+            return {"stdout": out[-2000:], "stderr": self.stderr_path.read_text()[-2000:]}
 
 
 def test_a_restarted_sampler_is_picked_up_without_restarting_the_supervisor(
