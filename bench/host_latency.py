@@ -20,44 +20,31 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import os
 import sys
-import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from ards.realtime import wake_latency
 
 FORCE_WATCHDOG_MS = 3 / 128 * 1e3  # the supervisor's default force_timeout_periods at 128 Hz
 ARM_WATCHDOG_MS = 250.0  # safety.arm_state_timeout_s
 
 
-def sleeper(period_s: float, seconds: float, priority: int, out: mp.Queue) -> None:
-    if priority > 0:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    late_ms = []
-    t_end = time.monotonic() + seconds
-    while True:
-        t0 = time.monotonic()
-        if t0 >= t_end:
-            break
-        time.sleep(period_s)
-        late_ms.append((time.monotonic() - t0 - period_s) * 1e3)
-    out.put(late_ms)
-
-
-def percentile(sorted_values: list[float], q: float) -> float:
-    i = min(len(sorted_values) - 1, max(0, round(q / 100 * (len(sorted_values) - 1))))
-    return sorted_values[i]
-
-
-def summarise(late_ms: list[float]) -> dict[str, float]:
-    s = sorted(late_ms)
+def summarise(late_s: list[float]) -> dict[str, float]:
+    ms = np.asarray(late_s) * 1e3
+    p50, p99, p999 = np.percentile(ms, [50, 99, 99.9])
     return {
-        "wakeups": len(s),
-        "p50_ms": percentile(s, 50),
-        "p99_ms": percentile(s, 99),
-        "p99_9_ms": percentile(s, 99.9),
-        "max_ms": s[-1],
-        "over_force_watchdog": sum(v > FORCE_WATCHDOG_MS for v in s),
-        "over_arm_watchdog": sum(v > ARM_WATCHDOG_MS for v in s),
+        "wakeups": len(ms),
+        "p50_ms": float(p50),
+        "p99_ms": float(p99),
+        "p99_9_ms": float(p999),
+        "max_ms": float(ms.max()),
+        "over_force_watchdog": int((ms > FORCE_WATCHDOG_MS).sum()),
+        "over_arm_watchdog": int((ms > ARM_WATCHDOG_MS).sum()),
     }
 
 
@@ -74,20 +61,11 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
     if args.priority > 0 and os.geteuid() != 0:
         p.error("--priority needs root (SCHED_FIFO)")
-    ctx = mp.get_context("spawn")
-    out: mp.Queue = ctx.Queue()
-    procs = [
-        ctx.Process(target=sleeper, args=(args.period_ms / 1e3, args.seconds, args.priority, out))
-        for _ in range(args.procs)
-    ]
     if not args.json:
         print(f"{args.procs} processes sleeping {args.period_ms:g} ms for {args.seconds:g} s ...",
               file=sys.stderr)  # fmt: skip
-    for proc in procs:
-        proc.start()
-    per_proc = [summarise(out.get(timeout=args.seconds + 30)) for _ in procs]
-    for proc in procs:
-        proc.join()
+    late = wake_latency(args.procs, args.seconds, args.period_ms / 1e3, args.priority)
+    per_proc = [summarise(v) for v in late]
     allv = {
         "max_ms": max(r["max_ms"] for r in per_proc),
         "p99_9_ms": max(r["p99_9_ms"] for r in per_proc),

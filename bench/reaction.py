@@ -36,6 +36,8 @@ import uuid
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ards import channels
@@ -54,31 +56,24 @@ def log(msg: str) -> None:
 class Tape:
     """FORCE, ARM_COMMAND and WORKFLOW in arrival order, from a bus or a log."""
 
+    CHANNELS = (channels.FORCE, channels.ARM_COMMAND, channels.WORKFLOW)
+
     def __init__(self) -> None:
         self.items: list[tuple[str, Any]] = []
 
     def attach(self, bus: Bus) -> None:
-        for ch in (channels.FORCE, channels.ARM_COMMAND, channels.WORKFLOW):
+        for ch in self.CHANNELS:
             bus.subscribe(ch, lambda m, ch=ch: self.items.append((ch, m)))
 
     @classmethod
     def from_log(cls, path: Path, suffix: str = "") -> Tape:
-        import lcm
+        from ards.rig.replay import read_events
 
         tape = cls()
-        wanted = {
-            ch + suffix: ch for ch in (channels.FORCE, channels.ARM_COMMAND, channels.WORKFLOW)
-        }
-        for ev in lcm.EventLog(str(path), "r"):
-            ch = wanted.get(ev.channel)
-            if ch is not None:
-                tape.items.append((ch, channels.channel(ch).msg_class.decode(ev.data)))
+        for _, ch, data in read_events(path, suffix):
+            if ch in cls.CHANNELS:
+                tape.items.append((ch, channels.channel(ch).msg_class.decode(data)))
         return tape
-
-
-def percentile(values: list[float], q: float) -> float:
-    s = sorted(values)
-    return s[min(len(s) - 1, max(0, round(q / 100 * (len(s) - 1))))]
 
 
 def analyse(tape: Tape) -> dict[str, Any]:
@@ -115,7 +110,8 @@ def analyse(tape: Tape) -> dict[str, Any]:
     if limited:
         for key in ("decision_ms", "delivery_ms"):
             vals = [p[key] for p in limited]
-            out[key] = {"p50": percentile(vals, 50), "p99": percentile(vals, 99), "max": max(vals)}
+            p50, p99 = (float(v) for v in np.percentile(vals, [50, 99]))
+            out[key] = {"p50": p50, "p99": p99, "max": max(vals)}
         out["peak_n_max"] = max(p["peak_n"] for p in limited)
         out["force_at_stop_n"] = [round(p["force_n"], 4) for p in limited]
     return out

@@ -416,10 +416,10 @@ class StereoRenderer:
         self.height_iterations = height_iterations
         self.rng = np.random.default_rng(seed)
         self._noise: dict[float, np.ndarray] = {}
-        # Per camera: the last full render (raw image, t, grid hits), its post-processed image
-        # (made at the first changed-region render) and the window's hits of the last frame.
+        # Per camera: the last full render (raw image, t, grid hits, gain, noise), its
+        # post-processed image (made at the first changed-region render) and the window's hits
+        # of the last frame.
         self._last: dict[int, tuple[np.ndarray, ...]] = {}
-        self._last_gain_noise: dict[int, tuple[float, float]] = {}
         self._last_out: dict[int, np.ndarray] = {}
         self._warm: dict[int, tuple[tuple[slice, slice], np.ndarray, np.ndarray, np.ndarray]] = {}
         self._windows: dict[tuple[int, ...], tuple[slice, slice]] = {}
@@ -535,8 +535,7 @@ class StereoRenderer:
         if changed is None or cached is None:
             t, gx, gy = self._hits(cam, height, (slice(None), slice(None)))
             img = cv2.remap(colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            self._last[cam] = (img.copy(), t.copy(), gx, gy)
-            self._last_gain_noise[cam] = (gain, noise_sigma)
+            self._last[cam] = (img.copy(), t.copy(), gx, gy, gain, noise_sigma)
             self._last_out.pop(cam, None)
             self._warm.pop(cam, None)
             if drill is not None:
@@ -586,7 +585,8 @@ class StereoRenderer:
         (x0, x1, y0, y1) of ``img`` post-processed anew: the blur reads a margin around it."""
         out = self._last_out.get(cam)
         if out is None:
-            out = self._post_process(self._last[cam][0].copy(), *self._last_gain_noise[cam])
+            img0, *_, gain0, noise0 = self._last[cam]
+            out = self._post_process(img0.copy(), gain0, noise0)
             self._last_out[cam] = out
         out = out.copy()
         if not boxes:

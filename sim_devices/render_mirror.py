@@ -37,6 +37,21 @@ def snapshot(world: Any, with_groove: bool) -> dict[str, Any]:
     return snap
 
 
+class Snapshots:
+    """Snapshots of one world for a mirror, the groove included only when it changed since the
+    last one taken (the mirror keeps the groove it was last sent)."""
+
+    def __init__(self) -> None:
+        self._groove_version: tuple[int, int] | None = None
+
+    def take(self, world: Any) -> dict[str, Any]:
+        g = world._groove
+        version = (g.version, g.structure_version)
+        snap = snapshot(world, with_groove=version != self._groove_version)
+        self._groove_version = version
+        return snap
+
+
 def apply(world: Any, snap: dict[str, Any]) -> None:
     world.t = snap["t"]
     world._q = snap["q"]
@@ -114,7 +129,7 @@ class RenderProcess:
         self.world = world
         self.period = 1.0 / snapshot_hz
         self._next = -1e18
-        self._groove_version = (-1, -1)
+        self._snapshots = Snapshots()
         ctx = mp.get_context("spawn")  # a clean interpreter: no LCM threads or FIFO inherited
         self.conn, child = ctx.Pipe()
         faults = list(world.faults.specs)
@@ -148,11 +163,7 @@ class RenderProcess:
         if w.t < self._next:
             return
         self._next = w.t + self.period
-        g = w._groove
-        version = (g.version, g.structure_version)
-        with_groove = version != self._groove_version
-        self._groove_version = version
-        snap = snapshot(w, with_groove)
+        snap = self._snapshots.take(w)
         with self._wake:
             if "groove" in snap:
                 self._pending_groove = snap["groove"]

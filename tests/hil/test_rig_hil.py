@@ -12,9 +12,7 @@ of real time each; they run when ``ARDS_RIG_HIL=1`` is set (`make test-rig`)."""
 
 from __future__ import annotations
 
-import contextlib
 import json
-import multiprocessing as mp
 import os
 import signal
 import subprocess
@@ -26,6 +24,7 @@ from typing import Any
 import pytest
 from ards import channels
 from ards.lcm_bus import Bus
+from ards.realtime import wake_latency
 
 pytestmark = pytest.mark.hil
 long_run = pytest.mark.skipif(
@@ -37,45 +36,30 @@ ArmCommand = channels.message_class("arm_command_t")
 FORCE_PERIOD_S = 1 / 128
 
 
-def _sleeper(seconds: float, out: Any) -> None:
-    with contextlib.suppress(PermissionError):  # not root: as the rig's processes then run
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-    worst, t_end = 0.0, time.monotonic() + seconds
-    while time.monotonic() < t_end:
-        t0 = time.monotonic()
-        time.sleep(0.002)
-        worst = max(worst, time.monotonic() - t0 - 0.002)
-    out.put(worst)
-
-
 @pytest.fixture(scope="module")
 def host_slack_s() -> float:
     """How late this host woke a real-time process in 3 s (three at once, as on the rig)."""
-    ctx = mp.get_context("spawn")
-    out = ctx.Queue()
-    procs = [ctx.Process(target=_sleeper, args=(3.0, out)) for _ in range(3)]
-    for p in procs:
-        p.start()
-    worst = max(out.get(timeout=30) for _ in procs)
-    for p in procs:
-        p.join()
-    return worst
+    return max(max(late) for late in wake_latency(procs=3, seconds=3.0, priority=10))
 
 
 @pytest.fixture(scope="module")
 def watchdogs(host_slack_s: float, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    """The workflow config for the run and the reaction bound for a lost stream."""
+    """The workflow config for the run, the watchdog that a lost stream (sampler: FORCE,
+    vision: DEFLECTION) trips, and how long after it the arm's stop may come."""
     path = tmp_path_factory.mktemp("rig") / "workflow.toml"
     if host_slack_s < 0.010:
         path.write_text("")  # the paper's 3 periods, 0.25 s, 0.5 s
-        return {"config": path, "force_s": 3 * FORCE_PERIOD_S, "bound_s": 0.050}
-    force_s = max(1.0, 4 * host_slack_s)
+        force_s = 3 * FORCE_PERIOD_S
+        timeouts = {"sampler": force_s, "vision": 0.5}
+        return {"config": path, "timeout_s": timeouts, "margin_s": 0.050 - force_s}
+    wide_s = max(1.0, 4 * host_slack_s)
     path.write_text(
         "# a host that wakes processes late: the watchdogs it can hold\n"
-        f"[safety]\nforce_timeout_periods = {force_s / FORCE_PERIOD_S:.0f}\n"
-        f"arm_state_timeout_s = {force_s}\npalpation_deflection_timeout_s = {force_s}\n"
+        f"[safety]\nforce_timeout_periods = {wide_s / FORCE_PERIOD_S:.0f}\n"
+        f"arm_state_timeout_s = {wide_s}\npalpation_deflection_timeout_s = {wide_s}\n"
     )
-    return {"config": path, "force_s": force_s, "bound_s": force_s + max(0.05, 2 * host_slack_s)}
+    timeouts = {"sampler": wide_s, "vision": wide_s}
+    return {"config": path, "timeout_s": timeouts, "margin_s": max(0.05, 2 * host_slack_s)}
 
 
 class RigRun:
@@ -262,7 +246,7 @@ def test_losing_a_stream_during_palpation_stops_the_arm(
     print(
         f"\n{victim} killed: arm stop {reaction * 1e3:.0f} ms after its last message; {watchdogs}"
     )
-    assert reaction <= watchdogs["bound_s"], (reaction, watchdogs)
-    assert reaction >= watchdogs["force_s"] * 0.5 or victim == "vision"
+    timeout = watchdogs["timeout_s"][victim]
+    assert timeout * 0.5 <= reaction <= timeout + watchdogs["margin_s"], (reaction, watchdogs)
     sup = result.get("supervisor", {})
     assert sup.get("outcome") == "aborted" and sup.get("trip_reason"), result

@@ -106,8 +106,10 @@ class PipelinedVision:
         self.stats = VisionStats()
         self.has_baseline = False
         self._want_baseline = False
-        self._groove_version: tuple[int, int] | None = None
         self._pending: deque[float] = deque()  # publish times of the frames in the worker
+        from sim_devices.render_mirror import Snapshots
+
+        self._snapshots = Snapshots()
         ctx = mp.get_context("spawn")  # a clean interpreter: no LCM state, no threads
         commands_in, self._commands = ctx.Pipe(duplex=False)
         self._results, results_out = ctx.Pipe(duplex=False)
@@ -129,28 +131,19 @@ class PipelinedVision:
         if msg.command == vision_command_t.COMMAND_CAPTURE_BASELINE:
             self._want_baseline = True
 
-    def _snapshot(self) -> dict[str, Any]:
-        from sim_devices.render_mirror import snapshot
-
-        g = self.world._groove
-        version = (g.version, g.structure_version)
-        snap = snapshot(self.world, with_groove=version != self._groove_version)
-        self._groove_version = version
-        return snap
-
     def capture(self, latency_s: float | None = None) -> bool:
         """Take a frame now and start the detector on it; True if a frame went to the detector.
         Its DEFLECTION goes out ``latency_s`` (default: the constructor's) after the capture."""
         if self._want_baseline:
             self.flush()  # results against the old baseline go out first
-            self._commands.send(("baseline", self._snapshot()))
+            self._commands.send(("baseline", self._snapshots.take(self.world)))
             self.has_baseline = True
             self._want_baseline = False
             return False
         if not self.has_baseline:
             self.stats.no_baseline += 1
             return False
-        self._commands.send(("frame", self._snapshot()))
+        self._commands.send(("frame", self._snapshots.take(self.world)))
         latency = self.latency_s if latency_s is None else latency_s
         due = self.world.t + latency
         # Results go out in the order the frames were taken: one with a long latency (the
