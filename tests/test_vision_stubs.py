@@ -38,3 +38,14 @@ def test_stub_covers_every_public_name_and_member():
         real = {n for n in dir(getattr(_host, cls)) if not n.startswith("_")}
         real |= {"__init__"} if "__init__" in names else set()
         assert real == names, f"{cls}: stub {sorted(names ^ real)} differ"
+
+
+def test_package_is_marked_typed_and_ships_the_stubs():
+    """PEP 561: the py.typed marker sits next to _host.pyi in the installed package (the wheel
+    takes every file of host_py/ards, see [tool.scikit-build] wheel.packages)."""
+    from importlib import resources
+
+    package = resources.files("ards")
+    assert package.joinpath("py.typed").is_file()
+    assert package.joinpath("_host.pyi").is_file()
+    assert STUB.with_name("py.typed").is_file()
