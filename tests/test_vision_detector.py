@@ -224,3 +224,67 @@ def test_threads_may_share_a_detector(rig, detector):
     for t in threads:
         t.join()
     assert [out[0], out[1]] == sequential
+
+
+def _python_runs_during(call, attempts: int = 10) -> list[bool]:
+    """For each of ``attempts`` calls of ``call``: did another Python thread run inside it?
+
+    A helper thread records time.perf_counter() while it holds the GIL, sleeping briefly between
+    stamps (which releases the GIL, so the caller gets it back as soon as it wants it). The switch
+    interval is raised for the duration, so the interpreter never takes the GIL from the caller:
+    the helper can only stamp strictly between the caller's stamps before and after ``call`` if
+    ``call`` released the GIL. No timing is asserted, only the order of events.
+    """
+    import sys
+    import threading
+    import time
+
+    stamps: list[float] = []
+    stop = threading.Event()
+
+    def stamp() -> None:
+        while not stop.is_set():
+            stamps.append(time.perf_counter())
+            time.sleep(1e-4)
+
+    interval = sys.getswitchinterval()
+    helper = threading.Thread(target=stamp, daemon=True)
+    windows: list[tuple[float, float]] = []
+    sys.setswitchinterval(30.0)
+    try:
+        helper.start()
+        for _ in range(attempts):
+            time.sleep(2e-3)  # let the helper run between attempts
+            t0 = time.perf_counter()
+            call()
+            t1 = time.perf_counter()
+            windows.append((t0, t1))
+    finally:
+        stop.set()
+        helper.join()
+        sys.setswitchinterval(interval)
+    return [any(t0 < s < t1 for s in stamps) for t0, t1 in windows]
+
+
+def test_process_and_shell_mask_release_the_gil(rig, detector):
+    """A Python thread runs during a single process() (or shell_mask()) call; it never runs
+    during a pure-Python busy wait of the same length, which holds the GIL (the control)."""
+    import time
+
+    frame = rig.frame(deflection_mm=0.15)
+    detector.process(*frame)  # warm up
+    assert any(_python_runs_during(lambda: detector.process(*frame)))
+
+    big = np.ascontiguousarray(np.tile(frame[0], (3, 3, 1)))  # a long call: 1620 x 2880
+    assert any(_python_runs_during(lambda: detector.shell_mask(big)))
+
+    t = time.perf_counter()
+    detector.process(*frame)
+    length = min(time.perf_counter() - t, 0.5)
+
+    def busy() -> None:
+        end = time.perf_counter() + length
+        while time.perf_counter() < end:
+            pass
+
+    assert not any(_python_runs_during(busy, attempts=3))

@@ -284,7 +284,12 @@ PYBIND11_MODULE(_host, m) {
           "shell_mask",
           [](const ards::DeflectionDetector& d, const py::handle& img) {
             auto v = view_of<uint8_t>(img, {3}, "image");
-            return to_numpy(d.shell_mask(v.mat));
+            cv::Mat mask;
+            {
+              py::gil_scoped_release nogil;
+              mask = d.shell_mask(v.mat);
+            }
+            return to_numpy(mask);
           },
           py::arg("image"));
 
