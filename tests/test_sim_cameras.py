@@ -95,9 +95,12 @@ def _true_d_mean(cam, height_now, height_base, result, rect) -> float:
     return float(dz[inner].mean() - dz[outer].mean())
 
 
-@pytest.mark.slow
-def test_flap_deflection_through_the_vision_core_within_0_02_mm(detachable_rig) -> None:
-    world, cam, calib_path = detachable_rig
+def _press_the_flap(world, cam, calib_path, force_limit_n: float, up_to_mm: float) -> list:
+    """Press the flap at -0.05 mm/s; at every 0.03 mm of true deflection run the detector.
+
+    Stops at ``force_limit_n`` or past ``up_to_mm``. Returns (true deflection from the scorer, dD,
+    dD expected from the rendered heights over the detector's own masks, state) per step.
+    """
     det = vision.DeflectionDetector(calib_path)
     drv = Driver(world)
     x, y = 3.3, 0.0
@@ -108,25 +111,66 @@ def test_flap_deflection_through_the_vision_core_within_0_02_mm(detachable_rig) 
     det.set_baseline(frame.left, frame.right)
     base_height = cam.scene.height.copy()
     rect = det.rectification
-    checked = []
-    for _ in range(60):
+    steps = []
+    for _ in range(160):
         drv.send(MODE_VELOCITY, velocity=(0.0, 0.0, -0.05), max_speed=0.05)
         world.step(0.25)
-        if world.contact_force_n() >= 0.40:
+        if world.contact_force_n() >= force_limit_n:
             break
         truth_mean = scorer.flap_deflection_mm(world)
-        if truth_mean < 0.03 * (len(checked) + 1):
+        if truth_mean < 0.03 * (len(steps) + 1):
             continue
         frame = cam.read()
         if frame is None:
             continue
         r = det.process(frame.left, frame.right, masks=True)
         expected = _true_d_mean(cam, cam.scene.height, base_height, r, rect)
-        assert abs(r.d_mean_mm - expected) < 0.02, (r.d_mean_mm, expected, truth_mean)
-        checked.append((truth_mean, r.d_mean_mm, r.state))
-    assert len(checked) >= 3
-    assert checked[-1][1] > 0.12 and checked[-1][2] == vision.STATE_DETACHABLE
-    assert checked[0][2] == vision.STATE_NON_DETACHABLE
+        steps.append((truth_mean, r.d_mean_mm, expected, r.state))
+        if truth_mean >= up_to_mm:
+            break
+    return steps
+
+
+def _table(steps: list) -> str:
+    return "\n".join(
+        f"true {t:.3f} mm: dD {d:.4f} (dD - true {d - t:+.4f}, dD - over masks {d - e:+.4f})"
+        for t, d, e, _ in steps
+    )
+
+
+@pytest.mark.slow
+def test_flap_deflection_through_the_vision_core_within_0_02_mm(detachable_rig) -> None:
+    """Up to the palpation force limit (0.40 N): true deflections 0.03 to about 0.18 mm."""
+    world, cam, calib_path = detachable_rig
+    steps = _press_the_flap(world, cam, calib_path, force_limit_n=0.40, up_to_mm=1.0)
+    assert len(steps) >= 3
+    # The vision core measures what the rendered surface did over the pixels it chose ...
+    assert all(abs(d - e) < 0.02 for _, d, e, _ in steps), _table(steps)
+    # ... and that is the flap's true deflection (the scorer's): the issue's requirement.
+    assert all(abs(d - t) < 0.02 for t, d, _, _ in steps), _table(steps)
+    assert steps[-1][1] > 0.12 and steps[-1][3] == vision.STATE_DETACHABLE
+    assert steps[0][3] == vision.STATE_NON_DETACHABLE
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason="known gap: past about 0.21 mm the detector under-reads the pressed (tilted) flap, "
+    "-0.02 mm at 0.24, -0.03 at 0.27, -0.06 at 0.30 (its deepest part leaves the tracking range of "
+    "the current pair and is dropped as invalid depth)",
+)
+def test_flap_deflection_within_0_02_mm_up_to_0_30_mm(tmp_path) -> None:
+    """The issue's range, 0.05 to 0.30 mm: pressing past the force limit (0.62 N for 0.30 mm)."""
+    world = World("detachable", 2)
+    cam = world.stereo_camera()
+    calib_path = cam.write_calibration(tmp_path / "mscs.yaml")
+    steps = _press_the_flap(world, cam, calib_path, force_limit_n=1.0, up_to_mm=0.30)
+    # Anything but the known gap is a failure, not the expected one (pytest.fail is no
+    # AssertionError).
+    if steps[-1][0] < 0.30 or not all(abs(d - e) < 0.02 for _, d, e, _ in steps):
+        pytest.fail(_table(steps))
+    assert all(abs(d - t) < 0.02 for t, d, _, _ in steps), _table(steps)
 
 
 @pytest.mark.slow
