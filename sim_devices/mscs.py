@@ -423,6 +423,7 @@ class StereoRenderer:
         self._last_out: dict[int, np.ndarray] = {}
         self._warm: dict[int, tuple[tuple[slice, slice], np.ndarray, np.ndarray, np.ndarray]] = {}
         self._windows: dict[tuple[int, ...], tuple[slice, slice]] = {}
+        self._shadow_k: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     # -- public ---------------------------------------------------------------------------------
 
@@ -539,10 +540,15 @@ class StereoRenderer:
             self._last_out.pop(cam, None)
             self._warm.pop(cam, None)
             if drill is not None:
-                self._draw_shadow(cam, img, t, drill, height)
-                self._draw_drill(cam, img, t, drill)
+                for box in (self._shadow_box(cam, drill, height), self._drill_box(cam, drill)):
+                    if box is None:
+                        continue
+                    if box[4] == "shadow":
+                        self._draw_shadow(cam, img, t, box, drill, (0, 0))
+                    else:
+                        self._draw_drill(cam, img, t, box, drill, (0, 0))
             return self._post_process(img, gain, noise_sigma)
-        img, t = cached[0].copy(), cached[1].copy()
+        raw0, t0 = cached[0], cached[1]
         win = self._window_for(cam, changed)
         boxes = []
         if win[0].stop > win[0].start:
@@ -553,15 +559,45 @@ class StereoRenderer:
                 start = (cached[1][win], cached[2][win], cached[3][win])
                 tw, gx, gy = self._hits(cam, height, win, start=start)
             self._warm[cam] = (win, tw, gx, gy)
-            t[win] = tw
-            img[win] = cv2.remap(colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            boxes.append((win[1].start, win[1].stop, win[0].start, win[0].stop))
+            boxes.append((win[1].start, win[1].stop, win[0].start, win[0].stop, "window"))
         if drill is not None:
-            boxes.append(self._draw_shadow(cam, img, t, drill, height))
-            boxes.append(self._draw_drill(cam, img, t, drill))
-        return self._post_process_region(
-            cam, img, [b for b in boxes if b is not None], gain, noise_sigma
-        )
+            boxes += [self._shadow_box(cam, drill, height), self._drill_box(cam, drill)]
+        boxes = [b for b in boxes if b is not None]
+        out = self._reference_out(cam).copy()
+        if not boxes:
+            return out
+        # Only the bounding box of what changed (plus the blur's reach) is assembled from the
+        # full render, redrawn and post-processed anew; the rest is the full render's image.
+        h, w = raw0.shape[:2]
+        m = math.ceil(4 * self.blur_sigma_px) + 1 if self.blur_sigma_px > 0 else 0
+        x0, y0 = min(b[0] for b in boxes), min(b[2] for b in boxes)
+        x1, y1 = max(b[1] for b in boxes), max(b[3] for b in boxes)
+        ex0, ey0, ex1, ey1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, w), min(y1 + m, h)
+        img = raw0[ey0:ey1, ex0:ex1].copy()
+        t = t0[ey0:ey1, ex0:ex1].copy()
+        for b in boxes:
+            if b[4] == "window":
+                sub = (slice(b[2] - ey0, b[3] - ey0), slice(b[0] - ex0, b[1] - ex0))
+                img[sub] = cv2.remap(
+                    colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+                )
+                t[sub] = tw
+            elif b[4] == "shadow":
+                self._draw_shadow(cam, img, t, b, drill, (ex0, ey0))
+            else:
+                self._draw_drill(cam, img, t, b, drill, (ex0, ey0))
+        sub = self._post_process(img, gain, noise_sigma)
+        out[y0:y1, x0:x1] = sub[y0 - ey0 : y1 - ey0, x0 - ex0 : x1 - ex0]
+        return out
+
+    def _reference_out(self, cam: int) -> np.ndarray:
+        """The last full render, post-processed (with its own gain and noise), made once."""
+        out = self._last_out.get(cam)
+        if out is None:
+            img0, *_, gain0, noise0 = self._last[cam]
+            out = self._post_process(img0.copy(), gain0, noise0)
+            self._last_out[cam] = out
+        return out
 
     def _post_process(self, img: np.ndarray, gain: float, noise_sigma: float) -> np.ndarray:
         """Lighting gain, optics blur and sensor noise."""
@@ -573,33 +609,6 @@ class StereoRenderer:
             img = self._add_noise(img, noise_sigma)
         return img
 
-    def _post_process_region(
-        self,
-        cam: int,
-        img: np.ndarray,
-        boxes: list[tuple[int, int, int, int]],
-        gain: float,
-        noise_sigma: float,
-    ) -> np.ndarray:
-        """The last full render's post-processed image with the bounding box of ``boxes``
-        (x0, x1, y0, y1) of ``img`` post-processed anew: the blur reads a margin around it."""
-        out = self._last_out.get(cam)
-        if out is None:
-            img0, *_, gain0, noise0 = self._last[cam]
-            out = self._post_process(img0.copy(), gain0, noise0)
-            self._last_out[cam] = out
-        out = out.copy()
-        if not boxes:
-            return out
-        h, w = img.shape[:2]
-        m = math.ceil(4 * self.blur_sigma_px) + 1 if self.blur_sigma_px > 0 else 0
-        x0, y0 = min(b[0] for b in boxes), min(b[2] for b in boxes)
-        x1, y1 = max(b[1] for b in boxes), max(b[3] for b in boxes)
-        ex0, ey0, ex1, ey1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, w), min(y1 + m, h)
-        sub = self._post_process(img[ey0:ey1, ex0:ex1], gain, noise_sigma)
-        out[y0:y1, x0:x1] = sub[y0 - ey0 : y1 - ey0, x0 - ex0 : x1 - ex0]
-        return out
-
     def _add_noise(self, img: np.ndarray, sigma: float) -> np.ndarray:
         """Sensor noise from a window of a seeded bank: fresh noise per frame without drawing
         1.5 M normals. The bank holds the positive and negative parts as uint8, so adding it is
@@ -608,8 +617,10 @@ class StereoRenderer:
         pad = 64
         h, w = img.shape[0], img.shape[1]
         if bank is None:
+            full_h, full_w = self.calib.image_size[1], self.calib.image_size[0]
             draw = np.rint(
-                self.rng.standard_normal((3, h + pad, w + pad, 3), dtype=np.float32) * sigma
+                self.rng.standard_normal((3, full_h + pad, full_w + pad, 3), dtype=np.float32)
+                * sigma
             )
             draw = np.clip(draw, -255, 255)
             bank = np.stack([np.maximum(draw, 0), np.maximum(-draw, 0)]).astype(np.uint8)
@@ -619,7 +630,10 @@ class StereoRenderer:
         win = (k, slice(oy, oy + h), slice(ox, ox + w))
         return cv2.subtract(cv2.add(img, bank[0][win]), bank[1][win])
 
-    def _bbox(self, cam: int, pts: np.ndarray, pad: int) -> tuple[int, int, int, int] | None:
+    def _bbox(
+        self, cam: int, pts: np.ndarray, pad: int, kind: str
+    ) -> tuple[int, int, int, int, str] | None:
+        """The image box (x0, x1, y0, y1, kind) around the projections of ``pts``."""
         px = self.calib.project(cam, pts)
         w, h = self.calib.image_size
         x0 = max(math.floor(px[:, 0].min()) - pad, 0)
@@ -628,27 +642,35 @@ class StereoRenderer:
         y1 = min(math.ceil(px[:, 1].max()) + pad + 1, h)
         if x0 >= x1 or y0 >= y1:
             return None
-        return x0, x1, y0, y1
+        return x0, x1, y0, y1, kind
 
-    def _draw_drill(
-        self, cam: int, img: np.ndarray, t_surf: np.ndarray, drill: DrillBit
-    ) -> tuple[int, int, int, int] | None:
-        """Draw the bit where it hides the surface; returns the box (x0, x1, y0, y1) drawn in."""
+    def _drill_box(self, cam: int, drill: DrillBit) -> tuple[int, int, int, int, str] | None:
         tx, ty, tz = drill.tip_mm
         r = drill.radius_mm
-        ring = np.array(
-            [[tx + r * math.cos(a), ty + r * math.sin(a)] for a in np.linspace(0, 2 * math.pi, 9)]
-        )
+        a = np.linspace(0, 2 * math.pi, 9)
+        ring = np.column_stack([tx + r * np.cos(a), ty + r * np.sin(a)])
         pts = np.concatenate(
             [
                 np.column_stack([ring, np.full(len(ring), tz)]),
                 np.column_stack([ring, np.full(len(ring), tz + drill.length_mm)]),
             ]
         )
-        box = self._bbox(cam, pts, 4)
-        if box is None:
-            return None
-        x0, x1, y0, y1 = box
+        return self._bbox(cam, pts, 4, "drill")
+
+    def _draw_drill(
+        self,
+        cam: int,
+        img: np.ndarray,
+        t_surf: np.ndarray,
+        box: tuple[int, int, int, int, str],
+        drill: DrillBit,
+        origin: tuple[int, int],
+    ) -> None:
+        """Draw the bit in ``box`` where it hides the surface. ``img`` and ``t_surf`` are the
+        part of the image whose top-left pixel is ``origin`` (x, y)."""
+        tx, ty, tz = drill.tip_mm
+        r = drill.radius_mm
+        x0, x1, y0, y1, _ = box
         c = self.cams[cam]
         d = c.dirs[y0:y1, x0:x1].astype(np.float64)
         o = c.origin
@@ -669,9 +691,11 @@ class StereoRenderer:
         side = hit & (z_in <= top) & (z_in >= bottom)
         through_top = hit & (z_in > top) & (z_out <= top)
         t_hit = np.where(side, t_in, (top - o[2]) / d[..., 2])
-        occl = (side | through_top) & (t_hit < t_surf[y0:y1, x0:x1])
+        ox, oy = origin
+        local = (slice(y0 - oy, y1 - oy), slice(x0 - ox, x1 - ox))
+        occl = (side | through_top) & (t_hit < t_surf[local])
         if not occl.any():
-            return None
+            return
         # Steel: shading from the surface normal, flutes as a helical stripe for some texture.
         p = o + t_hit[..., None] * d
         nx, ny = (p[..., 0] - tx) / r, (p[..., 1] - ty) / r
@@ -679,24 +703,18 @@ class StereoRenderer:
         ang = np.arctan2(ny, nx)
         flute = 0.75 + 0.25 * np.cos(3.0 * ang + (p[..., 2] - tz) * 8.0)
         grey = np.clip(150.0 * lam * flute + 35.0, 0, 255)
-        patch = img[y0:y1, x0:x1]
+        patch = img[local]
         val = np.stack([grey * 1.02, grey, grey * 0.97], axis=-1)
         patch[occl] = np.clip(val[occl], 0, 255).astype(np.uint8)
-        return box
 
-    def _draw_shadow(
-        self,
-        cam: int,
-        img: np.ndarray,
-        t_surf: np.ndarray,
-        drill: DrillBit,
-        height: np.ndarray | None,
-    ) -> tuple[int, int, int, int] | None:
-        """Darken the surface in the bit's shadow; returns the box (x0, x1, y0, y1) drawn in."""
+    def _shadow_box(
+        self, cam: int, drill: DrillBit, height: np.ndarray | None
+    ) -> tuple[int, int, int, int, str] | None:
         tx, ty, tz = drill.tip_mm
         r = drill.radius_mm
         lx, ly, lz = (float(v) for v in self.light)
-        lh2 = lx * lx + ly * ly
+        if lx * lx + ly * ly < 1e-12:
+            return None
         top = tz + drill.length_mm
         hmap = self.base if height is None else height
         g = self.grid
@@ -710,24 +728,64 @@ class StereoRenderer:
         for s in (s_near, s_far):
             for ox, oy in ((r, 0), (-r, 0), (0, r), (0, -r)):
                 ends.append([tx - s * lx + ox, ty - s * ly + oy, zs])
-        box = self._bbox(cam, np.array(ends), 6)
-        if box is None or lh2 < 1e-12:
-            return None
-        x0, x1, y0, y1 = box
-        c = self.cams[cam]
-        d = c.dirs[y0:y1, x0:x1]
-        p = c.origin.astype(np.float32) + t_surf[y0:y1, x0:x1, None] * d
-        wx, wy = tx - p[..., 0], ty - p[..., 1]
-        proj = wx * lx + wy * ly
-        s_star = proj / lh2
-        dist2 = wx * wx + wy * wy - proj * proj / lh2
-        z_star = p[..., 2] + s_star * lz
-        shadow = (dist2 < r * r) & (s_star > 0) & (z_star >= tz) & (z_star <= top)
+        return self._bbox(cam, np.array(ends), 6, "shadow")
+
+    def _shadow_coeffs(self, cam: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per pixel, for the shadow test: d x l and d . l in the plane, and d_z (float32)."""
+        k = self._shadow_k.get(cam)
+        if k is None:
+            d = self.cams[cam].dirs
+            lx, ly, _ = (float(v) for v in self.light)
+            k = (
+                (d[..., 0] * ly - d[..., 1] * lx).astype(np.float32),
+                (d[..., 0] * lx + d[..., 1] * ly).astype(np.float32),
+                np.ascontiguousarray(d[..., 2], np.float32),
+            )
+            self._shadow_k[cam] = k
+        return k
+
+    def _draw_shadow(
+        self,
+        cam: int,
+        img: np.ndarray,
+        t_surf: np.ndarray,
+        box: tuple[int, int, int, int, str],
+        drill: DrillBit,
+        origin: tuple[int, int],
+    ) -> None:
+        """Darken the surface in ``box`` where the bit shadows it (``img``, ``t_surf``: the part
+        of the image whose top-left pixel is ``origin``).
+
+        A surface point p is in shadow if the ray from it towards the light passes within r of
+        the bit's axis between tip and top. With p = o + t d and w = axis - p in the plane, the
+        distance is |w x l| / |l|_xy and the ray meets the axis' vertical at s = (w . l) / |l|_xy^2;
+        both are affine in t with per-pixel coefficients (_shadow_coeffs).
+        """
+        tx, ty, tz = drill.tip_mm
+        r = drill.radius_mm
+        lx, ly, lz = (float(v) for v in self.light)
+        lh2 = lx * lx + ly * ly
+        top = tz + drill.length_mm
+        x0, x1, y0, y1, _ = box
+        ox, oy = origin
+        local = (slice(y0 - oy, y1 - oy), slice(x0 - ox, x1 - ox))
+        kc, kp, dz = (a[y0:y1, x0:x1] for a in self._shadow_coeffs(cam))
+        o = self.cams[cam].origin
+        ax, ay = tx - float(o[0]), ty - float(o[1])
+        t = t_surf[local]
+        cross = np.float32(ax * ly - ay * lx) - t * kc
+        proj = np.float32(ax * lx + ay * ly) - t * kp
+        z_star = np.float32(o[2]) + t * dz + proj * np.float32(lz / lh2)
+        shadow = (
+            (np.abs(cross) < np.float32(r * math.sqrt(lh2)))
+            & (proj > 0)
+            & (z_star >= tz)
+            & (z_star <= top)
+        )
         if not shadow.any():
-            return None
-        patch = img[y0:y1, x0:x1]
+            return
+        patch = img[local]
         patch[shadow] = (patch[shadow].astype(np.float32) * self.shadow_gain).astype(np.uint8)
-        return box
 
 
 # ---------------------------------------------------------------------------------------------
