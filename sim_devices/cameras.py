@@ -32,7 +32,9 @@ if TYPE_CHECKING:
 GROOVE_SHALLOW_BGR = np.array([205.0, 208.0, 212.0], np.float32)  # cut bone, chalky
 GROOVE_DEEP_BGR = np.array([138.0, 132.0, 150.0], np.float32)  # membrane through thin bone
 ROI_RADIUS_MM = 4.8
-ANIMATE_HALF_MM = 8.5  # the detector's 6.5 mm crop half side plus SGBM's disparity margin
+# The detector's 6.5 mm crop half side plus its window padding (0.4 mm); the renderer redraws
+# the pixels seeing 1 mm around this square, which covers SGBM's disparity range (+-1 mm) too.
+ANIMATE_HALF_MM = 7.0
 
 
 @dataclass
