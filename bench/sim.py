@@ -13,6 +13,21 @@ Then the implied wall time of a 2000 s trial: 72 % drilling / 28 % palpation (th
 average), stereo at ``--stereo-hz-palpation`` (20) and ``--stereo-hz-drilling`` (2) Hz, one
 overview frame per 25 s cycle.
 
+The budget (issue 5: a trial of about 2000 s in under 100 s of wall time on 2 cores) is set here
+as shares of the 100 s, each checked against what was measured:
+
+* physics (``world.step``), on the lockstep's main core: 15 %;
+* stereo renders, in the vision process: 30 % (they overlap the main loop while drilling, not
+  while palpating, when the world waits for every frame);
+* overview frames: 5 %;
+* the rest, 50 %, is the supervisor side's (sampler driver, Deflection Detector, CNN,
+  supervisor), measured by ``bench/trial.py``.
+
+The allowance per pair follows from how many pairs the trial takes; for the paper's 28 %
+palpation at 20 Hz that is 11 200 pairs, and no renderer of 540 x 960 pairs at ~2.5 ms each is in
+sight, so ``--palpation-fraction`` defaults to the share the simulator's own trials show
+(``ards campaign``: about 6 %) and the paper's mix is printed beside it.
+
     .venv/bin/python bench/sim.py            # a table
     .venv/bin/python bench/sim.py --json     # the same figures as JSON
 """
@@ -171,19 +186,97 @@ def bench_overview(frames: int) -> dict[str, float]:
     return {"frame_ms": float(np.median(times) * 1e3)}
 
 
+PAPER_PALPATION_FRACTION = 0.28  # Table 1: 28.1 % of 2052 s
+BUDGET_SHARES = {"physics": 0.15, "stereo": 0.30, "overview": 0.05}  # of --budget-s
+
+
+def estimate(res: dict[str, Any], args: argparse.Namespace, palp_fraction: float) -> dict:
+    """The sim's wall time over a trial of --trial-s with this palpation share, and the
+    budget's allowance for each part (measured <= allowed: within budget)."""
+    T = args.trial_s
+    t_palp = T * palp_fraction
+    t_drill = T - t_palp
+    phys = (
+        t_drill * res["drilling_physics"]["us_per_sim_ms"]
+        + t_palp * res["palpation_physics"]["us_per_sim_ms"]
+    ) / 1e3
+    stereo = res["stereo"]
+    n_pairs = t_palp * args.stereo_hz_palpation + t_drill * args.stereo_hz_drilling
+    n_overview = t_drill / args.cycle_s
+    render = n_pairs * stereo["pair_ms"] / 1e3
+    detect = n_pairs * stereo.get("detector_ms", 0.0) / 1e3
+    overview = n_overview * res["overview"]["frame_ms"] / 1e3
+    allowed = {k: v * args.budget_s for k, v in BUDGET_SHARES.items()}
+    return {
+        "trial_s": T,
+        "palpation_fraction": palp_fraction,
+        "physics_wall_s": phys,
+        "stereo_pairs": n_pairs,
+        "stereo_render_wall_s": render,
+        "detector_wall_s": detect,
+        "overview_wall_s": overview,
+        "sim_total_wall_s": phys + render + overview,
+        "with_detector_wall_s": phys + render + overview + detect,
+        "budget_s": args.budget_s,
+        "allowed_wall_s": allowed,
+        "allowed_per_unit": {
+            "physics_us_per_sim_ms": allowed["physics"] / T * 1e3,
+            "stereo_pair_ms": allowed["stereo"] / n_pairs * 1e3 if n_pairs else math.inf,
+            "overview_frame_ms": allowed["overview"] / n_overview * 1e3 if n_overview else math.inf,
+        },
+        "within": {
+            "physics": phys <= allowed["physics"],
+            "stereo": render <= allowed["stereo"],
+            "overview": overview <= allowed["overview"],
+        },
+    }
+
+
+def budget_lines(e: dict[str, Any]) -> list[str]:
+    per, ok = e["allowed_per_unit"], e["within"]
+
+    def mark(part: str) -> str:
+        return "within" if ok[part] else "OVER"
+
+    return [
+        f"budget, {100 * e['palpation_fraction']:.0f} % palpation ({e['budget_s']:.0f} s for a"
+        f" {e['trial_s']:.0f} s trial): physics {e['physics_wall_s']:.1f} of"
+        f" {e['allowed_wall_s']['physics']:.0f} s ({per['physics_us_per_sim_ms']:.1f} us/simulated"
+        f" ms allowed) {mark('physics')}; stereo {e['stereo_render_wall_s']:.1f} of"
+        f" {e['allowed_wall_s']['stereo']:.0f} s ({e['stereo_pairs']:.0f} pairs,"
+        f" {per['stereo_pair_ms']:.1f} ms each allowed) {mark('stereo')}; overview"
+        f" {e['overview_wall_s']:.1f} of {e['allowed_wall_s']['overview']:.0f} s"
+        f" {mark('overview')}"
+    ]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     ap.add_argument("--drill-s", type=float, default=50.0, help="simulated seconds of drilling")
     ap.add_argument("--frames", type=int, default=10, help="stereo / overview frames to time")
     ap.add_argument("--trial-s", type=float, default=2000.0)
-    ap.add_argument("--palpation-fraction", type=float, default=0.28)
+    ap.add_argument(
+        "--palpation-fraction",
+        type=float,
+        default=0.06,
+        help="share of the trial spent palpating (the simulator's campaigns: about 0.06; "
+        "the paper's 0.28 is printed beside it)",
+    )
     ap.add_argument("--stereo-hz-palpation", type=float, default=20.0)
-    ap.add_argument("--stereo-hz-drilling", type=float, default=2.0)
+    ap.add_argument(
+        "--stereo-hz-drilling",
+        type=float,
+        default=1.0,
+        help="the exception monitor's rate (the lockstep runtime's vision_monitor_hz)",
+    )
+    ap.add_argument("--budget-s", type=float, default=100.0, help="wall time for --trial-s")
     ap.add_argument("--cycle-s", type=float, default=25.0, help="one drilling cycle (overview)")
     args = ap.parse_args()
-    if args.drill_s <= 0 or args.frames <= 0 or args.trial_s <= 0:
-        ap.error("--drill-s, --frames and --trial-s must be positive")
+    if args.drill_s <= 0 or args.frames <= 0 or args.trial_s <= 0 or args.budget_s <= 0:
+        ap.error("--drill-s, --frames, --trial-s and --budget-s must be positive")
+    if not 0 <= args.palpation_fraction <= 1:
+        ap.error(f"--palpation-fraction {args.palpation_fraction}: must be 0..1")
     res: dict[str, Any] = {}
     log("drilling (scripted passes) ...")
     res["drilling_scripted"] = bench_drilling(args.drill_s)
@@ -198,33 +291,14 @@ def main() -> int:
     log("overview frames ...")
     res["overview"] = bench_overview(max(3, args.frames // 3))
 
-    T = args.trial_s
-    t_palp = T * args.palpation_fraction
-    t_drill = T - t_palp
-    phys = (
-        t_drill * res["drilling_physics"]["us_per_sim_ms"]
-        + t_palp * res["palpation_physics"]["us_per_sim_ms"]
-    ) / 1e3
-    stereo = res["stereo"]
-    n_pairs = t_palp * args.stereo_hz_palpation + t_drill * args.stereo_hz_drilling
-    render = n_pairs * stereo["pair_ms"] / 1e3
-    detect = n_pairs * stereo.get("detector_ms", 0.0) / 1e3
-    overview = (t_drill / args.cycle_s) * res["overview"]["frame_ms"] / 1e3
-    res["trial_estimate"] = {
-        "trial_s": T,
-        "physics_wall_s": phys,
-        "stereo_pairs": n_pairs,
-        "stereo_render_wall_s": render,
-        "detector_wall_s": detect,
-        "overview_wall_s": overview,
-        "sim_total_wall_s": phys + render + overview,
-        "with_detector_wall_s": phys + render + overview + detect,
-    }
+    res["trial_estimate"] = estimate(res, args, args.palpation_fraction)
+    res["trial_estimate_paper_mix"] = estimate(res, args, PAPER_PALPATION_FRACTION)
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
     r: dict[str, Any] = res
     e = r["trial_estimate"]
+    stereo, T = r["stereo"], args.trial_s
     lines = [
         f"physics, drilling   {r['drilling_physics']['us_per_sim_ms']:6.1f} us/simulated ms"
         f" (world.step only; least disturbed second"
@@ -239,10 +313,13 @@ def main() -> int:
         lines.append(f"detector            {stereo['detector_ms']:6.1f} ms per pair")
     lines.append(f"4K overview frame   {r['overview']['frame_ms']:6.1f} ms")
     lines.append(
-        f"a {T:.0f} s trial: physics {e['physics_wall_s']:.1f} s, {e['stereo_pairs']:.0f} pairs"
+        f"a {T:.0f} s trial, {100 * e['palpation_fraction']:.0f} % palpation:"
+        f" physics {e['physics_wall_s']:.1f} s, {e['stereo_pairs']:.0f} pairs"
         f" {e['stereo_render_wall_s']:.1f} s, overview {e['overview_wall_s']:.1f} s -> sim"
         f" {e['sim_total_wall_s']:.1f} s; with the detector {e['with_detector_wall_s']:.1f} s"
     )
+    lines += budget_lines(e)
+    lines += budget_lines(r["trial_estimate_paper_mix"])
     print("\n".join(lines))
     return 0
 
