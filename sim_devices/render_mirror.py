@@ -39,16 +39,38 @@ def snapshot(world: Any, with_groove: bool) -> dict[str, Any]:
 
 class Snapshots:
     """Snapshots of one world for a mirror, the groove included only when it changed since the
-    last one taken (the mirror keeps the groove it was last sent)."""
+    last one taken (the mirror keeps the groove it was last sent).
 
-    def __init__(self) -> None:
+    ``rows_only``: after the first, a changed groove goes as the depth rows (angular bins) that
+    changed since the last snapshot (``groove_rows``), a few kB instead of ~0.5 MB; the mirror
+    must then apply every snapshot, in order."""
+
+    def __init__(self, rows_only: bool = False) -> None:
         self._groove_version: tuple[int, int] | None = None
+        self._rows_only = rows_only
+        self._sent_depth: np.ndarray | None = None
 
     def take(self, world: Any) -> dict[str, Any]:
         g = world._groove
         version = (g.version, g.structure_version)
-        snap = snapshot(world, with_groove=version != self._groove_version)
+        changed = version != self._groove_version
         self._groove_version = version
+        if not (changed and self._rows_only and self._sent_depth is not None):
+            snap = snapshot(world, with_groove=changed)
+            if changed and self._rows_only:
+                self._sent_depth = g.depth.copy()
+            return snap
+        snap = snapshot(world, with_groove=False)
+        rows = np.flatnonzero((g.depth != self._sent_depth).any(axis=1))
+        self._sent_depth[rows] = g.depth[rows]
+        snap["groove_rows"] = {
+            "rows": rows,
+            "depth": g.depth[rows],  # fancy indexing: a copy
+            "floor": g.floor.copy(),
+            "fractured": g.fractured.copy(),
+            "version": g.version,
+            "structure_version": g.structure_version,
+        }
         return snap
 
 
@@ -66,6 +88,14 @@ def apply(world: Any, snap: dict[str, Any]) -> None:
         g.fractured = groove["fractured"]
         g.version = groove["version"]  # the cameras' scene recomputes the groove on a new one
         g.structure_version = groove["structure_version"]
+    rows = snap.get("groove_rows")
+    if rows is not None:
+        g = world._groove
+        g.depth[rows["rows"]] = rows["depth"]
+        g.floor = rows["floor"]
+        g.fractured = rows["fractured"]
+        g.version = rows["version"]
+        g.structure_version = rows["structure_version"]
 
 
 def render_worker(

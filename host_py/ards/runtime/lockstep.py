@@ -67,10 +67,11 @@ class LockstepConfig:
     # Frame capture to DEFLECTION on the simulated clock: the detector's processing time on the
     # rig (about 20-40 ms) rounded up to one frame period.
     vision_latency_s: float = field(default=0.05, metadata={"min": 0.0})
-    # The exception monitor's frames: one monitor period, so that the vision process renders and
-    # detects while the world is stepped (a crack is then seen up to this much later than the
-    # rig would see it).
-    vision_monitor_latency_s: float = field(default=1.0, metadata={"min": 0.0})
+    # The exception monitor's frames: two monitor periods, so that the vision process renders
+    # and detects (~50 ms of wall time a frame) while the world is stepped (~50 ms a simulated
+    # second) and the world never waits for it. A crack is then seen up to this much later than
+    # the rig would see it, plus up to one monitor period.
+    vision_monitor_latency_s: float = field(default=2.0, metadata={"min": 0.0})
     max_sim_time_s: float = field(default=8000.0, metadata={"min": 1.0})
     progress_every_s: float = field(default=20.0, metadata={"min": 0.1})  # simulated seconds
     osc_error: float | None = None  # the emulated ADC's oscillator error; None: from the seed

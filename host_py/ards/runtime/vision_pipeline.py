@@ -109,7 +109,7 @@ class PipelinedVision:
         self._pending: deque[float] = deque()  # publish times of the frames in the worker
         from sim_devices.render_mirror import Snapshots
 
-        self._snapshots = Snapshots()
+        self._snapshots = Snapshots(rows_only=True)  # the worker applies every snapshot
         ctx = mp.get_context("spawn")  # a clean interpreter: no LCM state, no threads
         commands_in, self._commands = ctx.Pipe(duplex=False)
         self._results, results_out = ctx.Pipe(duplex=False)
