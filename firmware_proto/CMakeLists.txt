@@ -68,7 +68,9 @@ if(ARDS_BUILD_TESTS)
     add_test(NAME firmware_proto.fuzz_decode
              COMMAND "${_fuzz}" -max_total_time=4 -seed=1 -rss_limit_mb=1024 "${_corpus}")
   else()
-    message(WARNING "firmware_proto: no clang found, the libFuzzer target is not built "
-                    "(apt-get install clang libclang-rt-14-dev)")
+    # The issue asks for the fuzz target in the test suite: a build with tests and without it
+    # would pass with a test missing, so it is refused.
+    message(FATAL_ERROR "firmware_proto: ARDS_BUILD_TESTS needs clang for the libFuzzer target "
+                        "(apt-get install clang libclang-rt-14-dev, as scripts/setup.sh does)")
   endif()
 endif()
