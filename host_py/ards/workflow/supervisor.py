@@ -144,6 +144,9 @@ class Supervisor:
         self.trial_start: float | None = None
         self.trip_reason = ""
         self._activity: Activity | None = None
+        # While True the activity is resumed by step() only, not by every FORCE and ARM_STATE:
+        # set by loops that need no per-sample reaction (the drilling feed loop).
+        self._step_paced = False
         self._last_workflow = -math.inf
         self._dirty = True
         bus.subscribe(channels.FORCE, self._on_force)
@@ -209,7 +212,8 @@ class Supervisor:
             i = round(math.atan2(y, x) % (2 * math.pi) / (2 * math.pi / n)) % n
             self._pass_sum[i] += self.force_n - self._air_zero
             self._pass_count[i] += 1
-        self._advance()
+        if not self._step_paced:
+            self._advance()
 
     def _on_arm_state(self, msg: Any) -> None:
         self.arm.on_state(msg)
@@ -217,7 +221,8 @@ class Supervisor:
         if reason and self.state.phase not in STOPPED:
             self._trip(reason)
             return
-        self._advance()
+        if not self._step_paced:
+            self._advance()
 
     def _on_deflection(self, msg: Any) -> None:
         self.deflection = msg
@@ -293,6 +298,7 @@ class Supervisor:
 
     def _cancel_activity(self) -> None:
         self._pass_sum = None
+        self._step_paced = False
         act, self._activity = self._activity, None
         if act is not None:
             act.close()
@@ -538,6 +544,9 @@ class Supervisor:
         deadline = self.now + d.cycle_timeout_s
         n = self.cfg.planner.num_points
         self._pass_sum, self._pass_count = np.zeros(n), np.zeros(n)
+        # The feed loop reacts at the step rate (100 Hz); the safety checks still see every
+        # sample. Resuming it on every FORCE and ARM_STATE as well tripled its cost.
+        self._step_paced = True
         while True:
             moved = False
             while k < last and self.arm.distance_to(wps[k]) < d.lookahead_mm:
@@ -555,8 +564,10 @@ class Supervisor:
             if k == last and self.arm.arrived(wps[k], m.position_tol_mm):
                 break
             if self.now > deadline:
+                self._step_paced = False
                 raise ActivityError(f"cycle {cycle} not finished after {d.cycle_timeout_s:g} s")
             yield
+        self._step_paced = False
         mean = self._pass_sum / np.maximum(self._pass_count, 1)
         self.contact = mean > d.contact_force_n
         self.pass_force = mean
