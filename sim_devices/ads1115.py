@@ -9,9 +9,10 @@ Construct it with the analog input and a clock, then hand it to the sampler as i
 What is emulated
 * Registers: pointer 0x00 conversion (16-bit two's complement), 0x01 config (reset 0x8583),
   0x02 Lo_thresh (reset 0x8000), 0x03 Hi_thresh (reset 0x7FFF); every register is big-endian on
-  the wire. The calls: ``write_i2c_block_data`` / ``read_i2c_block_data`` (pointer + bytes),
-  ``i2c_rdwr`` with ``smbus2.i2c_msg`` write/read messages, ``write_byte`` (also the general
-  call reset: address 0x00, byte 0x06), and the SMBus word calls (little-endian, so swapped).
+  the wire. Only the block calls the sampler may use: ``write_i2c_block_data`` /
+  ``read_i2c_block_data`` (pointer + bytes) and ``i2c_rdwr`` with ``smbus2.i2c_msg`` write/read
+  messages (also the general call reset: a one-byte write of 0x06 to address 0x00). The SMBus
+  byte and word calls are deliberately absent, so a source that used them fails in tests.
 * Conversion timing from the DR bits, with the internal oscillator ``osc_error`` off (the
   datasheet allows +-10 %): the true rate is ``DR * (1 + osc_error)``. Continuous mode converts
   back to back from the config write that started it; single-shot starts one conversion when OS
@@ -222,18 +223,6 @@ class Ads1115Emulator:
     ) -> list[int]:
         self._write(i2c_addr, [register])
         return self._read(i2c_addr, length)
-
-    def write_byte(self, i2c_addr: int, value: int, force: bool | None = None) -> None:
-        self._write(i2c_addr, [value])
-
-    def read_word_data(self, i2c_addr: int, register: int, force: bool | None = None) -> int:
-        hi, lo = self.read_i2c_block_data(i2c_addr, register, 2)
-        return lo << 8 | hi  # SMBus words are little-endian; the chip sends MSB first
-
-    def write_word_data(
-        self, i2c_addr: int, register: int, value: int, force: bool | None = None
-    ) -> None:
-        self.write_i2c_block_data(i2c_addr, register, [value & 0xFF, (value >> 8) & 0xFF])
 
     def i2c_rdwr(self, *i2c_msgs: Any) -> None:
         for msg in i2c_msgs:

@@ -41,7 +41,6 @@ def test_reset_values_and_big_endian_registers() -> None:
     assert reg(chip, 2) == 0x8000 and reg(chip, 3) == 0x7FFF
     write(chip, 2, 0x1234)
     assert chip.read_i2c_block_data(ADDR, 2, 2) == [0x12, 0x34]
-    assert chip.read_word_data(ADDR, 2) == 0x3412  # SMBus words are little-endian
 
 
 @pytest.mark.parametrize("osc_error", [-0.1, -0.03, 0.0, 0.05, 0.1])
@@ -136,8 +135,23 @@ def test_i2c_rdwr_and_general_call_reset() -> None:
     rd = i2c_msg.read(ADDR, 2)
     chip.i2c_rdwr(rd)
     assert list(rd) == [8000 >> 8, 8000 & 0xFF]
-    chip.write_byte(0x00, 0x06)  # general call reset
+    chip.i2c_rdwr(i2c_msg.write(0x00, [0x05]))  # another general call: ignored
+    assert reg(chip, 1) == CONT_128 & 0x7FFF
+    chip.i2c_rdwr(i2c_msg.write(0x00, [0x06]))  # general call reset
     assert reg(chip, 1) == CONFIG_RESET
+    assert (reg(chip, 2), reg(chip, 3)) == (0x8000, 0x7FFF)
+
+
+@pytest.mark.parametrize(
+    "call",
+    ["write_byte", "read_byte", "write_byte_data", "read_byte_data", "write_word_data",
+     "read_word_data", "write_quick", "process_call"],
+)  # fmt: skip
+def test_only_block_calls_exist(call: str) -> None:
+    """A source that talked to the chip through SMBus byte or word calls fails here."""
+    chip = Ads1115Emulator(lambda t: 1.0, clock=Clock())
+    with pytest.raises(AttributeError):
+        getattr(chip, call)(0x00, 0x06)
 
 
 def test_nack_fault_raises_oserror_and_conversions_go_on() -> None:
@@ -176,7 +190,7 @@ def test_stuck_lockup_and_reset_faults() -> None:
     clk.t += 0.5
     reg(chip, 0)
     assert chip.stats.produced == n
-    chip.write_byte(0x00, 0x06)
+    chip.i2c_rdwr(i2c_msg.write(0x00, [0x06]))  # general call reset: the engine runs again
     write(chip, 1, CONT_128)
     clk.t += 0.1
     reg(chip, 0)

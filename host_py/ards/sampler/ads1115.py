@@ -28,7 +28,7 @@ from typing import Any
 
 from ards.sampler.config import ADS1115_GAINS, ADS1115_INPUTS, ADS1115_RATES
 from ards.sampler.gpio import RdyLine
-from ards.sampler.source import STATE_DEGRADED, STATE_FAULT, HealthTracker, Reading
+from ards.sampler.source import HealthTracker, Reading, status_type
 
 REG_CONVERSION = 0x00
 REG_CONFIG = 0x01
@@ -173,7 +173,12 @@ class Ads1115Source:
     def _try_configure(self, now: float, *, reset_first: bool = False) -> bool:
         try:
             if reset_first:
-                self.bus.write_byte(GENERAL_CALL_ADDRESS, GENERAL_CALL_RESET)
+                # One byte to address 0x00, as a block transfer: write_byte is no block call,
+                # and a zero-length block write is refused by the kernel. (smbus2 is imported
+                # here, not with the module, so that `ards doctor` runs without it.)
+                from smbus2 import i2c_msg
+
+                self.bus.i2c_rdwr(i2c_msg.write(GENERAL_CALL_ADDRESS, [GENERAL_CALL_RESET]))
             self._configure()
         except (OSError, DeviceError) as exc:
             self._fail(now, "configure", exc)
@@ -220,10 +225,11 @@ class Ads1115Source:
 
     def health(self) -> tuple[int, str]:
         now = self.clock()
+        states = status_type()
         if self._running and self._last_good is not None and now - self._last_good > FAULT_AFTER_S:
-            return STATE_FAULT, self._health.message or "no conversions"
+            return states.STATE_FAULT, self._health.message or "no conversions"
         if self._stuck_reported:
-            return STATE_DEGRADED, self._health.message
+            return states.STATE_DEGRADED, self._health.message
         return self._health.state(now)
 
     def next_event_time(self) -> float | None:
