@@ -5,6 +5,7 @@ resolution, each fault counted and recovered, the commands obeyed."""
 from __future__ import annotations
 
 import itertools
+import math
 from typing import Any
 
 import pytest
@@ -141,9 +142,18 @@ def test_nack_is_counted_gap_flagged_and_recovered() -> None:
 
 def test_lockup_is_cured_by_a_general_call_reset() -> None:
     rig = Rig(faults=parse_faults("lockup@1.0"))  # hangs until a reset
+    rdwr: list[list[tuple[int, list[int]]]] = []
+    chip_rdwr = rig.chip.i2c_rdwr
+
+    def recording_rdwr(*msgs: Any) -> None:
+        rdwr.append([(m.addr, list(m)) for m in msgs])
+        chip_rdwr(*msgs)
+
+    rig.chip.i2c_rdwr = recording_rdwr
     rig.sampler.start()
     rig.run(3.5)
     assert rig.source.resets >= 1
+    assert [(0x00, [0x06])] in rdwr  # the general call reset, as an i2c_rdwr block transfer
     last = rig.force[-1].utime_sample / 1e6
     assert last > 1002.9  # converting again
     messages = " ".join(s.message for s in rig.status)
@@ -240,7 +250,7 @@ def test_absent_chip_is_a_fault_not_a_crash() -> None:
         def write_i2c_block_data(self, *a: Any) -> None:
             raise OSError(121, "Remote I/O error")
 
-        read_i2c_block_data = write_byte = write_i2c_block_data
+        read_i2c_block_data = i2c_rdwr = write_i2c_block_data
 
     clk = Clock()
     src = Ads1115Source(NoChip(), ready="poll", clock=clk)
@@ -250,3 +260,91 @@ def test_absent_chip_is_a_fault_not_a_crash() -> None:
     sampler.step_until(clk.t + 2.0, clk.set)
     assert src.errors > 3 and sampler.state()[0] == STATE_FAULT
     assert sampler.counters.samples_total == 0
+
+
+def test_states_status_bits_and_commands_are_the_generated_constants() -> None:
+    from ards.sampler import core, source
+
+    status_t = channels.channel(channels.SAMPLER_STATUS).msg_class
+    for name in ("STATE_IDLE", "STATE_RUNNING", "STATE_DEGRADED", "STATE_FAULT", "STATE_STOPPED"):
+        assert getattr(source, name) == getattr(status_t, name)
+    with pytest.raises(AttributeError):
+        source.STATE_BOGUS  # noqa: B018
+    for module in (core, source):  # nothing restates them
+        assert not [n for n in vars(module) if n.startswith(("STATE_", "STATUS_", "COMMAND_"))]
+    force_t = channels.channel(channels.FORCE).msg_class
+    rig = Rig(faults=parse_faults("nack@0.5+0.1"))
+    rig.sampler.start()
+    rig.run(1.0)
+    assert force_t.STATUS_GAP_BEFORE in {m.status & force_t.STATUS_GAP_BEFORE for m in rig.force}
+    rig.command(channels.channel(channels.SAMPLER_COMMAND).msg_class.COMMAND_STOP)
+    assert rig.sampler.state()[0] == status_t.STATE_STOPPED
+
+
+class ScheduledSource:
+    """A source with an event every 10 ms on a fake clock; ``wait`` oversleeps and ``poll``
+    runs long at the events told (a host that does not schedule the loop)."""
+
+    name = "fake"
+    nominal_rate_hz = 100.0
+    errors = 0
+
+    def __init__(self, clock: Clock, late: dict[int, float], busy: dict[int, float]) -> None:
+        self.clock, self.late, self.busy = clock, late, busy
+        self.t0 = clock.t
+        self.served = 0  # events up to this one are served
+        self.polls = 0
+
+    def _due(self) -> int:  # the last event due now
+        return math.floor((self.clock.t - self.t0) * 100.0 + 1e-6)
+
+    def start(self) -> None:
+        self.clock.t += self.busy.get(-1, 0.0)  # the start configures the device
+
+    def stop(self) -> None: ...
+
+    def close(self) -> None: ...
+
+    def poll(self) -> list[Any]:
+        self.polls += 1
+        k = self._due()
+        if k > self.served:
+            self.served = k
+            self.clock.t += self.busy.get(k, 0.0)
+        return []
+
+    def next_event_time(self) -> float:
+        return self.t0 + (self.served + 1) / 100.0
+
+    def wait(self, timeout_s: float) -> None:
+        self.clock.t += timeout_s
+        self.clock.t += self.late.get(self._due(), 0.0)
+
+    def set_rate(self, rate_hz: float) -> None: ...
+
+    def health(self) -> tuple[int, str]:
+        return STATE_RUNNING, ""
+
+
+@pytest.mark.parametrize(
+    ("late", "busy", "max_ms", "events"),
+    [
+        ({}, {}, 0.0, 0),
+        ({5: 0.004}, {}, 0.0, 0),  # 4 ms late: under half a period, not a stall
+        ({5: 0.004}, {5: 0.004}, 8.0, 1),  # late and then slow: one stall of 8 ms
+        # A pass overran the next event by 0.9 ms, and the one serving it took 4.5 ms: that
+        # event waited 5.4 ms, a second stall.
+        ({}, {5: 0.0109, 6: 0.0045}, 10.9, 2),
+        ({}, {-1: 0.012}, 12.0, 1),  # a slow start delays the first event
+    ],
+)
+def test_stall_monitor_measures_how_long_an_event_can_wait(
+    late: dict[int, float], busy: dict[int, float], max_ms: float, events: int
+) -> None:
+    clk = Clock()
+    src = ScheduledSource(clk, late, busy)
+    sampler = Sampler(src, Bus("memq://", clock=clk), SamplerConfig(source="sim"), clock=clk)
+    sampler.run(0.2)
+    assert src.polls >= 15
+    assert sampler.stalls.max_s * 1e3 == pytest.approx(max_ms, abs=1e-6)
+    assert sampler.stalls.events == events

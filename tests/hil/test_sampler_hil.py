@@ -4,8 +4,10 @@ process on a python-can udp_multicast group) running the firmware's C logic.
 
 Exactly-once is checked against the emulator's own record of the conversions it produced and
 how often each was read. A conversion can only be lost when the sampler process itself was not
-scheduled for longer than a conversion period (a loaded or preempted machine): the sampler
-measures those stalls, every loss must be covered by them, and every loss must be counted."""
+scheduled for longer than a conversion period (a loaded or preempted machine, or a hypervisor
+that stops the VM): the sampler measures those stalls. A run without such a stall must have
+missed nothing; a run with one that lost conversions must have counted every loss, and is
+repeated; if every attempt was spoiled so, the test is skipped with the figures, never passed."""
 
 from __future__ import annotations
 
@@ -15,7 +17,6 @@ import random
 import subprocess
 import sys
 import time
-import warnings
 from typing import Any
 
 import pytest
@@ -79,41 +80,77 @@ def check_force_equals_input(force: list[Any], window_s: float, period: float) -
     return near
 
 
+def lost_conversions(summary: dict[str, Any]) -> int:
+    """The conversions the emulator produced and nobody read, up to the last one read: those
+    before the first read (a stall during the start) and those missed between reads."""
+    emu = summary["emulator"]
+    return emu["first_read"] + emu["missed"]
+
+
 def check_losses(summary: dict[str, Any], force: list[Any]) -> None:
+    """Nothing read twice; every lost conversion counted and visible in seq (a gap, or the
+    first sample's seq above 0); and a loss only where the sampler saw the host stall it for
+    longer than a conversion period."""
     emu = summary["emulator"]
     assert emu["duplicate_reads"] == 0, "a conversion was read twice"
-    assert summary["drops_total"] == emu["missed"], "every lost conversion is counted"
+    assert force[0].seq == emu["first_read"], "seq counts the conversions before the first read"
     gaps = sum(b.seq - a.seq - 1 for a, b in itertools.pairwise(force))
     assert gaps == emu["missed"], "seq gaps are exactly the lost conversions"
-    if emu["missed"]:
-        assert emu["missed"] <= summary["loop_stall_budget"], "a loss without a stall"
-        warnings.warn(
-            f"{emu['missed']} conversions lost in {summary['loop_stalls']} scheduling stalls "
-            f"(max {summary['loop_stall_max_ms']:.1f} ms): the machine is loaded",
-            stacklevel=2,
+    lost = lost_conversions(summary)
+    assert summary["drops_total"] == lost, "every lost conversion is counted"
+    period_ms = 1e3 / emu["true_rate_hz"]
+    if lost:
+        assert summary["loop_stall_max_ms"] >= period_ms, (
+            f"{lost} conversions lost, but the longest host stall was "
+            f"{summary['loop_stall_max_ms']:.2f} ms, shorter than a conversion ({period_ms:.2f} ms)"
         )
+        assert lost <= summary["loop_stall_budget"], "more lost than the stalls explain"
+
+
+def stall_figures(summary: dict[str, Any]) -> str:
+    return (
+        f"{lost_conversions(summary)} lost in {summary['loop_stalls']} stalls, longest "
+        f"{summary['loop_stall_max_ms']:.1f} ms"
+    )
+
+
+SIM_CHIP_ATTEMPTS = 3  # runs a host stall spoiled are repeated, up to this many in all
 
 
 def test_sim_chip_every_conversion_once(udpm_url: str, suffix: str) -> None:
     osc_error = 0.08  # a fast chip: a sleep-based reader would miss; -10..+10 % is unit-tested
-    listener = Listener(udpm_url, suffix)
-    proc = start_sampler(
-        udpm_url, suffix, "--source", "sim", "--sim-osc-error", str(osc_error), "--duration", "3"
-    )
-    out, _ = listener.follow(proc, timeout=20)
-    summary = json.loads(out)
-    force = listener.force
-    assert len(force) == summary["samples_total"] > 300, "every FORCE message arrived"
-    check_losses(summary, force)
-    emu = summary["emulator"]
-    assert len(force) == emu["produced"] - emu["missed"] - (emu["produced"] - 1 - emu["last_read"])
     true_rate = 128 * (1 + osc_error)
-    assert emu["true_rate_hz"] == pytest.approx(true_rate)
-    assert measured_rate(force) == pytest.approx(true_rate, rel=0.01)
-    running = [s for s in listener.status if s.state == 1 and s.samples_total > 128]
-    assert running and running[-1].rate_measured_hz == pytest.approx(true_rate, rel=0.01)
-    check_force_equals_input(force, window_s=0.5 / true_rate + 0.005, period=1 / true_rate)
-    assert listener.status[-1].state == 4  # STOPPED at the end of --duration
+    spoiled: list[str] = []
+    for attempt in range(SIM_CHIP_ATTEMPTS):
+        listener = Listener(udpm_url, f"{suffix}a{attempt}")
+        proc = start_sampler(
+            udpm_url, f"{suffix}a{attempt}", "--source", "sim", "--sim-osc-error", str(osc_error),
+            "--duration", "3",
+        )  # fmt: skip
+        out, _ = listener.follow(proc, timeout=20)
+        summary = json.loads(out)
+        force = listener.force
+        assert len(force) == summary["samples_total"] > 300, "every FORCE message arrived"
+        check_losses(summary, force)
+        emu = summary["emulator"]
+        last_unread = emu["produced"] - 1 - emu["last_read"]  # the one in flight at the stop
+        assert len(force) == emu["produced"] - lost_conversions(summary) - last_unread
+        assert emu["true_rate_hz"] == pytest.approx(true_rate)
+        assert measured_rate(force) == pytest.approx(true_rate, rel=0.01)
+        running = [s for s in listener.status if s.state == 1 and s.samples_total > 128]
+        assert running and running[-1].rate_measured_hz == pytest.approx(true_rate, rel=0.01)
+        check_force_equals_input(force, window_s=0.5 / true_rate + 0.005, period=1 / true_rate)
+        assert listener.status[-1].state == 4  # STOPPED at the end of --duration
+        if lost_conversions(summary) == 0:
+            # Zero missed, zero duplicated (check_losses), contiguous seq: shown.
+            assert [m.seq for m in force] == list(range(len(force))), "contiguous seq from 0"
+            return
+        spoiled.append(f"run {attempt + 1}: {stall_figures(summary)}")
+    pytest.skip(
+        f"exactly-once not shown: in all {SIM_CHIP_ATTEMPTS} runs the host stalled the sampler "
+        f"longer than a conversion period ({1e3 / true_rate:.2f} ms) and conversions were lost "
+        f"(each counted): {'; '.join(spoiled)}"
+    )
 
 
 def test_sim_chip_faults_and_recovery(udpm_url: str, suffix: str) -> None:

@@ -21,7 +21,7 @@ from typing import Any
 import can
 
 from ards import proto
-from ards.sampler.source import STATE_FAULT, HealthTracker, Reading
+from ards.sampler.source import HealthTracker, Reading, status_type
 
 SILENT_AFTER_S = 0.25  # no frame for this long while running: degraded
 FAULT_AFTER_S = 1.0  # ... and for this long: fault
@@ -156,10 +156,10 @@ class CanSource:
     def health(self) -> tuple[int, str]:
         now = self.clock()
         if self._version_fault:
-            return STATE_FAULT, self._version_fault
+            return status_type().STATE_FAULT, self._version_fault
         if self._running and now - self._last_frame_t > FAULT_AFTER_S:
             return (
-                STATE_FAULT,
+                status_type().STATE_FAULT,
                 f"no frames from node {self.node_id} for {now - self._last_frame_t:.1f} s",
             )
         return self._health.state(now)

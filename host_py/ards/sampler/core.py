@@ -15,48 +15,35 @@ from typing import Any
 from ards import channels
 from ards.lcm_bus import Bus
 from ards.sampler.config import SamplerConfig
-from ards.sampler.source import (
-    STATE_IDLE,
-    STATE_RUNNING,
-    STATE_STOPPED,
-    Reading,
-    Source,
-)
+from ards.sampler.source import Reading, Source
+
+# The status bits (force_sample_t.STATUS_*), states (sampler_status_t.STATE_*) and commands
+# (sampler_command_t.COMMAND_*) are read from the generated message classes of the channels.
 
 RATE_WINDOW_S = 10.0
-
-STATUS_SATURATED = 1
-STATUS_DEGRADED = 2
-STATUS_GAP_BEFORE = 4
-COMMAND_TARE = 1
-COMMAND_START = 2
-COMMAND_STOP = 3
-COMMAND_SET_RATE = 4
 
 
 @dataclass
 class StallMonitor:
     """When the real-time loop itself was not running on time (the OS or a hypervisor did not
-    schedule it): woke later than it asked, or one pass took too long. A conversion can only be
-    lost in such a stall, so tests compare losses with ``budget``: conversions that a stall of
-    that length could have cost."""
+    schedule it). Each pass of the loop is due at the time it asked to wake for (or, when the
+    pass before overran it, when that event fell due); its stall is how long after that it
+    finished, oversleeping and a slow pass together. With a source that knows when its next
+    event is due (the emulated chip's conversion-ready edges), an event waits at most that long
+    to be served, so a conversion can only be lost in a stall longer than the conversion period:
+    ``max_s`` below the period means none was. Tests compare losses with ``budget``:
+    conversions that the stalls could have cost (an upper bound; stalls may overlap)."""
 
     events: int = 0
     max_s: float = 0.0
     budget: int = 0  # sum over stalls of ceil(stall / period)
 
-    def _note(self, excess_s: float, rate_hz: float) -> None:
+    def note(self, stall_s: float, rate_hz: float) -> None:
         period = 1.0 / rate_hz
-        if excess_s > 0.5 * period:
+        if stall_s > 0.5 * period:
             self.events += 1
-            self.max_s = max(self.max_s, excess_s)
-            self.budget += math.ceil(excess_s / period)
-
-    def note_late(self, late_s: float, rate_hz: float) -> None:
-        self._note(late_s, rate_hz)
-
-    def note_busy(self, busy_s: float, rate_hz: float) -> None:
-        self._note(busy_s, rate_hz)
+            self.max_s = max(self.max_s, stall_s)
+            self.budget += math.ceil(stall_s / period)
 
 
 @dataclass
@@ -92,6 +79,7 @@ class Sampler:
         self._next_status = clock()
         self._force_cls = channels.channel(channels.FORCE).msg_class
         self._status_cls = channels.channel(channels.SAMPLER_STATUS).msg_class
+        self._command_cls = channels.channel(channels.SAMPLER_COMMAND).msg_class
         self._cmd_sub = bus.subscribe(channels.SAMPLER_COMMAND, self._on_command)
 
     # ---- lifecycle -------------------------------------------------------------------------
@@ -167,8 +155,8 @@ class Sampler:
         t_start = self.clock()
         t_end = math.inf if duration_s is None else t_start + duration_s
         next_progress = t_start + 5.0
-        self.start()
-        t_mark = self.clock()  # from here to the end of the next poll counts as busy
+        t_due = self.clock()  # when this pass should run (see StallMonitor); the first one
+        self.start()  # includes the start, which configures the device
         while not should_stop():
             now = self.clock()
             if now >= t_end:
@@ -178,18 +166,18 @@ class Sampler:
             if on_progress is not None and now >= next_progress:
                 on_progress(self)
                 next_progress += 5.0
-            # Wake for the next conversion, the status, or a command (at most 20 ms late).
             t_poll_end = self.clock()
-            self.stalls.note_busy(t_poll_end - t_mark, self.source.nominal_rate_hz)
-            t_mark = t_poll_end
+            self.stalls.note(t_poll_end - t_due, self.source.nominal_rate_hz)
+            # Wake for the next conversion, the status, or a command (at most 20 ms late).
             wake = min(self.next_due(), t_end, t_poll_end + 0.02)
             if wake > t_poll_end:
                 if self._running:
                     self.source.wait(wake - t_poll_end)
                 else:
                     self.bus.handle(wake - t_poll_end)
-                t_mark = self.clock()
-                self.stalls.note_late(t_mark - wake, self.source.nominal_rate_hz)
+                t_due = wake
+            else:  # already due (it fell due during this pass): the next pass is late from then
+                t_due = max(wake, now)
         self.stop()
         self._drain_after_stop()
         self.close()
@@ -215,14 +203,15 @@ class Sampler:
         self.counters.drops_total += r.lost_before
         self.counters.samples_total += 1
         force_untared = (r.volts - self.config.offset) / self.config.sensitivity
-        status = 0
+        cls = self._force_cls
+        status = cls.STATUS_OK
         if r.saturated:
-            status |= STATUS_SATURATED
+            status |= cls.STATUS_SATURATED
         if r.degraded:
-            status |= STATUS_DEGRADED
+            status |= cls.STATUS_DEGRADED
         if r.lost_before:
-            status |= STATUS_GAP_BEFORE
-        msg = self._force_cls()
+            status |= cls.STATUS_GAP_BEFORE
+        msg = cls()
         msg.utime = int(self.clock() * 1e6)
         msg.utime_sample = int(r.t_read * 1e6)
         msg.seq = self._seq
@@ -247,10 +236,12 @@ class Sampler:
         return (s1 - s0) / (t1 - t0) if t1 > t0 else 0.0
 
     def state(self) -> tuple[int, str]:
+        states = self._status_cls
         if not self._running:
-            return (STATE_STOPPED if self._stopped_by_command else STATE_IDLE), self.message
+            stopped = self._stopped_by_command
+            return (states.STATE_STOPPED if stopped else states.STATE_IDLE), self.message
         state, why = self.source.health()
-        if self.message and state == STATE_RUNNING:
+        if self.message and state == states.STATE_RUNNING:
             return state, self.message
         return state, why
 
@@ -280,19 +271,20 @@ class Sampler:
     def _on_command(self, msg: Any) -> None:
         self.counters.commands += 1
         self.message = ""
-        if msg.command == COMMAND_TARE:
+        commands = self._command_cls
+        if msg.command == commands.COMMAND_TARE:
             if not self._recent:
                 self.message = "tare refused: no samples in the tare window"
             else:
                 self.tare_n = sum(f for _, f in self._recent) / len(self._recent)
                 self.message = f"tared at {self.tare_n:.4f} N over {len(self._recent)} samples"
-        elif msg.command == COMMAND_START:
+        elif msg.command == commands.COMMAND_START:
             if not self._running:
                 self.start()
-        elif msg.command == COMMAND_STOP:
+        elif msg.command == commands.COMMAND_STOP:
             self.stop()
             self._stopped_by_command = True
-        elif msg.command == COMMAND_SET_RATE:
+        elif msg.command == commands.COMMAND_SET_RATE:
             try:
                 self.source.set_rate(float(msg.arg))
             except ValueError as exc:

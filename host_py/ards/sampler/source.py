@@ -3,14 +3,27 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
-# The states of sampler_status_t, by name (the generated constants are on the message class).
-STATE_IDLE = 0
-STATE_RUNNING = 1
-STATE_DEGRADED = 2
-STATE_FAULT = 3
-STATE_STOPPED = 4
+# The sampler's states are sampler_status_t's STATE_* (lcm_types/sampler_status_t.lcm).
+_STATE_NAMES = ("STATE_IDLE", "STATE_RUNNING", "STATE_DEGRADED", "STATE_FAULT", "STATE_STOPPED")
+
+
+def status_type() -> Any:
+    """The generated ``ards_msgs.sampler_status_t``, whose ``STATE_*`` are the states. Imported
+    on first use, so that importing the sampler (and so the ``ards`` command and ``ards doctor``)
+    works before the LCM types are generated."""
+    from ards_msgs.sampler_status_t import sampler_status_t
+
+    return sampler_status_t
+
+
+def __getattr__(name: str) -> int:
+    """``STATE_IDLE`` ... ``STATE_STOPPED`` as module names, read from the generated class."""
+    if name in _STATE_NAMES:
+        return getattr(status_type(), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 # How long a source stays "degraded" after its last error, and marks its samples so.
 RECOVERY_HOLD_S = 1.0
@@ -77,7 +90,7 @@ class HealthTracker:
 
     def state(self, now: float) -> tuple[int, str]:
         if self.fault:
-            return STATE_FAULT, self.message
+            return status_type().STATE_FAULT, self.message
         if self.recovering(now):
-            return STATE_DEGRADED, self.message
-        return STATE_RUNNING, ""
+            return status_type().STATE_DEGRADED, self.message
+        return status_type().STATE_RUNNING, ""
