@@ -72,6 +72,16 @@ def test_install_script_parses() -> None:
     assert help_out.returncode == 2 and "unknown option --bogus" in help_out.stderr
 
 
+def test_readme_gives_the_pi_install_command_of_deploy_pi() -> None:
+    def pi_installs(path: Path) -> set[str]:
+        lines = path.read_text().splitlines()
+        return {ln.strip() for ln in lines if "pip install" in ln and "HOST_CPP=OFF" in ln}
+
+    expected = pi_installs(PI / "README.md")
+    assert expected == {"pip install '.[pi]' -Ccmake.define.ARDS_WITH_HOST_CPP=OFF"}
+    assert pi_installs(PI.parent.parent / "README.md") == expected
+
+
 @pytest.mark.slow
 def test_pi_profile_installs_into_a_fresh_venv(tmp_path: Path) -> None:
     prefix = tmp_path / "ards"
