@@ -52,3 +52,18 @@ def test_missing_file_and_bad_toml(tmp_path: Path) -> None:
     bad.write_text("points = = 3")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_toml(Outer, bad)
+
+
+def test_format_metadata_shows_value_and_bounds_so() -> None:
+    @dataclass
+    class Chip:
+        address: int = field(default=0x48, metadata={"min": 0x48, "max": 0x4B, "format": hex})
+        mode: int = field(default=1, metadata={"choices": (1, 2), "format": hex})
+
+    with pytest.raises(ConfigError, match=r"^address = 0x50: must be <= 0x4b$"):
+        from_mapping(Chip, {"address": 0x50})
+    with pytest.raises(ConfigError, match=r"^address = 0x10: must be >= 0x48$"):
+        from_mapping(Chip, {"address": 16})
+    with pytest.raises(ConfigError, match=r"^mode = 0x3: must be one of 0x1, 0x2$"):
+        from_mapping(Chip, {"mode": 3})
+    assert from_mapping(Chip, {"address": 0x4B}).address == 0x4B

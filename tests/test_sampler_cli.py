@@ -40,6 +40,28 @@ def test_bad_input_is_one_line(args: list[str], expect: str) -> None:
     assert len(lines) == 1 and expect in lines[0], out.stderr
 
 
+def test_address_out_of_range_is_shown_in_hex(capsys: pytest.CaptureFixture[str]) -> None:
+    from ards.cli import run
+
+    assert run(["sampler", "--lcm-url", "memq://", "--address", "0x50"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "ards sampler: option address = 0x50: must be <= 0x4b"
+    )
+    assert run(["sampler", "--lcm-url", "memq://", "--address", "64"]) == 2
+    assert "address = 0x40: must be >= 0x48" in capsys.readouterr().err
+
+
+def test_address_that_is_no_number_is_named(capsys: pytest.CaptureFixture[str]) -> None:
+    from ards.cli import run
+
+    with pytest.raises(SystemExit) as exc:
+        run(["sampler", "--address", "foo"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --address: invalid i2c address value: 'foo'" in err
+    assert "<lambda>" not in err
+
+
 def test_bad_config_key_names_the_field(tmp_path: Path) -> None:
     cfg = tmp_path / "sampler.toml"
     cfg.write_text('source = "sim"\nsensitivty = 0.4\n')

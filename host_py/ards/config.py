@@ -5,7 +5,8 @@ reads a TOML file over those defaults; unknown keys, wrong types and values outs
 declared range are refused with ``ConfigError("section.field = value: reason")``.
 
 A field may declare bounds in its metadata: ``field(default=0.4, metadata={"min": 0.0})``,
-``{"max": ...}``, ``{"choices": (...)}``.
+``{"max": ...}``, ``{"choices": (...)}``, and ``{"format": hex}``: how those errors show the
+value and the bounds (default: as Python writes them).
 """
 
 from __future__ import annotations
@@ -84,13 +85,15 @@ def from_mapping(cls: type[T], data: dict[str, Any], where: str = "") -> T:
         if not ok:
             raise ConfigError(f"{key} = {value!r}: expected {getattr(tp, '__name__', tp)}")
         meta = fields[name].metadata
+        show = meta.get("format", str)
+        shown = show(converted) if "format" in meta else repr(value)
         if "min" in meta and converted < meta["min"]:
-            raise ConfigError(f"{key} = {value!r}: must be >= {meta['min']}")
+            raise ConfigError(f"{key} = {shown}: must be >= {show(meta['min'])}")
         if "max" in meta and converted > meta["max"]:
-            raise ConfigError(f"{key} = {value!r}: must be <= {meta['max']}")
+            raise ConfigError(f"{key} = {shown}: must be <= {show(meta['max'])}")
         if "choices" in meta and converted not in meta["choices"]:
             raise ConfigError(
-                f"{key} = {value!r}: must be one of {', '.join(map(str, meta['choices']))}"
+                f"{key} = {shown}: must be one of {', '.join(map(show, meta['choices']))}"
             )
         kwargs[name] = converted
     obj = cls(**kwargs)

@@ -31,11 +31,22 @@ from ards.sampler.config import (
 from ards.sampler.core import Sampler
 from ards.sampler.factory import SimOptions, build_source, parse_faults
 
+
+def i2c_address(text: str) -> int:
+    """``--address``: an I2C address, in hex (0x48) or decimal (72)."""
+    try:
+        return int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"invalid i2c address value: {text!r} (e.g. 0x48)"
+        ) from None
+
+
 # Options that map onto SamplerConfig fields (default None: "not given, keep the config's").
 CONFIG_OPTIONS: dict[str, dict[str, Any]] = {
     "source": {"choices": SOURCES, "help": "where the readings come from (default ads1115)"},
     "i2c_bus": {"type": int, "help": "I2C bus number, /dev/i2c-N (default 1)"},
-    "address": {"type": lambda s: int(s, 0), "help": "ADS1115 I2C address (default 0x48)"},
+    "address": {"type": i2c_address, "help": "ADS1115 I2C address, 0x48..0x4b (default 0x48)"},
     "rate": {"type": float, "help": "samples per second (default 128)"},
     "input": {"choices": ADS1115_INPUTS, "help": "ADS1115 input mux (default AIN0-AIN1)"},
     "gain": {

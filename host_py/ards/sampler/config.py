@@ -21,7 +21,7 @@ class SamplerConfig:
     source: str = field(default="ads1115", metadata={"choices": SOURCES})
     # ADS1115 on I2C
     i2c_bus: int = field(default=1, metadata={"min": 0})
-    address: int = field(default=0x48, metadata={"min": 0x48, "max": 0x4B})
+    address: int = field(default=0x48, metadata={"min": 0x48, "max": 0x4B, "format": hex})
     rate: float = field(default=128.0, metadata={"min": 1.0, "max": 1000.0})
     input: str = field(default="AIN0-AIN1", metadata={"choices": ADS1115_INPUTS})
     gain: float = field(default=4.096, metadata={"choices": ADS1115_GAINS})  # full scale, V
