@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
 import subprocess
 import sys
+from typing import Any
 
 import pytest
 from ards.cli import SUBCOMMANDS, build_parser, run
@@ -48,3 +50,38 @@ def test_doctor_json_runs() -> None:
     )
     assert out.returncode in (0, 1)
     assert '"name": "LCM types (ards_msgs)"' in out.stdout
+
+
+@pytest.mark.parametrize(
+    ("error", "detail"),
+    [
+        (
+            ModuleNotFoundError("No module named 'cv2'", name="cv2"),
+            "import ards.completion: it imports cv2, which is missing (No module named 'cv2')",
+        ),
+        (
+            ModuleNotFoundError("No module named 'ards.completion'", name="ards.completion"),
+            "ards.completion is not installed",
+        ),
+        (
+            ImportError("libGL.so.1: cannot open shared object file"),
+            "import ards.completion failed: ImportError: libGL.so.1: cannot open shared object",
+        ),
+    ],
+)
+def test_doctor_names_the_import_that_failed(
+    monkeypatch: pytest.MonkeyPatch, error: Exception, detail: str
+) -> None:
+    from ards.cli import doctor
+
+    real_import = importlib.import_module
+
+    def import_module(name: str, package: str | None = None) -> Any:
+        if name == "ards.completion":
+            raise error
+        return real_import(name, package)
+
+    monkeypatch.setattr(doctor.importlib, "import_module", import_module)
+    check = doctor.check_cnn_model()
+    assert not check.ok and check.detail.startswith(detail)
+    assert "not built yet" not in check.detail

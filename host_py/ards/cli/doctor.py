@@ -71,14 +71,25 @@ def check_host_module() -> Check:
 
 
 def check_cnn_model() -> Check:
+    what = "completion CNN model"
     try:
         completion = importlib.import_module("ards.completion")
-    except ModuleNotFoundError:
-        return Check("completion CNN model", False, "ards.completion is not built yet", "")
+    except ModuleNotFoundError as exc:
+        if exc.name == "ards.completion":
+            return Check(what, False, "ards.completion is not installed", "reinstall ards")
+        # Something ards.completion imports (cv2 on the Pi profile, say) is missing.
+        return Check(
+            what,
+            False,
+            f"import ards.completion: it imports {exc.name or exc}, which is missing ({exc})",
+            "pip install '.[host]' (the Pi profile leaves the completion CNN out on purpose)",
+        )
+    except Exception as exc:  # e.g. an ImportError from an extension without its libraries
+        return Check(what, False, f"import ards.completion failed: {type(exc).__name__}: {exc}")
     path = completion.default_model_path()
     ok = path.exists()
     return Check(
-        "completion CNN model",
+        what,
         ok,
         str(path),
         "" if ok else "ards completion train (see model card)",
