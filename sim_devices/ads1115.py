@@ -164,6 +164,8 @@ class Ads1115Emulator:
         self._stuck = False
         self._locked = False
         self._now = clock()
+        self._period_key: tuple[int, float] | None = None
+        self._period_s = math.nan
         self._power_on_reset()
         self._code = 0
         self._latest_index: int | None = None
@@ -253,7 +255,12 @@ class Ads1115Emulator:
         self._single_end: float | None = None  # single-shot: when the conversion ends
 
     def _period(self) -> float:
-        return 1.0 / self.true_rate_hz
+        # Asked several times per conversion: kept until the DR bits or osc_error change.
+        key = ((self._config >> 5) & 0x7, self.osc_error)
+        if key != self._period_key:
+            self._period_key = key
+            self._period_s = 1.0 / (DATA_RATES_SPS[key[0]] * (1.0 + key[1]))
+        return self._period_s
 
     def _next_completion(self) -> float:
         if self._locked:
