@@ -14,14 +14,17 @@ average), stereo at ``--stereo-hz-palpation`` (20) and ``--stereo-hz-drilling`` 
 overview frame per 25 s cycle.
 
 The budget (issue 5: a trial of about 2000 s in under 100 s of wall time on 2 cores) is set here
-as shares of the 100 s, each checked against what was measured:
+as shares of the 200 core-seconds two cores give in 100 s, each checked against what was
+measured (a part's wall time here is its time on one core):
 
 * physics (``world.step``), on the lockstep's main core: 15 %;
-* stereo renders, in the vision process: 30 % (they overlap the main loop while drilling, not
-  while palpating, when the world waits for every frame);
+* stereo renders, in the vision process on the other core: 30 %;
 * overview frames: 5 %;
 * the rest, 50 %, is the supervisor side's (sampler driver, Deflection Detector, CNN,
-  supervisor), measured by ``bench/trial.py``.
+  supervisor).
+
+Fitting the core-seconds is necessary, not sufficient: while palpating the world waits for every
+frame, so the cores are not both busy all the time. ``bench/trial.py`` measures the whole trial.
 
 The allowance per pair follows from how many pairs the trial takes; for the paper's 28 %
 palpation at 20 Hz that is 11 200 pairs, and no renderer of 540 x 960 pairs at ~2.5 ms each is in
@@ -187,7 +190,7 @@ def bench_overview(frames: int) -> dict[str, float]:
 
 
 PAPER_PALPATION_FRACTION = 0.28  # Table 1: 28.1 % of 2052 s
-BUDGET_SHARES = {"physics": 0.15, "stereo": 0.30, "overview": 0.05}  # of --budget-s
+BUDGET_SHARES = {"physics": 0.15, "stereo": 0.30, "overview": 0.05}  # of 2 x --budget-s
 
 
 def estimate(res: dict[str, Any], args: argparse.Namespace, palp_fraction: float) -> dict:
@@ -206,7 +209,7 @@ def estimate(res: dict[str, Any], args: argparse.Namespace, palp_fraction: float
     render = n_pairs * stereo["pair_ms"] / 1e3
     detect = n_pairs * stereo.get("detector_ms", 0.0) / 1e3
     overview = n_overview * res["overview"]["frame_ms"] / 1e3
-    allowed = {k: v * args.budget_s for k, v in BUDGET_SHARES.items()}
+    allowed = {k: v * 2 * args.budget_s for k, v in BUDGET_SHARES.items()}  # 2 cores
     return {
         "trial_s": T,
         "palpation_fraction": palp_fraction,
@@ -239,8 +242,8 @@ def budget_lines(e: dict[str, Any]) -> list[str]:
         return "within" if ok[part] else "OVER"
 
     return [
-        f"budget, {100 * e['palpation_fraction']:.0f} % palpation ({e['budget_s']:.0f} s for a"
-        f" {e['trial_s']:.0f} s trial): physics {e['physics_wall_s']:.1f} of"
+        f"budget, {100 * e['palpation_fraction']:.0f} % palpation ({2 * e['budget_s']:.0f}"
+        f" core-s for a {e['trial_s']:.0f} s trial): physics {e['physics_wall_s']:.1f} of"
         f" {e['allowed_wall_s']['physics']:.0f} s ({per['physics_us_per_sim_ms']:.1f} us/simulated"
         f" ms allowed) {mark('physics')}; stereo {e['stereo_render_wall_s']:.1f} of"
         f" {e['allowed_wall_s']['stereo']:.0f} s ({e['stereo_pairs']:.0f} pairs,"
