@@ -321,6 +321,11 @@ def _pixel_rays(
     return c, dirs
 
 
+# An image box (x0, x1, y0, y1, kind): what a changed-region frame redraws ("window", "shadow"
+# or "drill").
+Box = tuple[int, int, int, int, str]
+
+
 @dataclass(frozen=True)
 class DrillBit:
     """The drill bit: a vertical cylinder whose lower end is at ``tip_mm`` (task frame)."""
@@ -630,9 +635,7 @@ class StereoRenderer:
         win = (k, slice(oy, oy + h), slice(ox, ox + w))
         return cv2.subtract(cv2.add(img, bank[0][win]), bank[1][win])
 
-    def _bbox(
-        self, cam: int, pts: np.ndarray, pad: int, kind: str
-    ) -> tuple[int, int, int, int, str] | None:
+    def _bbox(self, cam: int, pts: np.ndarray, pad: int, kind: str) -> Box | None:
         """The image box (x0, x1, y0, y1, kind) around the projections of ``pts``."""
         px = self.calib.project(cam, pts)
         w, h = self.calib.image_size
@@ -644,7 +647,7 @@ class StereoRenderer:
             return None
         return x0, x1, y0, y1, kind
 
-    def _drill_box(self, cam: int, drill: DrillBit) -> tuple[int, int, int, int, str] | None:
+    def _drill_box(self, cam: int, drill: DrillBit) -> Box | None:
         tx, ty, tz = drill.tip_mm
         r = drill.radius_mm
         a = np.linspace(0, 2 * math.pi, 9)
@@ -662,7 +665,7 @@ class StereoRenderer:
         cam: int,
         img: np.ndarray,
         t_surf: np.ndarray,
-        box: tuple[int, int, int, int, str],
+        box: Box,
         drill: DrillBit,
         origin: tuple[int, int],
     ) -> None:
@@ -707,9 +710,7 @@ class StereoRenderer:
         val = np.stack([grey * 1.02, grey, grey * 0.97], axis=-1)
         patch[occl] = np.clip(val[occl], 0, 255).astype(np.uint8)
 
-    def _shadow_box(
-        self, cam: int, drill: DrillBit, height: np.ndarray | None
-    ) -> tuple[int, int, int, int, str] | None:
+    def _shadow_box(self, cam: int, drill: DrillBit, height: np.ndarray | None) -> Box | None:
         tx, ty, tz = drill.tip_mm
         r = drill.radius_mm
         lx, ly, lz = (float(v) for v in self.light)
@@ -749,7 +750,7 @@ class StereoRenderer:
         cam: int,
         img: np.ndarray,
         t_surf: np.ndarray,
-        box: tuple[int, int, int, int, str],
+        box: Box,
         drill: DrillBit,
         origin: tuple[int, int],
     ) -> None:
