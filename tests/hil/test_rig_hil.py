@@ -52,6 +52,18 @@ def watchdogs(host_slack_s: float, tmp_path_factory: pytest.TempPathFactory) -> 
         force_s = 3 * FORCE_PERIOD_S
         timeouts = {"sampler": force_s, "vision": 0.5}
         return {"config": path, "timeout_s": timeouts, "margin_s": 0.050 - force_s}
+    return _widened(path, host_slack_s)
+
+
+@pytest.fixture(scope="module")
+def wide_watchdogs(host_slack_s: float, tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """Watchdogs of at least 1 s whatever the probe saw: for the test in every `make test`,
+    which is about picking up a restarted sampler, not about the watchdogs. A 3 s probe can miss
+    the stalls this VM has dozens of a minute (CI once got the paper's 23 ms and tripped)."""
+    return _widened(tmp_path_factory.mktemp("rig") / "workflow.toml", host_slack_s)
+
+
+def _widened(path: Path, host_slack_s: float) -> dict[str, Any]:
     wide_s = max(1.0, 4 * host_slack_s)
     path.write_text(
         "# a host that wakes processes late: the watchdogs it can hold\n"
@@ -149,9 +161,10 @@ class RigRun:
 
 
 def test_a_restarted_sampler_is_picked_up_without_restarting_the_supervisor(
-    udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+    udpm_url: str, suffix: str, tmp_path: Path, wide_watchdogs: dict[str, Any]
 ) -> None:
-    run = RigRun(udpm_url, suffix, tmp_path / "run", watchdogs["config"], "--wait-for-start")
+    config = wide_watchdogs["config"]
+    run = RigRun(udpm_url, suffix, tmp_path / "run", config, "--wait-for-start")
     try:
         run.wait("FORCE and WORKFLOW", lambda: len(run.force) > 100 and run.workflow, 90)
         supervisor = run.pid_of("supervisor")
