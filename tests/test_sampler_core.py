@@ -176,6 +176,23 @@ def test_chip_reset_is_reconfigured() -> None:
     assert rig.force[-1].utime_sample / 1e6 > 1002.9
 
 
+def test_a_fault_shorter_than_the_status_period_is_still_reported() -> None:
+    """The value last changes at 1.0 s (the input's step) and is stuck from 1.2 s: suspected
+    0.4 s after the change, changing again at 1.9 s. Both messages fall between two 1 Hz
+    statuses, so each goes out in a status of its own when it happens."""
+    rig = Rig(SamplerConfig(source="sim", stuck_seconds=0.4), faults=parse_faults("stuck@1.2+0.7"))
+    rig.sampler.start()
+    rig.run(3.5)
+    messages = [s.message for s in rig.status]
+    assert any("stuck?" in m for m in messages), messages
+    assert any("value changes again" in m for m in messages), messages
+    extra = [s for s in rig.status if "stuck?" in s.message]
+    assert 1001.3 < extra[0].utime / 1e6 < 1001.6  # when it was suspected, not at the next 1 Hz
+    times = [s.utime / 1e6 for s in rig.status]
+    for k in range(4):  # the 1 Hz statuses keep their times
+        assert any(abs(t - (1000 + k)) < 0.02 for t in times), times
+
+
 def test_stuck_value_is_reported_and_clears() -> None:
     rig = Rig(SamplerConfig(source="sim", stuck_seconds=0.5), faults=parse_faults("stuck@1+1.5"))
     rig.sampler.start()

@@ -77,6 +77,7 @@ class Sampler:
         self._window: deque[tuple[float, int]] = deque()  # (t_read, seq) for the rate
         self._recent: deque[tuple[float, float]] = deque()  # (t_read, untared force) for tare
         self._next_status = clock()
+        self._reported_health: tuple[int, str] | None = None  # the source's, at the last status
         self._force_cls = channels.channel(channels.FORCE).msg_class
         self._status_cls = channels.channel(channels.SAMPLER_STATUS).msg_class
         self._command_cls = channels.channel(channels.SAMPLER_COMMAND).msg_class
@@ -114,6 +115,10 @@ class Sampler:
                 published += 1
         if self.clock() >= self._next_status:
             self.publish_status()
+        elif self._running and self.source.health() != self._reported_health:
+            # A fault, or the recovery from one, goes out at once: a short one (a stuck value
+            # for 0.4 s) could otherwise be overwritten before the next 1 Hz status.
+            self.publish_status(scheduled=False)
         return published
 
     def next_due(self) -> float:
@@ -245,9 +250,12 @@ class Sampler:
             return state, self.message
         return state, why
 
-    def publish_status(self) -> None:
+    def publish_status(self, scheduled: bool = True) -> None:
+        """SAMPLER_STATUS now; ``scheduled``: this is the 1 Hz one (the next is due a period
+        later), else an extra one for a change of health."""
         now = self.clock()
         state, why = self.state()
+        self._reported_health = self.source.health() if self._running else None
         msg = self._status_cls()
         msg.utime = int(now * 1e6)
         msg.source = self.source.name
@@ -263,8 +271,9 @@ class Sampler:
             self.message = ""  # a command's answer is reported once
         self.bus.publish(channels.SAMPLER_STATUS, msg)
         self.counters.status_published += 1
-        period = self.config.status_period_s
-        self._next_status = max(self._next_status + period, now + period * 0.5)
+        if scheduled:
+            period = self.config.status_period_s
+            self._next_status = max(self._next_status + period, now + period * 0.5)
 
     # ---- commands ------------------------------------------------------------------------------
 
