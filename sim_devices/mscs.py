@@ -546,12 +546,8 @@ class StereoRenderer:
             self._warm.pop(cam, None)
             if drill is not None:
                 for box in (self._shadow_box(cam, drill, height), self._drill_box(cam, drill)):
-                    if box is None:
-                        continue
-                    if box[4] == "shadow":
-                        self._draw_shadow(cam, img, t, box, drill, (0, 0))
-                    else:
-                        self._draw_drill(cam, img, t, box, drill, (0, 0))
+                    if box is not None:
+                        self._draw_bit(cam, img, t, box, drill, (0, 0))
             return self._post_process(img, gain, noise_sigma)
         raw0, t0 = cached[0], cached[1]
         win = self._window_for(cam, changed)
@@ -587,10 +583,8 @@ class StereoRenderer:
                     colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
                 )
                 t[sub] = tw
-            elif b[4] == "shadow":
-                self._draw_shadow(cam, img, t, b, drill, (ex0, ey0))
             else:
-                self._draw_drill(cam, img, t, b, drill, (ex0, ey0))
+                self._draw_bit(cam, img, t, b, drill, (ex0, ey0))
         sub = self._post_process(img, gain, noise_sigma)
         out[y0:y1, x0:x1] = sub[y0 - ey0 : y1 - ey0, x0 - ex0 : x1 - ex0]
         return out
@@ -647,6 +641,20 @@ class StereoRenderer:
             return None
         return x0, x1, y0, y1, kind
 
+    def _draw_bit(
+        self,
+        cam: int,
+        img: np.ndarray,
+        t_surf: np.ndarray,
+        box: Box,
+        drill: DrillBit,
+        origin: tuple[int, int],
+    ) -> None:
+        """Draw what ``box`` is for, the bit's shadow or the bit itself. ``img`` and ``t_surf``
+        are the part of the image whose top-left pixel is ``origin`` (x, y)."""
+        draw = self._draw_shadow if box[4] == "shadow" else self._draw_drill
+        draw(cam, img, t_surf, box, drill, origin)
+
     def _drill_box(self, cam: int, drill: DrillBit) -> Box | None:
         tx, ty, tz = drill.tip_mm
         r = drill.radius_mm
@@ -669,8 +677,7 @@ class StereoRenderer:
         drill: DrillBit,
         origin: tuple[int, int],
     ) -> None:
-        """Draw the bit in ``box`` where it hides the surface. ``img`` and ``t_surf`` are the
-        part of the image whose top-left pixel is ``origin`` (x, y)."""
+        """Draw the bit in ``box`` where it hides the surface (see _draw_bit)."""
         tx, ty, tz = drill.tip_mm
         r = drill.radius_mm
         x0, x1, y0, y1, _ = box
@@ -754,8 +761,7 @@ class StereoRenderer:
         drill: DrillBit,
         origin: tuple[int, int],
     ) -> None:
-        """Darken the surface in ``box`` where the bit shadows it (``img``, ``t_surf``: the part
-        of the image whose top-left pixel is ``origin``).
+        """Darken the surface in ``box`` where the bit shadows it (see _draw_bit).
 
         A surface point p is in shadow if the ray from it towards the light passes within r of
         the bit's axis between tip and top. With p = o + t d and w = axis - p in the plane, the
