@@ -2,20 +2,22 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any, Protocol
+
+from ards.channels import message_class
 
 # The sampler's states are sampler_status_t's STATE_* (lcm_types/sampler_status_t.lcm).
 _STATE_NAMES = ("STATE_IDLE", "STATE_RUNNING", "STATE_DEGRADED", "STATE_FAULT", "STATE_STOPPED")
 
 
+@functools.cache  # health() asks on every poll of the sampler
 def status_type() -> Any:
     """The generated ``ards_msgs.sampler_status_t``, whose ``STATE_*`` are the states. Imported
     on first use, so that importing the sampler (and so the ``ards`` command and ``ards doctor``)
     works before the LCM types are generated."""
-    from ards_msgs.sampler_status_t import sampler_status_t
-
-    return sampler_status_t
+    return message_class("sampler_status_t")
 
 
 def __getattr__(name: str) -> int:
