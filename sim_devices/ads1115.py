@@ -259,7 +259,7 @@ class Ads1115Emulator:
         key = ((self._config >> 5) & 0x7, self.osc_error)
         if key != self._period_key:
             self._period_key = key
-            self._period_s = 1.0 / (DATA_RATES_SPS[key[0]] * (1.0 + key[1]))
+            self._period_s = 1.0 / self.true_rate_hz
         return self._period_s
 
     def _next_completion(self) -> float:
