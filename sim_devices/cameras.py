@@ -11,7 +11,10 @@ egg's outer surface - groove depth - flap deflection (inside the path) - the egg
 its clamp; colour = a shell texture whose groove turns from chalky white (cut bone) to grey
 membrane with depth (low saturation, which the detector's HSV segmentation keys on), darker
 where ligaments have fractured. Only the region around the window is recomputed, and the colour
-only when the groove changed visibly. Lighting gain: a seeded random walk within +-6 %.
+only when the groove changed visibly; the scene reports the grid region that changed since the
+last frame (the flap when it moved, the groove cells a cut deepened, everything when the egg sank
+on its clamp), and only the pixels that see it are ray traced anew. Lighting gain: a seeded
+random walk within +-6 %.
 """
 
 from __future__ import annotations
@@ -35,6 +38,10 @@ ROI_RADIUS_MM = 4.8
 # The detector's 6.5 mm crop half side plus its window padding (0.4 mm); the renderer redraws
 # the pixels seeing 1 mm around this square, which covers SGBM's disparity range (+-1 mm) too.
 ANIMATE_HALF_MM = 7.0
+# The egg's sinking on its clamp is redrawn when it changed by this much: the renderer's own
+# tolerance (mscs.CONVERGED_MM). A whole-egg shift moves the flap and the shell around it alike,
+# so it never shows as deflection, but redrawing it retraces every pixel.
+SHIFT_STEP_MM = 1e-3
 
 
 @dataclass
@@ -75,6 +82,40 @@ class _Pacing:
         self.next_t = max(self.next_t, w.t + 0.5 * self.period)
         self.seq += 1
         return int(w.t * 1e6), self.seq
+
+
+def _box(rows: np.ndarray, cols: np.ndarray) -> tuple[slice, slice]:
+    """The grid region holding the cells (rows, cols); empty for no cells."""
+    if rows.size == 0:
+        return (slice(0, 0), slice(0, 0))
+    return (
+        slice(int(rows.min()), int(rows.max()) + 1),
+        slice(int(cols.min()), int(cols.max()) + 1),
+    )
+
+
+def _union(boxes: list[tuple[slice, slice]]) -> tuple[slice, slice] | None:
+    """The smallest grid region holding ``boxes`` (slices with None bounds: the whole grid)."""
+    boxes = [b for b in boxes if b[0].start is None or b[0].stop > b[0].start]
+    if not boxes:
+        return None
+    if any(b[0].start is None for b in boxes):
+        return (slice(None), slice(None))
+    return (
+        slice(min(b[0].start for b in boxes), max(b[0].stop for b in boxes)),
+        slice(min(b[1].start for b in boxes), max(b[1].stop for b in boxes)),
+    )
+
+
+def _clip(region: tuple[slice, slice] | None, to: tuple[slice, slice]) -> tuple[slice, slice]:
+    """``region`` (None: nothing) cut to the grid region ``to`` (whose bounds are set)."""
+    if region is None:
+        return (slice(0, 0), slice(0, 0))
+    r0 = to[0].start if region[0].start is None else max(region[0].start, to[0].start)
+    r1 = to[0].stop if region[0].stop is None else min(region[0].stop, to[0].stop)
+    c0 = to[1].start if region[1].start is None else max(region[1].start, to[1].start)
+    c1 = to[1].stop if region[1].stop is None else min(region[1].stop, to[1].stop)
+    return (slice(r0, max(r1, r0)), slice(c0, max(c1, c0)))
 
 
 class StereoScene:
@@ -123,11 +164,17 @@ class StereoScene:
         )
         self.band_grain = 1.0 + 0.06 * grain[band] / (grain.std() + 1e-9)  # texture in the cut
         rows, cols = np.nonzero(band)
-        self.band_flat = np.ravel_multi_index((rows + r0, cols + c0), grid.shape)
+        self.band_rows, self.band_cols = rows + r0, cols + c0
+        self.band_flat = np.ravel_multi_index((self.band_rows, self.band_cols), grid.shape)
+        rows, cols = np.nonzero(self.inside)
+        self.inside_box = _box(rows + r0, cols + c0)
         self.band_shell = self.base_colour.reshape(-1, 3)[self.band_flat].astype(np.float32)
         self._colour_floor: np.ndarray | None = None
         self._colour_structure = -1
         self._depth: tuple[int, np.ndarray] | None = None  # (groove version, band depth)
+        self._q = np.zeros(3)
+        # The grid region whose height or colour the last update changed (None: none of it).
+        self.changed: tuple[slice, slice] | None = (slice(None), slice(None))
 
     def _band_depth(self) -> np.ndarray:
         """The groove's depth at each band cell (float32), recomputed only when it changed."""
@@ -141,19 +188,30 @@ class StereoScene:
     def update(self) -> tuple[np.ndarray, np.ndarray]:
         w = self.world
         g = w._groove
+        changed: list[tuple[slice, slice]] = []
         shift = w._clamp_shift_mm()
-        if abs(shift - self._shift) > 1e-4:
+        if abs(shift - self._shift) > SHIFT_STEP_MM:
             self._shift = shift
             cv2.subtract(self.base_height, float(shift), dst=self.height)
-        roi_h = self.base_roi_h - np.float32(self._shift)
+            changed.append((slice(None), slice(None)))  # the whole egg sank or rose
+        last_depth = None if self._depth is None else self._depth[1]
         depth = self._band_depth()
-        roi_h[self.band] -= depth
+        if depth is not last_depth:
+            moved = np.flatnonzero(depth != last_depth) if last_depth is not None else slice(None)
+            if last_depth is None or moved.size:
+                changed.append(_box(self.band_rows[moved], self.band_cols[moved]))
         q = w._flap_q()
-        if abs(q[0]) + abs(q[1]) + abs(q[2]) > 0:
-            roi_h[self.inside] -= (
-                np.float32(q[0]) + np.float32(q[1]) * self.rx + np.float32(q[2]) * self.ry
-            )
-        self.height[self.roi] = roi_h
+        if not np.array_equal(q, self._q):
+            self._q = np.array(q, dtype=float)
+            changed.append(self.inside_box)
+        if changed or depth is not last_depth:  # else the height map is the last frame's
+            roi_h = self.base_roi_h - np.float32(self._shift)
+            roi_h[self.band] -= depth
+            if abs(q[0]) + abs(q[1]) + abs(q[2]) > 0:
+                roi_h[self.inside] -= (
+                    np.float32(q[0]) + np.float32(q[1]) * self.rx + np.float32(q[2]) * self.ry
+                )
+            self.height[self.roi] = roi_h
         if self._colour_floor is None or g.structure_version != self._colour_structure:
             bins = np.ones(RING_BINS, dtype=bool)
         else:
@@ -163,11 +221,12 @@ class StereoScene:
                 bins, g.floor, self._colour_floor if self._colour_floor is not None else g.floor
             )
             self._colour_structure = g.structure_version
-            self._paint(depth, bins)
+            changed.append(self._paint(depth, bins))
+        self.changed = _union(changed)
         return self.height, self.colour
 
-    def _paint(self, depth: np.ndarray, bins: np.ndarray) -> None:
-        """Repaint the groove's cells in the bins that changed."""
+    def _paint(self, depth: np.ndarray, bins: np.ndarray) -> tuple[slice, slice]:
+        """Repaint the groove's cells in the bins that changed; returns the region painted."""
         g = self.world._groove
         sel = np.flatnonzero(bins[self.band_bin])
         b = self.band_bin[sel]
@@ -179,6 +238,7 @@ class StereoScene:
         tone[g.fractured[b]] *= 0.8  # a hairline crack darkens the cut
         out = self.band_shell[sel] * (1 - alpha) + tone * alpha
         self.colour.reshape(-1, 3)[self.band_flat[sel]] = np.clip(out, 0, 255).astype(np.uint8)
+        return _box(self.band_rows[sel], self.band_cols[sel])
 
 
 class StereoCameraSource:
@@ -196,7 +256,8 @@ class StereoCameraSource:
         animate_half_mm: float | None = ANIMATE_HALF_MM,
     ) -> None:
         """``animate_half_mm``: after the first frame, only the pixels that see the square of this
-        half side around the window are rendered anew (the renderer's changed-region path); the
+        half side around the window are rendered anew (the renderer's changed-region path: ray
+        traced where the scene changed, fresh lighting and noise over the whole square); the
         rest of the image keeps the first frame's pixels. The Deflection Detector reads only its
         crop (6.5 mm half side by default, plus the disparity margin), so this saves ~2/3 of the
         render without changing what it sees. None renders every pixel of every frame; a rig
@@ -242,7 +303,12 @@ class StereoCameraSource:
         height, colour = self.scene.update()
         tip = self.world.arm.tip()
         drill = self._DrillBit(tip_mm=tip, radius_mm=self.drill_radius_mm)
-        changed = self._animate if self._rendered_once else None
+        # After the first frame: trace anew only what the scene changed inside the animated
+        # square, and give the whole square this frame's gain and noise.
+        changed = refresh = None
+        if self._animate is not None and self._rendered_once:
+            refresh = self._animate
+            changed = _clip(self.scene.changed, self._animate)
         self._rendered_once = True
         return self.renderer.render(
             colour,
@@ -251,6 +317,7 @@ class StereoCameraSource:
             gain=self._next_gain(),
             noise_sigma=self.noise_sigma,
             changed=changed,
+            refresh=refresh,
         )
 
     def read(self) -> StereoFrame | None:

@@ -321,6 +321,30 @@ def _pixel_rays(
     return c, dirs
 
 
+# A changed-region frame steps a window's hits again at once (up to height_iterations steps)
+# while more than MOVING_SHARE of them moved by more than STEP_AGAIN_MM, and again in each of
+# the next CATCH_UP_FRAMES frames while they move by more than CONVERGED_MM.
+STEP_AGAIN_MM = 0.01
+CONVERGED_MM = 0.001
+MOVING_SHARE = 0.001
+CATCH_UP_FRAMES = 4
+# The window of the pixels that can see a grid region is found on blocks of this many pixels.
+WINDOW_BLOCK_PX = 8
+EMPTY_WINDOW = (slice(0, 0), slice(0, 0))
+
+
+def _union(a: tuple[slice, slice], b: tuple[slice, slice] | None) -> tuple[slice, slice]:
+    """The smallest window holding the image windows ``a`` and ``b`` (either may be empty)."""
+    if b is None or b[0].stop <= b[0].start or b[1].stop <= b[1].start:
+        return a
+    if a[0].stop <= a[0].start or a[1].stop <= a[1].start:
+        return b
+    return (
+        slice(min(a[0].start, b[0].start), max(a[0].stop, b[0].stop)),
+        slice(min(a[1].start, b[1].start), max(a[1].stop, b[1].stop)),
+    )
+
+
 # An image box (x0, x1, y0, y1, kind): what a changed-region frame redraws ("window", "shadow"
 # or "drill").
 Box = tuple[int, int, int, int, str]
@@ -421,13 +445,16 @@ class StereoRenderer:
         self.height_iterations = height_iterations
         self.rng = np.random.default_rng(seed)
         self._noise: dict[float, np.ndarray] = {}
-        # Per camera: the last full render (raw image, t, grid hits, gain, noise), its
-        # post-processed image (made at the first changed-region render) and the window's hits
-        # of the last frame.
-        self._last: dict[int, tuple[np.ndarray, ...]] = {}
+        # Per camera: the last full render (raw image, gain, noise) and its post-processed image
+        # (made at the first changed-region render); the scene as of the last frame (raw image
+        # without the bit, t and grid hits of every pixel), which changed-region frames update
+        # where the scene changed; the pixels still converging after the last frame.
+        self._last: dict[int, tuple[np.ndarray, float, float]] = {}
         self._last_out: dict[int, np.ndarray] = {}
-        self._warm: dict[int, tuple[tuple[slice, slice], np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._scene: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._pending: dict[int, tuple[tuple[slice, slice], int]] = {}  # window, frames left
         self._windows: dict[tuple[int, ...], tuple[slice, slice]] = {}
+        self._blocks: dict[int, tuple[np.ndarray, ...]] = {}
         self._shadow_k: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     # -- public ---------------------------------------------------------------------------------
@@ -446,20 +473,24 @@ class StereoRenderer:
         gain: float = 1.0,
         noise_sigma: float = 0.0,
         changed: tuple[slice, slice] | None = None,
+        refresh: tuple[slice, slice] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Left and right images (H x W x 3 uint8 BGR) of the scene.
 
         ``colour``: uint8 BGR on the grid; ``height``: float32 mm on the grid, None for the base
         surface; ``gain``: lighting gain (1 = nominal); ``noise_sigma``: sensor noise, grey levels.
         ``changed``: (row slice, column slice) of the grid outside which colour and height are
-        what they were in the last render without ``changed``; only the pixels that can see that
-        region are then recomputed (the fast path for a scene that changes around the window).
-        On that path each pixel's ray hit starts from where it was in the last frame and takes
-        one fixed-point step: for a scene that changes a little from frame to frame (a flap
-        pressed, a groove deepened) that tracks the surface closer than ``height_iterations``
-        steps from the base surface, and a sudden change is caught up over a few frames. Outside
-        the recomputed pixels (and the drill bit's) the image, its lighting gain and its noise
-        are the last full render's.
+        what they were in the last frame; only the pixels that can see that region are ray
+        traced anew (the fast path; the first frame is always a full render). Their hits start
+        from the last frame's and take a fixed-point step (up to ``height_iterations`` while
+        they move by more than STEP_AGAIN_MM): for a scene that changes a little from frame to
+        frame (a flap pressed, a groove deepened) that tracks the surface closer than the same
+        steps from the base surface would. Pixels whose last step still moved them by more than
+        CONVERGED_MM take another step in the next frame, changed or not, so a sudden change is
+        caught up over a few frames.
+        ``refresh``: the grid region whose pixels get this frame's lighting gain and noise
+        (default: ``changed``). Outside it, the traced pixels and the drill bit's, the image,
+        its gain and its noise are the last full render's.
         """
         if colour.shape[:2] != self.grid.shape or colour.ndim != 3 or colour.dtype != np.uint8:
             raise ValueError(f"colour must be uint8 {self.grid.shape} x 3, got {colour.shape}")
@@ -467,9 +498,11 @@ class StereoRenderer:
             height = np.ascontiguousarray(height, np.float32)
             if height.shape != self.grid.shape:
                 raise ValueError(f"height has shape {height.shape}, grid is {self.grid.shape}")
+        if changed is not None and refresh is None:
+            refresh = changed
         return (
-            self._render_one(0, colour, height, drill, gain, noise_sigma, changed),
-            self._render_one(1, colour, height, drill, gain, noise_sigma, changed),
+            self._render_one(0, colour, height, drill, gain, noise_sigma, changed, refresh),
+            self._render_one(1, colour, height, drill, gain, noise_sigma, changed, refresh),
         )
 
     def surface_hits(
@@ -505,27 +538,56 @@ class StereoRenderer:
             gy = cv2.add(cv2.multiply(t, by), float(c.ay))
         return t, gx, gy
 
-    def _window_for(self, cam: int, changed: tuple[slice, slice]) -> tuple[slice, slice]:
-        """The image window of the pixels whose surface can lie in the grid region ``changed``."""
+    def _window_for(self, cam: int, changed: tuple[slice, slice] | None) -> tuple[slice, slice]:
+        """The image window of the pixels whose surface can lie in the grid region ``changed``
+        (to within a block of WINDOW_BLOCK_PX pixels)."""
+        if changed is None:
+            return EMPTY_WINDOW
         rows, cols = self.grid.shape
         r0, r1, _ = changed[0].indices(rows)
         c0, c1, _ = changed[1].indices(cols)
+        if r1 <= r0 or c1 <= c0:
+            return EMPTY_WINDOW
         key = (cam, r0, r1, c0, c1)
         win = self._windows.get(key)
         if win is None:
             m = 1.0 / self.grid.res_mm  # 1 mm: far more than any ray moves for a height change
-            c = self.cams[cam]
-            inside = (c.gx0 > c0 - m) & (c.gx0 < c1 + m) & (c.gy0 > r0 - m) & (c.gy0 < r1 + m)
+            x_lo, x_hi, y_lo, y_hi = self._block_extents(cam)
+            inside = (x_hi > c0 - m) & (x_lo < c1 + m) & (y_hi > r0 - m) & (y_lo < r1 + m)
             ys, xs = np.nonzero(inside)
             if ys.size == 0:
-                win = (slice(0, 0), slice(0, 0))
+                win = EMPTY_WINDOW
             else:
+                b = WINDOW_BLOCK_PX
+                h, w = self.cams[cam].gx0.shape
                 win = (
-                    slice(int(ys.min()), int(ys.max()) + 1),
-                    slice(int(xs.min()), int(xs.max()) + 1),
+                    slice(int(ys.min()) * b, min((int(ys.max()) + 1) * b, h)),
+                    slice(int(xs.min()) * b, min((int(xs.max()) + 1) * b, w)),
                 )
+            if len(self._windows) > 512:  # the scene's changed regions vary from frame to frame
+                self._windows.clear()
             self._windows[key] = win
         return win
+
+    def _block_extents(self, cam: int) -> tuple[np.ndarray, ...]:
+        """Per block of pixels, the range of grid columns and rows the base surface's hits fall
+        in: min x, max x, min y, max y (made once per camera)."""
+        ext = self._blocks.get(cam)
+        if ext is None:
+            c = self.cams[cam]
+            b = WINDOW_BLOCK_PX
+            h, w = c.gx0.shape
+            pad = ((0, -h % b), (0, -w % b))
+            gx = np.pad(c.gx0, pad, mode="edge").reshape((h + pad[0][1]) // b, b, -1, b)
+            gy = np.pad(c.gy0, pad, mode="edge").reshape((h + pad[0][1]) // b, b, -1, b)
+            ext = (
+                gx.min(axis=(1, 3)),
+                gx.max(axis=(1, 3)),
+                gy.min(axis=(1, 3)),
+                gy.max(axis=(1, 3)),
+            )
+            self._blocks[cam] = ext
+        return ext
 
     def _render_one(
         self,
@@ -536,64 +598,86 @@ class StereoRenderer:
         gain: float,
         noise_sigma: float,
         changed: tuple[slice, slice] | None,
+        refresh: tuple[slice, slice] | None,
     ) -> np.ndarray:
-        cached = self._last.get(cam)
-        if changed is None or cached is None:
+        if changed is None or cam not in self._last:
             t, gx, gy = self._hits(cam, height, (slice(None), slice(None)))
             img = cv2.remap(colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            self._last[cam] = (img.copy(), t.copy(), gx, gy, gain, noise_sigma)
+            self._last[cam] = (img.copy(), gain, noise_sigma)
+            self._scene[cam] = (img.copy(), t.copy(), gx.copy(), gy.copy())
             self._last_out.pop(cam, None)
-            self._warm.pop(cam, None)
+            self._pending.pop(cam, None)
             if drill is not None:
                 for box in (self._shadow_box(cam, drill, height), self._drill_box(cam, drill)):
                     if box is not None:
                         self._draw_bit(cam, img, t, box, drill, (0, 0))
             return self._post_process(img, gain, noise_sigma)
-        raw0, t0 = cached[0], cached[1]
-        win = self._window_for(cam, changed)
-        boxes = []
-        if win[0].stop > win[0].start:
-            warm = self._warm.get(cam)
-            if warm is not None and warm[0] == win:
-                tw, gx, gy = self._hits(cam, height, win, start=warm[1:], iterations=1)
-            else:  # from the full render's hits
-                start = (cached[1][win], cached[2][win], cached[3][win])
-                tw, gx, gy = self._hits(cam, height, win, start=start)
-            self._warm[cam] = (win, tw, gx, gy)
-            boxes.append((win[1].start, win[1].stop, win[0].start, win[0].stop, "window"))
+        raw, t_map, traced = self._trace_changed(cam, colour, height, changed)
+        boxes: list[Box | None] = []
+        for win, kind in ((traced, "window"), (self._window_for(cam, refresh), "refresh")):
+            if win[0].stop > win[0].start and win[1].stop > win[1].start:
+                boxes.append((win[1].start, win[1].stop, win[0].start, win[0].stop, kind))
         if drill is not None:
             boxes += [self._shadow_box(cam, drill, height), self._drill_box(cam, drill)]
-        boxes = [b for b in boxes if b is not None]
+        drawn = [b for b in boxes if b is not None]
         out = self._reference_out(cam).copy()
-        if not boxes:
+        if not drawn:
             return out
         # Only the bounding box of what changed (plus the blur's reach) is assembled from the
-        # full render, redrawn and post-processed anew; the rest is the full render's image.
-        h, w = raw0.shape[:2]
+        # scene, redrawn and post-processed anew; the rest is the full render's image.
+        h, w = raw.shape[:2]
         m = math.ceil(4 * self.blur_sigma_px) + 1 if self.blur_sigma_px > 0 else 0
-        x0, y0 = min(b[0] for b in boxes), min(b[2] for b in boxes)
-        x1, y1 = max(b[1] for b in boxes), max(b[3] for b in boxes)
+        x0, y0 = min(b[0] for b in drawn), min(b[2] for b in drawn)
+        x1, y1 = max(b[1] for b in drawn), max(b[3] for b in drawn)
         ex0, ey0, ex1, ey1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, w), min(y1 + m, h)
-        img = raw0[ey0:ey1, ex0:ex1].copy()
-        t = t0[ey0:ey1, ex0:ex1].copy()
-        for b in boxes:
-            if b[4] == "window":
-                sub = (slice(b[2] - ey0, b[3] - ey0), slice(b[0] - ex0, b[1] - ex0))
-                img[sub] = cv2.remap(
-                    colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-                )
-                t[sub] = tw
-            else:
-                self._draw_bit(cam, img, t, b, drill, (ex0, ey0))
+        img = raw[ey0:ey1, ex0:ex1].copy()
+        t = t_map[ey0:ey1, ex0:ex1]
+        for b in drawn:
+            if b[4] in ("shadow", "drill"):
+                self._draw_bit(cam, img, t, b, drill, (ex0, ey0))  # type: ignore[arg-type]
         sub = self._post_process(img, gain, noise_sigma)
         out[y0:y1, x0:x1] = sub[y0 - ey0 : y1 - ey0, x0 - ex0 : x1 - ex0]
         return out
+
+    def _trace_changed(
+        self,
+        cam: int,
+        colour: np.ndarray,
+        height: np.ndarray | None,
+        changed: tuple[slice, slice],
+    ) -> tuple[np.ndarray, np.ndarray, tuple[slice, slice]]:
+        """Bring the camera's scene (raw image, hits) up to date where the grid region
+        ``changed`` and the pixels still converging can be seen; returns its raw image, t and
+        the image window traced."""
+        raw, t_map, gx_map, gy_map = self._scene[cam]
+        fresh = self._window_for(cam, changed)
+        pending = self._pending.pop(cam, None)
+        win = _union(fresh, None if pending is None else pending[0])
+        if win[0].stop <= win[0].start or win[1].stop <= win[1].start:
+            return raw, t_map, win
+        t, gx, gy = t_map[win], gx_map[win], gy_map[win]
+        still_moving = False
+        for _ in range(max(self.height_iterations, 1) if height is not None else 1):
+            t_new, gx, gy = self._hits(cam, height, win, start=(t, gx, gy), iterations=1)
+            step = cv2.absdiff(t_new, t)
+            t = t_new
+            # A few pixels on a groove wall may never settle; the window's bulk decides.
+            few = MOVING_SHARE * step.size
+            still_moving = np.count_nonzero(step > CONVERGED_MM) > few
+            if np.count_nonzero(step > STEP_AGAIN_MM) <= few:
+                break
+        frames_left = CATCH_UP_FRAMES if fresh[0].stop > fresh[0].start else pending[1] - 1
+        if still_moving and height is not None and frames_left > 0:
+            self._pending[cam] = (win, frames_left)
+        t_map[win], gx_map[win], gy_map[win] = t, gx, gy
+        raw[win] = cv2.remap(colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return raw, t_map, win
 
     def _reference_out(self, cam: int) -> np.ndarray:
         """The last full render, post-processed (with its own gain and noise), made once."""
         out = self._last_out.get(cam)
         if out is None:
-            img0, *_, gain0, noise0 = self._last[cam]
+            img0, gain0, noise0 = self._last[cam]
             out = self._post_process(img0.copy(), gain0, noise0)
             self._last_out[cam] = out
         return out

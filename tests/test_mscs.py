@@ -146,6 +146,39 @@ def test_changed_region_fast_path_matches_a_full_render(scene):
     assert np.any(fast[0] != renderer.render(colour)[0])  # the change is visible
 
 
+def test_a_change_is_caught_up_in_the_frames_after_it(calib, scene):
+    """Changed-region frames are relative to the last frame: a sudden change is traced where it
+    happened and stepped on in the next frames that report no change, until it has converged;
+    an unchanged scene costs no tracing at all."""
+    grid, base, _ = scene
+    x, y = grid.coords()
+    colour = mscs.shell_texture(grid, seed=5)
+    fast_r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.0, height_iterations=1)
+    exact_r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.0, height_iterations=12)
+    box = tuple(slice(round((-5 - o) / grid.res_mm), round((5 - o) / grid.res_mm)) for o in
+                (grid.y0_mm, grid.x0_mm))  # fmt: skip
+    nothing = (slice(0, 0), slice(0, 0))
+    fast_r.render(colour, base)
+    r = np.hypot(*np.broadcast_arrays(x, y))
+    bump = 0.25 * np.cos(np.pi / 2 * np.clip((r - 2.0) / 1.0, 0.0, 1.0)) ** 2  # smooth, 1 mm edge
+    height = (base - bump).astype(np.float32)
+    exact_t = exact_r.surface_hits(0, height)[0]
+
+    def t_error() -> float:  # mm along the rays, over the traced window
+        return float(np.abs(fast_r._scene[0][1] - exact_t)[:, 200:760].max())
+
+    fast_r.render(colour, height, changed=box)
+    errors = [t_error()]
+    for _ in range(mscs.CATCH_UP_FRAMES):
+        later = fast_r.render(colour, height, changed=nothing, refresh=box)[0]
+        errors.append(t_error())
+    assert errors[0] > 0.004  # one step from the old surface: micrometres off on the bump
+    assert errors[-1] < mscs.CONVERGED_MM and errors == sorted(errors, reverse=True), errors
+    assert 0 not in fast_r._pending  # converged: the next unchanged frame traces nothing
+    again = fast_r.render(colour, height, changed=nothing, refresh=box)[0]
+    assert np.array_equal(again, later)
+
+
 def test_changed_region_frames_track_a_gradually_pressed_flap(calib, scene):
     """Frame after frame the fast path's hits start from the last frame's: a flap pressed a
     little each frame stays at least as close to the converged surface as a full render."""

@@ -42,6 +42,35 @@ def test_stereo_source_paces_frames_and_freezes() -> None:
     assert f3 is not None and f3.seq == 3
 
 
+def test_the_scene_reports_what_changed_since_the_last_frame() -> None:
+    """The stereo scene tells the renderer which grid region to trace anew: nothing while the
+    world is still, the flap when it moves, the groove cells a cut deepened, everything when the
+    egg sinks on its clamp."""
+    world = World("detachable", 2)
+    scene = world.stereo_camera().scene
+    scene.update()  # the groove cut into the base surface
+    assert scene.changed is not None
+    scene.update()
+    assert scene.changed is None
+    world._q = world._q + np.array([0.01, 0.0, 0.0])  # the flap pressed down by 10 um
+    scene.update()
+    assert scene.changed == scene.inside_box
+    scene.update()
+    assert scene.changed is None
+    g = world._groove
+    g.depth[100:104] += 0.01
+    g.version += 1
+    scene.update()
+    rows, cols = scene.changed
+    cells = np.isin(scene.band_bin, np.arange(100, 104))
+    assert rows.start <= scene.band_rows[cells].min() and rows.stop > scene.band_rows[cells].max()
+    assert cols.start <= scene.band_cols[cells].min() and cols.stop > scene.band_cols[cells].max()
+    assert (rows.stop - rows.start) * (cols.stop - cols.start) < 0.1 * scene.height.size
+    world._f_now = (world.t, 0.3)  # the egg sinks on its clamp under 0.3 N
+    scene.update()
+    assert scene.changed == (slice(None), slice(None))
+
+
 @pytest.mark.slow
 def test_overview_source_shows_the_groove() -> None:
     fresh = World("fresh", 3).overview_camera().read()
