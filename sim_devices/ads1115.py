@@ -290,6 +290,10 @@ class Ads1115Emulator:
 
     def _advance(self, now: float) -> None:
         """Run the chip up to ``now``: conversions and fault events, in time order."""
+        if now <= self._now and not (self._faults and self._faults[0][0] <= now):
+            # Already run up to here (the next conversion of any state lies after _now); the
+            # sampler's calls of one poll all come at the same clock time.
+            return
         while True:
             t_conv = self._next_completion()
             t_fault = self._faults[0][0] if self._faults else math.inf
