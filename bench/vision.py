@@ -180,7 +180,8 @@ def render_frames(n: int, seed: int, tmp: Path):
 
 def time_renderer(seed: int, reps: int = 20) -> dict[str, dict[str, float]]:
     """sim_devices.mscs: a stereo pair with a deflected flap, the drill bit, noise and gain, as a
-    full render and through the ``changed`` fast path (only the window around the path)."""
+    full render, through the ``changed`` fast path (the window around the path traced anew) and
+    for a scene that did not change since the last frame (only the bit and the noise)."""
     calib = mscs.simulated_calibration()
     grid = mscs.TaskGrid.covering(calib)
     scene = mscs.GrooveScene()
@@ -193,11 +194,25 @@ def time_renderer(seed: int, reps: int = 20) -> dict[str, dict[str, float]]:
     drill = mscs.DrillBit((1.0, 0.5, float(h[rows, cols].max())))
     renderer.render(colour, h)
     out = {}
-    for name, changed in (("full", None), ("changed_region", (rows, cols))):
+    nothing = (slice(0, 0), slice(0, 0))
+    cases = (
+        ("full", None),
+        ("changed_region", (rows, cols)),  # the flap moved: its window is traced anew
+        ("unchanged_scene", nothing),  # only the bit, fresh gain and noise over the window
+    )
+    for name, changed in cases:
         ms = []
         for _ in range(reps):
             t0 = time.perf_counter()
-            renderer.render(colour, h, drill=drill, gain=1.02, noise_sigma=2.0, changed=changed)
+            renderer.render(
+                colour,
+                h,
+                drill=drill,
+                gain=1.02,
+                noise_sigma=2.0,
+                changed=changed,
+                refresh=(rows, cols),
+            )
             ms.append((time.perf_counter() - t0) * 1e3)
         out[name] = summarise(ms)
     return out
@@ -334,7 +349,8 @@ def main() -> int:
         rm = out["renderer_ms_per_pair"]
         print(
             f"renderer: {rm['full']['median_ms']:.1f} ms per pair full, "
-            f"{rm['changed_region']['median_ms']:.1f} ms with the changed-region fast path"
+            f"{rm['changed_region']['median_ms']:.1f} ms with the changed-region fast path, "
+            f"{rm['unchanged_scene']['median_ms']:.1f} ms for a scene that did not change"
         )
         print(f"(load average {out['load_average_1min']} on {out['cores']} cores while measuring)")
     return 0
