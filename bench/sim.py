@@ -4,7 +4,8 @@ Measures, on this machine:
 * physics: wall time per simulated second while drilling (a scripted pass at 1 mm/s feed), while
   palpating (pressing a flap at 0.05 mm/s) and with the tip in the air, each including the sim
   arm's command handling and ARM_STATE building;
-* one stereo pair (scene update + MSCS render), and the scene update alone;
+* one stereo pair (scene update + MSCS render) while the flap is pressed (it moves and the egg
+  sinks on its clamp every frame), the scene update alone, and a pair of a still scene;
 * one 4K overview frame;
 * the Deflection Detector on one pair, when the vision core is built (not part of the sim, but
   the lockstep budget needs it).
@@ -145,10 +146,14 @@ def bench_stereo(frames: int) -> dict[str, float]:
     cam = world.stereo_camera()
     setup = time.perf_counter() - t0
     cam.read()
-    pair, update = [], []
-    for _ in range(frames):
+    pair, update, still = [], [], []
+    for k in range(frames):
         world.step(0.05)
-        world._groove.floor[:8] += 0.01  # force the groove repaint path as drilling does
+        # A press as palpation gives it, frame by frame: the flap 2.5 um lower (0.05 mm/s), the
+        # force 0.02 N higher (the egg sinks on its clamp), the groove repainted as drilling does.
+        world._q = world._q + np.array([0.0025 * (k + 1), 0.0, 0.0])  # step() restores q_set
+        world._f_now = (world.t, 0.02 * (k + 1))
+        world._groove.floor[:8] += 0.01
         t0 = time.perf_counter()
         cam.scene.update()
         update.append(time.perf_counter() - t0)
@@ -156,9 +161,15 @@ def bench_stereo(frames: int) -> dict[str, float]:
         frame = cam.read()
         pair.append(time.perf_counter() - t0)
         assert frame is not None
+    for _ in range(frames):  # nothing moves but the lighting and the noise
+        world.step(0.05)
+        t0 = time.perf_counter()
+        assert cam.read() is not None
+        still.append(time.perf_counter() - t0)
     out = {
         "setup_s": setup,
         "pair_ms": float(np.median(pair) * 1e3),
+        "still_pair_ms": float(np.median(still) * 1e3),
         "scene_update_ms": float(np.median(update) * 1e3),
     }
     try:
@@ -309,8 +320,9 @@ def main() -> int:
         f"  with the script   {r['drilling_scripted']['us_per_sim_ms']:6.1f} us/simulated ms",
         f"physics, palpation  {r['palpation_physics']['us_per_sim_ms']:6.1f} us/simulated ms",
         f"physics, idle       {r['idle_physics']['us_per_sim_ms']:6.1f} us/simulated ms",
-        f"stereo pair         {stereo['pair_ms']:6.1f} ms"
-        f" (scene update {stereo['scene_update_ms']:.1f} ms)",
+        f"stereo pair         {stereo['pair_ms']:6.1f} ms while pressing"
+        f" (scene update {stereo['scene_update_ms']:.1f} ms; a still scene"
+        f" {stereo['still_pair_ms']:.1f} ms)",
     ]
     if "detector_ms" in stereo:
         lines.append(f"detector            {stereo['detector_ms']:6.1f} ms per pair")

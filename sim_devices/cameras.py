@@ -173,8 +173,10 @@ class StereoScene:
         self._colour_structure = -1
         self._depth: tuple[int, np.ndarray] | None = None  # (groove version, band depth)
         self._q = np.zeros(3)
-        # The grid region whose height or colour the last update changed (None: none of it).
+        # The grid region whose height or colour the last update changed (None: none of it),
+        # and what changed since the camera last took it (take_changed).
         self.changed: tuple[slice, slice] | None = (slice(None), slice(None))
+        self._untaken: tuple[slice, slice] | None = self.changed
 
     def _band_depth(self) -> np.ndarray:
         """The groove's depth at each band cell (float32), recomputed only when it changed."""
@@ -223,7 +225,14 @@ class StereoScene:
             self._colour_structure = g.structure_version
             changed.append(self._paint(depth, bins))
         self.changed = _union(changed)
+        if self.changed is not None:
+            self._untaken = _union([self.changed] + ([self._untaken] if self._untaken else []))
         return self.height, self.colour
+
+    def take_changed(self) -> tuple[slice, slice] | None:
+        """The grid region changed since the last call (over any number of updates)."""
+        region, self._untaken = self._untaken, None
+        return region
 
     def _paint(self, depth: np.ndarray, bins: np.ndarray) -> tuple[slice, slice]:
         """Repaint the groove's cells in the bins that changed; returns the region painted."""
@@ -308,7 +317,7 @@ class StereoCameraSource:
         changed = refresh = None
         if self._animate is not None and self._rendered_once:
             refresh = self._animate
-            changed = _clip(self.scene.changed, self._animate)
+            changed = _clip(self.scene.take_changed(), self._animate)
         self._rendered_once = True
         return self.renderer.render(
             colour,

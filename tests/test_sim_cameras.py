@@ -69,6 +69,14 @@ def test_the_scene_reports_what_changed_since_the_last_frame() -> None:
     world._f_now = (world.t, 0.3)  # the egg sinks on its clamp under 0.3 N
     scene.update()
     assert scene.changed == (slice(None), slice(None))
+    # What the camera takes is everything since it last took it, however often the scene was
+    # updated in between.
+    scene.take_changed()
+    world._q = world._q + np.array([0.01, 0.0, 0.0])
+    scene.update()
+    scene.update()
+    assert scene.changed is None and scene.take_changed() == scene.inside_box
+    assert scene.take_changed() is None
 
 
 @pytest.mark.slow
