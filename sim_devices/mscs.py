@@ -485,9 +485,9 @@ class StereoRenderer:
         from the last frame's and take a fixed-point step (up to ``height_iterations`` while
         they move by more than STEP_AGAIN_MM): for a scene that changes a little from frame to
         frame (a flap pressed, a groove deepened) that tracks the surface closer than the same
-        steps from the base surface would. Pixels whose last step still moved them by more than
-        CONVERGED_MM take another step in the next frame, changed or not, so a sudden change is
-        caught up over a few frames.
+        steps from the base surface would. While a window's hits still move by more than
+        CONVERGED_MM they take a step in each of the next CATCH_UP_FRAMES frames too, changed or
+        not, so a sudden change is caught up over a few frames.
         ``refresh``: the grid region whose pixels get this frame's lighting gain and noise
         (default: ``changed``). Outside it, the traced pixels and the drill bit's, the image,
         its gain and its noise are the last full render's.
