@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
+from sim_devices.mscs import union_regions
 from sim_devices.params import RING_BINS
 
 if TYPE_CHECKING:
@@ -91,19 +92,6 @@ def _box(rows: np.ndarray, cols: np.ndarray) -> tuple[slice, slice]:
     return (
         slice(int(rows.min()), int(rows.max()) + 1),
         slice(int(cols.min()), int(cols.max()) + 1),
-    )
-
-
-def _union(boxes: list[tuple[slice, slice]]) -> tuple[slice, slice] | None:
-    """The smallest grid region holding ``boxes`` (slices with None bounds: the whole grid)."""
-    boxes = [b for b in boxes if b[0].start is None or b[0].stop > b[0].start]
-    if not boxes:
-        return None
-    if any(b[0].start is None for b in boxes):
-        return (slice(None), slice(None))
-    return (
-        slice(min(b[0].start for b in boxes), max(b[0].stop for b in boxes)),
-        slice(min(b[1].start for b in boxes), max(b[1].stop for b in boxes)),
     )
 
 
@@ -224,9 +212,8 @@ class StereoScene:
             )
             self._colour_structure = g.structure_version
             changed.append(self._paint(depth, bins))
-        self.changed = _union(changed)
-        if self.changed is not None:
-            self._untaken = _union([self.changed] + ([self._untaken] if self._untaken else []))
+        self.changed = union_regions(changed)
+        self._untaken = union_regions([self.changed, self._untaken])
         return self.height, self.colour
 
     def take_changed(self) -> tuple[slice, slice] | None:

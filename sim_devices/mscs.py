@@ -333,15 +333,18 @@ WINDOW_BLOCK_PX = 8
 EMPTY_WINDOW = (slice(0, 0), slice(0, 0))
 
 
-def _union(a: tuple[slice, slice], b: tuple[slice, slice] | None) -> tuple[slice, slice]:
-    """The smallest window holding the image windows ``a`` and ``b`` (either may be empty)."""
-    if b is None or b[0].stop <= b[0].start or b[1].stop <= b[1].start:
-        return a
-    if a[0].stop <= a[0].start or a[1].stop <= a[1].start:
-        return b
+def union_regions(regions: list[tuple[slice, slice] | None]) -> tuple[slice, slice] | None:
+    """The smallest (row slice, column slice) region holding ``regions``: image windows or grid
+    regions; None and empty ones are skipped, one with unset bounds means all of it. None if
+    nothing is left."""
+    boxes = [b for b in regions if b is not None and (b[0].start is None or b[0].stop > b[0].start)]
+    if not boxes:
+        return None
+    if any(b[0].start is None for b in boxes):
+        return (slice(None), slice(None))
     return (
-        slice(min(a[0].start, b[0].start), max(a[0].stop, b[0].stop)),
-        slice(min(a[1].start, b[1].start), max(a[1].stop, b[1].stop)),
+        slice(min(b[0].start for b in boxes), max(b[0].stop for b in boxes)),
+        slice(min(b[1].start for b in boxes), max(b[1].stop for b in boxes)),
     )
 
 
@@ -652,9 +655,9 @@ class StereoRenderer:
         raw, t_map, gx_map, gy_map = self._scene[cam]
         fresh = self._window_for(cam, changed)
         pending = self._pending.pop(cam, None)
-        win = _union(fresh, None if pending is None else pending[0])
-        if win[0].stop <= win[0].start or win[1].stop <= win[1].start:
-            return raw, t_map, win
+        win = union_regions([fresh, None if pending is None else pending[0]])
+        if win is None:
+            return raw, t_map, EMPTY_WINDOW
         t, gx, gy = t_map[win], gx_map[win], gy_map[win]
         still_moving = False
         for _ in range(max(self.height_iterations, 1) if height is not None else 1):
