@@ -39,10 +39,12 @@ ROI_RADIUS_MM = 4.8
 # The detector's 6.5 mm crop half side plus its window padding (0.4 mm); the renderer redraws
 # the pixels seeing 1 mm around this square, which covers SGBM's disparity range (+-1 mm) too.
 ANIMATE_HALF_MM = 7.0
-# The egg's sinking on its clamp is redrawn when it changed by this much: the renderer's own
-# tolerance (mscs.CONVERGED_MM). A whole-egg shift moves the flap and the shell around it alike,
-# so it never shows as deflection, but redrawing it retraces every pixel.
-SHIFT_STEP_MM = 1e-3
+# The egg's sinking on its clamp, and the flap's pose, are redrawn when some point of them moved
+# by this much since they were last drawn: the renderer's own tolerance (mscs.CONVERGED_MM), and
+# a fiftieth of the detector's 0.02 mm accuracy. A whole-egg shift moves the flap and the shell
+# around it alike, so it never shows as deflection, but redrawing it retraces every pixel; the
+# drill's thrust flexes the flap by less than this through most of a drilling pass.
+MOVE_STEP_MM = 1e-3
 
 
 @dataclass
@@ -134,6 +136,7 @@ class StereoScene:
         rr = np.hypot(rx, ry)
         g = world._groove
         self.inside = rr < g.r  # moves with the flap (the groove's inner half too)
+        self._flap_reach_mm = float(g.r)  # how far a flap cell lies from the tilt axes, at most
         self.rx = rx[self.inside].astype(np.float32)
         self.ry = ry[self.inside].astype(np.float32)
         u = rr - g.r
@@ -180,7 +183,7 @@ class StereoScene:
         g = w._groove
         changed: list[tuple[slice, slice]] = []
         shift = w._clamp_shift_mm()
-        if abs(shift - self._shift) > SHIFT_STEP_MM:
+        if abs(shift - self._shift) > MOVE_STEP_MM:
             self._shift = shift
             cv2.subtract(self.base_height, float(shift), dst=self.height)
             changed.append((slice(None), slice(None)))  # the whole egg sank or rose
@@ -191,9 +194,11 @@ class StereoScene:
             if last_depth is None or moved.size:
                 changed.append(_box(self.band_rows[moved], self.band_cols[moved]))
         q = w._flap_q()
-        if not np.array_equal(q, self._q):
+        dq = np.abs(np.asarray(q, dtype=float) - self._q)
+        if dq[0] + (dq[1] + dq[2]) * self._flap_reach_mm > MOVE_STEP_MM:
             self._q = np.array(q, dtype=float)
             changed.append(self.inside_box)
+        q = self._q  # the pose drawn
         if changed or depth is not last_depth:  # else the height map is the last frame's
             roi_h = self.base_roi_h - np.float32(self._shift)
             roi_h[self.band] -= depth

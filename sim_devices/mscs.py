@@ -455,7 +455,8 @@ class StereoRenderer:
         self._last: dict[int, tuple[np.ndarray, float, float]] = {}
         self._last_out: dict[int, np.ndarray] = {}
         self._scene: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._pending: dict[int, tuple[tuple[slice, slice], int]] = {}  # window, frames left
+        # Per camera, the windows still catching up: (window, frames left) each.
+        self._pending: dict[int, list[tuple[tuple[slice, slice], int]]] = {}
         self._windows: dict[tuple[int, ...], tuple[slice, slice]] = {}
         self._blocks: dict[int, tuple[np.ndarray, ...]] = {}
         self._shadow_k: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -654,8 +655,8 @@ class StereoRenderer:
         the image window traced."""
         raw, t_map, gx_map, gy_map = self._scene[cam]
         fresh = self._window_for(cam, changed)
-        pending = self._pending.pop(cam, None)
-        win = union_regions([fresh, None if pending is None else pending[0]])
+        pending = self._pending.pop(cam, [])
+        win = union_regions([fresh] + [w for w, _ in pending])
         if win is None:
             return raw, t_map, EMPTY_WINDOW
         t, gx, gy = t_map[win], gx_map[win], gy_map[win]
@@ -669,9 +670,14 @@ class StereoRenderer:
             still_moving = np.count_nonzero(step > CONVERGED_MM) > few
             if np.count_nonzero(step > STEP_AGAIN_MM) <= few:
                 break
-        frames_left = CATCH_UP_FRAMES if fresh[0].stop > fresh[0].start else pending[1] - 1
-        if still_moving and height is not None and frames_left > 0:
-            self._pending[cam] = (win, frames_left)
+        if still_moving and height is not None:
+            # Each window counts its own frames down, so a change in every frame (a groove
+            # being cut) does not keep an old, larger window (a sinking egg's) traced for ever.
+            catching_up = [(w, n - 1) for w, n in pending if n > 1]
+            if fresh[0].stop > fresh[0].start:
+                catching_up.append((fresh, CATCH_UP_FRAMES))
+            if catching_up:
+                self._pending[cam] = catching_up
         t_map[win], gx_map[win], gy_map[win] = t, gx, gy
         raw[win] = cv2.remap(colour, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return raw, t_map, win

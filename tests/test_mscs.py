@@ -179,6 +179,35 @@ def test_a_change_is_caught_up_in_the_frames_after_it(calib, scene):
     assert np.array_equal(again, later)
 
 
+def test_a_window_catches_up_for_a_few_frames_even_if_the_scene_changes_in_every_one(calib, scene):
+    """Each traced window counts its own catch-up frames down: a small change in every frame
+    (a groove being cut) must not keep a large window from an earlier change traced for ever."""
+    grid, base, _ = scene
+    x, y = grid.coords()
+    x, y = np.broadcast_arrays(x, y)
+    colour = mscs.shell_texture(grid, seed=5)
+    r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.0, height_iterations=1)
+    r.render(colour, base)
+    rr = np.hypot(x, y)
+    bump = 0.25 * np.cos(np.pi / 2 * np.clip((rr - 2.0) / 1.0, 0.0, 1.0)) ** 2  # as above
+    height = (base - bump).astype(np.float32)
+    box = tuple(slice(round((-5 - o) / grid.res_mm), round((5 - o) / grid.res_mm)) for o in
+                (grid.y0_mm, grid.x0_mm))  # fmt: skip
+    r.render(colour, height, changed=box)
+    ((big, _),) = r._pending[0]
+    pit = np.hypot(x - 6.0, y) < 0.8
+    rows, cols = np.nonzero(pit)
+    small = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
+    for _ in range(mscs.CATCH_UP_FRAMES + 2):
+        height = height.copy()
+        height[pit] -= 0.02  # the pit deepens by 20 um in every frame
+        r.render(colour, height, changed=small)
+    windows = [w for w, _ in r._pending.get(0, [])]
+    assert windows, "the pit is still moving, so its window catches up"
+    area = max((w[0].stop - w[0].start) * (w[1].stop - w[1].start) for w in windows)
+    assert area < 0.5 * (big[0].stop - big[0].start) * (big[1].stop - big[1].start), windows
+
+
 def test_changed_region_frames_track_a_gradually_pressed_flap(calib, scene):
     """Frame after frame the fast path's hits start from the last frame's: a flap pressed a
     little each frame stays at least as close to the converged surface as a full render."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim_devices import scorer
+from sim_devices import cameras, scorer
 from sim_devices.arm import MODE_VELOCITY
 from sim_devices.mscs import true_depth_rectified
 from sim_devices.scripted import Driver
@@ -57,6 +57,19 @@ def test_the_scene_reports_what_changed_since_the_last_frame() -> None:
     assert scene.changed == scene.inside_box
     scene.update()
     assert scene.changed is None
+    # Below the renderer's 1 um tolerance a move waits until it adds up: the height map keeps
+    # the pose last drawn, so the picture stays one consistent surface.
+    before = scene.height.copy()
+    step = np.array([0.6 * cameras.MOVE_STEP_MM, 0.0, 0.0])
+    world._q = world._q + step
+    scene.update()
+    assert scene.changed is None and np.array_equal(scene.height, before)
+    world._q = world._q + step
+    scene.update()
+    assert scene.changed == scene.inside_box and not np.array_equal(scene.height, before)
+    world._q = world._q + np.array([0.0, 0.3 * cameras.MOVE_STEP_MM, 0.0])  # a tilt, per mm
+    scene.update()
+    assert scene.changed == scene.inside_box  # 1.2 um at the rim, 4 mm from the axis
     g = world._groove
     g.depth[100:104] += 0.01
     g.version += 1
