@@ -36,9 +36,9 @@ if TYPE_CHECKING:
 GROOVE_SHALLOW_BGR = np.array([205.0, 208.0, 212.0], np.float32)  # cut bone, chalky
 GROOVE_DEEP_BGR = np.array([138.0, 132.0, 150.0], np.float32)  # membrane through thin bone
 ROI_RADIUS_MM = 4.8
-# The detector's 6.5 mm crop half side plus its window padding (0.4 mm); the renderer redraws
+# The detector's 5.5 mm crop half side plus its window padding (0.4 mm); the renderer redraws
 # the pixels seeing 1 mm around this square, which covers SGBM's disparity range (+-1 mm) too.
-ANIMATE_HALF_MM = 7.0
+ANIMATE_HALF_MM = 6.0
 # The egg's sinking on its clamp, and the flap's pose, are redrawn when some point of them moved
 # by this much since they were last drawn: the renderer's own tolerance (mscs.CONVERGED_MM), and
 # a fiftieth of the detector's 0.02 mm accuracy. A whole-egg shift moves the flap and the shell
@@ -260,7 +260,7 @@ class StereoCameraSource:
         half side around the window are rendered anew (the renderer's changed-region path: ray
         traced where the scene changed, fresh lighting and noise over the whole square); the
         rest of the image keeps the first frame's pixels. The Deflection Detector reads only its
-        crop (6.5 mm half side by default, plus the disparity margin), so this saves ~2/3 of the
+        crop (5.5 mm half side by default, plus the disparity margin), so this saves ~3/4 of the
         render without changing what it sees. None renders every pixel of every frame; a rig
         whose detector crop is larger must raise it."""
         from sim_devices.mscs import DrillBit, StereoRenderer, TaskGrid, simulated_calibration

@@ -157,7 +157,8 @@ def test_flap_out_of_view_is_invalid(rig, tmp_path):
     r = det.process(*rig.frame(deflection_mm=0.2))
     assert r.state == STATE_INVALID
     assert "out of the camera's view" in r.reason
-    # 20 mm: the path circle is cut by the image border, too little of the flap is in view.
+    # 20 mm: the path circle is cut by the image border, too little of the flap is in view (and
+    # the right image holds none of the crop's disparity range: the tracking ROI is empty).
     det = DeflectionDetector(moved_rig(tmp_path, 20.0))
     det.set_baseline(*rig.initial)
     r = det.process(*rig.frame(deflection_mm=0.2))

@@ -270,7 +270,10 @@ DeflectionResult DeflectionDetector::process(const cv::Mat& left, const cv::Mat&
 
   // Subtraction: register the current pair from the initial disparity (see the header).
   Frame f;
-  prepare(left, right, f, !params_.refine.enabled);
+  // Near the image border the right image may hold none of the crop's disparity range: then
+  // rectify the work images whole, as SGBM needs them.
+  const bool whole = !params_.refine.enabled || left_roi_.empty() || right_roi_.empty();
+  prepare(left, right, f, whole);
   stage("rectify");
   cv::Mat disp = params_.refine.enabled
                      ? refine_disparity(f.left_f, f.right_f, region_, base_disp_, params_.refine)
@@ -296,7 +299,9 @@ DeflectionResult DeflectionDetector::process(const cv::Mat& left, const cv::Mat&
   colour.copyTo(flood_image);
   flood_image.setTo(cv::Scalar::all(0), shell == 0);
   cv::bitwise_and(shell, base_shell_, shell);
-  if (params_.check_right_view) {
+  if (params_.check_right_view && right_roi_.empty()) {
+    shell.setTo(0);  // the right image sees none of the crop: no pixel's match can be shell
+  } else if (params_.check_right_view) {
     // A left pixel whose match in the right image is drill, shadow or groove is not shell there.
     const cv::Rect rr = right_roi_;
     const cv::Mat right_shell = shell_mask(f.right_colour(rr));

@@ -37,7 +37,7 @@ struct DetectorParams {
   cv::Point2d path_centre_px{480, 270};
   double path_radius_px = 130.0;
   // Preprocessing: a square crop centred on the path, half size in mm at the path's depth.
-  double crop_half_size_mm = 6.5;
+  double crop_half_size_mm = 5.5;
   SgbmParams sgbm;
   RefineParams refine;
   // Current pair: if registration from the baseline keeps less than this fraction of the

@@ -38,7 +38,7 @@ class PathConfig:
 class CropConfig:
     """Preprocessing: a fixed square around the path centre (left rectified image)."""
 
-    half_size_mm: float = field(default=6.5, metadata={"min": 0.5})
+    half_size_mm: float = field(default=5.5, metadata={"min": 0.5})
 
 
 @dataclass
