@@ -81,6 +81,10 @@ class DrillContact:
         )
         half = groove.u[-1]
         self._u_lo, self._u_hi = groove.u[0], half
+        # The radial grid as Python floats: numpy scalars are slow in per-step arithmetic.
+        self._u0 = float(groove.u[0])
+        self._du = float(groove.u[1] - groove.u[0])
+        self._n_u = len(groove.u)
 
     # ------------------------------------------------------------------------------------
     def step(self, tip: tuple[float, float, float], spindle: float, dt: float) -> ContactResult:
@@ -130,8 +134,8 @@ class DrillContact:
             bins = slice(i_c - n, i_c + n + 1)  # views, no copies (the common case)
         else:
             bins = np.arange(i_c - n, i_c + n + 1) % RING_BINS
-        j0 = max(math.floor((u_c - R - g.u[0]) / (g.u[1] - g.u[0])), 0)
-        j1 = min(math.ceil((u_c + R - g.u[0]) / (g.u[1] - g.u[0])) + 1, len(g.u))
+        j0 = max(math.floor((u_c - R - self._u0) / self._du), 0)
+        j1 = min(math.ceil((u_c + R - self._u0) / self._du) + 1, self._n_u)
         dx = g.cell_x[bins, j0:j1] - x
         dy = g.cell_y[bins, j0:j1] - y
         sq = R * R - (dx * dx + dy * dy)  # > 0 under the ball
@@ -153,8 +157,7 @@ class DrillContact:
             thin = pos & has_bone & (cap < self.params.breakthrough_mm)
             if thin.any():
                 depth = np.where(thin, t_cells, depth)
-                g.depth[bins, j0:j1] = depth
-                g.refresh_floor(bins)
+                g.deepen(bins, j0, j1, depth)
                 a = ball_depth - depth
                 cap = t_cells - depth
                 pos = a > 0
@@ -169,7 +172,7 @@ class DrillContact:
             self._w_prev = 0.0
             return ContactResult(region=REGION_GROOVE)
         a_bone = np.where(bone, a, -1.0)
-        k_max = int(np.argmax(a_bone))
+        k_max = int(a_bone.argmax())
         w_rigid = float(a_bone.flat[k_max])
         h_floor = float(cap.flat[k_max])  # bone under the deepest contact: what bends away
         # Load share of the flap: all of it inside the groove's inner edge, none outside it.
@@ -225,7 +228,8 @@ class DrillContact:
             # The ball reaches past no cell's bone (the usual case): V(w) = sum((a - w)+), and
             # the root of this water-filling problem is max_k S_k / (k + cc) over the k largest.
             top = np.sort(ak)[::-1]
-            return float(min(np.max(np.cumsum(top) / (np.arange(1, top.size + 1) + cc)), w_hi))
+            best = (top.cumsum() / (np.arange(1, top.size + 1) + cc)).max()
+            return float(min(best, w_hi))
         x1 = np.sort(ak)
         x2 = np.sort(x2)
         n = x1.size
@@ -256,8 +260,7 @@ class DrillContact:
         removed = float((new - depth).sum()) * g.cell_area
         if removed <= 0:
             return 0.0
-        g.depth[bins, j0:j1] = new
-        g.refresh_floor(bins)
+        g.deepen(bins, j0, j1, new)
         pen = g.floor[bins] - g.thickness[bins]
         if pen.max() > 0:
             g.membrane_cut[bins] = np.maximum(g.membrane_cut[bins], pen)
