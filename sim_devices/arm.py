@@ -115,7 +115,8 @@ class SimArm:
     # --- kinematics -----------------------------------------------------------------------
     @property
     def moving(self) -> bool:
-        if any(abs(v) > 1e-9 for v in self.vel):
+        v0, v1, v2 = self.vel
+        if abs(v0) > 1e-9 or abs(v1) > 1e-9 or abs(v2) > 1e-9:
             return True
         if self.mode == MODE_MOVE_TO or (self.mode == MODE_RETRACT):
             return _dist(self.pos, self.target) > self.cfg.position_tolerance_mm
@@ -156,7 +157,7 @@ class SimArm:
 
     def _in_workspace(self, p: list[float]) -> bool:
         lo, hi = self.cfg.workspace_min_mm, self.cfg.workspace_max_mm
-        return all(lo[k] <= p[k] <= hi[k] for k in range(3))
+        return lo[0] <= p[0] <= hi[0] and lo[1] <= p[1] <= hi[1] and lo[2] <= p[2] <= hi[2]
 
     def advance(self, dt: float) -> None:
         """Take due commands, move one step of ``dt`` and publish ARM_STATE when it is due."""
@@ -208,13 +209,17 @@ class SimArm:
                 desired = [v * s for v in desired]
         else:  # HOLD, STOP
             desired = [0.0, 0.0, 0.0]
-        dv = [desired[k] - self.vel[k] for k in range(3)]
-        n = math.sqrt(sum(d * d for d in dv))
+        # Scalars, not list comprehensions: this runs at every physics step (same arithmetic).
+        v0, v1, v2 = self.vel
+        d0, d1, d2 = desired[0] - v0, desired[1] - v1, desired[2] - v2
+        n = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         step = a_max * dt
         if n > step:
-            dv = [d * step / n for d in dv]
-        self.vel = [self.vel[k] + dv[k] for k in range(3)]
-        new = [self.pos[k] + self.vel[k] * dt for k in range(3)]
+            d0, d1, d2 = d0 * step / n, d1 * step / n, d2 * step / n
+        v0, v1, v2 = v0 + d0, v1 + d1, v2 + d2
+        self.vel = [v0, v1, v2]
+        p = self.pos
+        new = [p[0] + v0 * dt, p[1] + v1 * dt, p[2] + v2 * dt]
         if not self._in_workspace(new):
             lo, hi = self.cfg.workspace_min_mm, self.cfg.workspace_max_mm
             new = [min(max(new[k], lo[k]), hi[k]) for k in range(3)]

@@ -115,6 +115,7 @@ class Bus:
         self.lc = lc if lc is not None else open_lcm(url)
         self.stats = BusStats()
         self._subs: list[Subscription] = []
+        self._routes: dict[str, tuple[str, str]] = {}  # channel -> (full name, message type)
         self._clock = clock
 
     @classmethod
@@ -129,10 +130,16 @@ class Bus:
         return channel + self.suffix
 
     def publish(self, channel: str, msg: Any) -> None:
-        expected = channels.channel(channel).type_name
+        route = self._routes.get(channel)
+        if route is None:  # looked up once per channel: the lockstep runtime publishes ~250/s
+            route = self._routes[channel] = (
+                self.full_name(channel),
+                channels.channel(channel).type_name,
+            )
+        full_name, expected = route
         if type(msg).__name__ != expected:
             raise TypeError(f"channel {channel} carries {expected}, not {type(msg).__name__}")
-        self.lc.publish(self.full_name(channel), msg.encode())
+        self.lc.publish(full_name, msg.encode())
         self.stats.published[channel] += 1
 
     def subscribe(self, channel: str, handler: Callable[[Any], None]) -> Subscription:
