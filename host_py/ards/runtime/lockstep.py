@@ -68,7 +68,7 @@ class LockstepConfig:
     # rig (about 20-40 ms) rounded up to one frame period.
     vision_latency_s: float = field(default=0.05, metadata={"min": 0.0})
     # The exception monitor's frames: two monitor periods, so that the vision process renders
-    # and detects (~50 ms of wall time a frame) while the world is stepped (~40 ms a simulated
+    # and detects (~20 ms of wall time a frame) while the world is stepped (~30 ms a simulated
     # second of drilling) and the world does not wait for it. A crack is then seen up to this
     # much later than the rig would see it, plus up to one monitor period.
     vision_monitor_latency_s: float = field(default=2.0, metadata={"min": 0.0})
