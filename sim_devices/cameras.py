@@ -41,7 +41,7 @@ ROI_RADIUS_MM = 4.8
 ANIMATE_HALF_MM = 6.0
 # The egg's sinking on its clamp, and the flap's pose, are redrawn when some point of them moved
 # by this much since they were last drawn: the renderer's own tolerance (mscs.CONVERGED_MM), and
-# a fiftieth of the detector's 0.02 mm accuracy. A whole-egg shift moves the flap and the shell
+# a twentieth of the detector's 0.02 mm accuracy. A whole-egg shift moves the flap and the shell
 # around it alike, so it never shows as deflection, but redrawing it retraces every pixel; the
 # drill's thrust flexes the flap by less than this through most of a drilling pass.
 MOVE_STEP_MM = 1e-3
