@@ -157,7 +157,8 @@ class DrillContact:
             thin = pos & has_bone & (cap < self.params.breakthrough_mm)
             if thin.any():
                 depth = np.where(thin, t_cells, depth)
-                g.deepen(bins, j0, j1, depth)
+                g.depth[bins, j0:j1] = depth
+                g.refresh_floor(bins)
                 a = ball_depth - depth
                 cap = t_cells - depth
                 pos = a > 0
@@ -260,7 +261,8 @@ class DrillContact:
         removed = float((new - depth).sum()) * g.cell_area
         if removed <= 0:
             return 0.0
-        g.deepen(bins, j0, j1, new)
+        g.depth[bins, j0:j1] = new
+        g.refresh_floor(bins)
         pen = g.floor[bins] - g.thickness[bins]
         if pen.max() > 0:
             g.membrane_cut[bins] = np.maximum(g.membrane_cut[bins], pen)

@@ -76,14 +76,6 @@ class Groove:
             self.floor[bins] = self.depth[bins].max(axis=1)
         self.version += 1
 
-    def deepen(self, bins: np.ndarray | slice, j0: int, j1: int, new: np.ndarray) -> None:
-        """Set the depth of the cells (bins, j0:j1) to ``new``, nowhere shallower than before
-        (a cut), and the floor with it: the same as ``refresh_floor(bins)`` at a third of the
-        cost, which counts in the drill's contact at every physics step."""
-        self.depth[bins, j0:j1] = new
-        self.floor[bins] = np.maximum(self.floor[bins], new.max(axis=1))
-        self.version += 1
-
     def fracture(self, bins: np.ndarray) -> None:
         self.fractured[bins] = True
         self.structure_version += 1

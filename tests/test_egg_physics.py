@@ -169,17 +169,3 @@ def test_same_seed_same_world_different_seed_different_world() -> None:
 
     assert run(11) == run(11)
     assert run(11) != run(12)
-
-
-def test_a_cut_keeps_the_floor_the_deepest_cell_of_each_bin() -> None:
-    # The drill's contact deepens cells through Groove.deepen, which raises the floor from the
-    # cut cells alone; it must agree with recomputing it from every cell of the bins.
-    groove = World("near-complete-attached", 4)._groove
-    rng = np.random.default_rng(7)
-    for bins in (slice(100, 123), np.arange(1015, 1038) % len(groove.floor)):
-        version = groove.version
-        new = groove.depth[bins, 5:17] + rng.uniform(0.0, 0.05, (23, 12))
-        groove.deepen(bins, 5, 17, new)
-        assert groove.version == version + 1
-        assert np.array_equal(groove.depth[bins, 5:17], new)
-        assert np.array_equal(groove.floor, groove.depth.max(axis=1))
