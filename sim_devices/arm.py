@@ -68,6 +68,7 @@ class SimArm:
         self._bus: Any = None
         self._next_publish = 0.0
         self.published = 0
+        self._frozen_state: Any = None  # the ARM_STATE an arm_state_frozen fault keeps sending
 
     # --- LCM side ---------------------------------------------------------------------------
     def attach(self, bus: Any) -> None:
@@ -107,6 +108,13 @@ class SimArm:
             self.spindle_cmd = False
             self.mode = MODE_STOP
             self.target = list(self.pos)
+
+    def freeze_state(self) -> None:
+        """ARM_STATE from now on repeats this state (with fresh times) while the arm moves on."""
+        self._frozen_state = self.state_message()
+
+    def thaw_state(self) -> None:
+        self._frozen_state = None
 
     def clear_fault(self) -> None:
         self._drive_fault = False
@@ -176,7 +184,12 @@ class SimArm:
         if not self._drive_fault:
             self._move(dt)
         if self._bus is not None and now + 1e-9 >= self._next_publish:
-            self._bus.publish(self._state_channel, self.state_message())
+            msg = self._frozen_state
+            if msg is None:
+                msg = self.state_message()
+            else:
+                msg.utime = round(now * 1e6)
+            self._bus.publish(self._state_channel, msg)
             self.published += 1
             period = 1.0 / self.cfg.publish_hz
             self._next_publish = max(self._next_publish + period, now + 0.5 * period)

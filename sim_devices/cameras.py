@@ -3,7 +3,8 @@
 ``StereoCameraSource.read()`` -> ``StereoFrame(utime, seq, left, right)`` (540 x 960 BGR each)
 and ``OverviewCameraSource.read()`` -> ``OverviewFrame(utime, seq, image)`` (2160 x 3840 BGR).
 ``read()`` returns None until the next frame is due (20 Hz and 30 Hz by default), like a camera
-that has not exposed a new frame yet. Under the ``camera_freeze`` fault both return their last
+that has not exposed a new frame yet. Under ``stereo_repeat`` the stereo camera sends its last
+images again under a new seq and utime. Under the ``camera_freeze`` fault both return their last
 frame again (same seq and utime), as a stalled driver does.
 
 The stereo scene is built on the MSCS renderer's task grid (sim_devices.mscs): height = the
@@ -327,6 +328,11 @@ class StereoCameraSource:
             return p.last
         if not p.due():
             return None
+        w = self.world
+        if p.last is not None and w.faults.specs and w.faults.active("stereo_repeat", w.t):
+            utime, seq = p.stamp()  # the last images again, as a new frame
+            p.last = StereoFrame(utime, seq, p.last.left, p.last.right)
+            return p.last
         left, right = self.render_now()
         utime, seq = p.stamp()
         p.last = StereoFrame(utime, seq, left, right)

@@ -46,11 +46,19 @@ class Snapshots:
     must then apply every snapshot, in order."""
 
     def __init__(self, rows_only: bool = False) -> None:
+        self._faults_sent = 0  # faults injected after the mirror was built go in a snapshot
         self._groove_version: tuple[int, int] | None = None
         self._rows_only = rows_only
         self._sent_depth: np.ndarray | None = None
 
     def take(self, world: Any) -> dict[str, Any]:
+        snap = self._take(world)
+        if len(world.faults.specs) != self._faults_sent:
+            snap["faults"] = list(world.faults.specs)
+            self._faults_sent = len(world.faults.specs)
+        return snap
+
+    def _take(self, world: Any) -> dict[str, Any]:
         g = world._groove
         version = (g.version, g.structure_version)
         changed = version != self._groove_version
@@ -75,7 +83,11 @@ class Snapshots:
 
 
 def apply(world: Any, snap: dict[str, Any]) -> None:
+    from sim_devices.faults import FaultSchedule
+
     world.t = snap["t"]
+    if "faults" in snap:
+        world.faults = FaultSchedule(snap["faults"])
     world._q = snap["q"]
     world._f_now = snap["f_now"]
     tip = snap["tip"]

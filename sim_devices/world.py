@@ -7,8 +7,9 @@ exposes device-boundary objects only:
 
 * ``world.arm``: the sim arm; ``world.attach_bus(bus)`` puts it on ARM_COMMAND / ARM_STATE;
 * ``world.force_input_n(t)``: the vertical force on the load cell at time t (contact force plus
-  cutting ripple, with force faults applied), which drives the load-cell model -> ADS1115 or CAN
-  node (``world.ads1115()``, ``world.can_node(...)``);
+  cutting ripple and knocks), which drives the load-cell model and its output stage (where the
+  stuck, rail, drift and gain faults act) -> ADS1115 or CAN node (``world.ads1115()``,
+  ``world.can_node(...)``);
 * ``world.stereo_camera()`` and ``world.overview_camera()``: camera sources.
 
 Ground truth (remaining bone, membrane damage, detachability) is read only through
@@ -40,7 +41,11 @@ class WorldEvent:
     detail: str
 
 
-MAX_EVENTS = 500  # a long trial's fracture events are merged past this
+MAX_EVENTS = 500
+ARM_FAULTS = (
+    "arm_fault",
+    "arm_state_frozen",
+)  # faults the world applies to the sim arm  # a long trial's fracture events are merged past this
 
 
 @dataclass
@@ -100,7 +105,7 @@ class World:
         self.arm = SimArm(self.config.arm, clock=self.clock, seed=seed)
         self._arm_fault_applied: set[int] = set()
         self._arm_fault_done: set[int] = set()
-        self._stuck_value: float | None = None
+        self.foreign_sampler: Any = None  # the second_sampler fault's publisher, once on a bus
         if bus is not None:
             self.attach_bus(bus)
 
@@ -109,7 +114,10 @@ class World:
         return self.t
 
     def attach_bus(self, bus: Any) -> None:
+        from sim_devices.devices import ForeignSampler
+
         self.arm.attach(bus)
+        self.foreign_sampler = ForeignSampler(self, bus)
 
     def make_bus(self, url: str = "memq://", suffix: str = "") -> Any:
         """A Bus on the world's clock (memq:// for lockstep) with the arm attached."""
@@ -147,15 +155,23 @@ class World:
         self._steps += 1
         self.t = self._t0 + self._steps * h
         for idx, spec in enumerate(self.faults.specs):
-            if spec.name != "arm_fault" or idx in self._arm_fault_done:
+            if spec.name not in ARM_FAULTS or idx in self._arm_fault_done:
                 continue
             if spec.active(self.t) and idx not in self._arm_fault_applied:
                 self._arm_fault_applied.add(idx)
-                self.arm.set_fault(message=f"drive fault (injected at {spec.start_s:.3f} s)")
+                if spec.name == "arm_fault":
+                    self.arm.set_fault(message=f"drive fault (injected at {spec.start_s:.3f} s)")
+                else:
+                    self.arm.freeze_state()
             elif idx in self._arm_fault_applied and not spec.active(self.t):
                 self._arm_fault_done.add(idx)
-                self.arm.clear_fault()
+                if spec.name == "arm_fault":
+                    self.arm.clear_fault()
+                else:
+                    self.arm.thaw_state()
         self.arm.advance(h)
+        if self.foreign_sampler is not None:
+            self.foreign_sampler.step(self.t)
         res = self._contact.step(self.arm.tip(), self.arm.spindle, h)
         if res.cutting:
             res.force_n *= self._slope_drag_factor()
@@ -255,14 +271,10 @@ class World:
         return f
 
     def force_input_n(self, t: float | None = None) -> float:
-        """The force the load cell sees at t: contact force with force faults applied."""
+        """The force the load cell sees at t: contact force with the knocks (force_spike) added.
+        The faults of the sensor's output stage act after the load cell (devices.SensorOutput)."""
         t = self.t if t is None else t
         f = self.contact_force_n(t)
-        if self.faults.active("stuck_sensor", t):
-            if self._stuck_value is None:
-                self._stuck_value = f
-            return self._stuck_value
-        self._stuck_value = None
         for spec in self.faults.active_specs("force_spike", t):
             f += spec.magnitude if spec.magnitude is not None else 1.5
         return f

@@ -173,15 +173,28 @@ def test_arm_link_guard() -> None:
     assert [m.seq for m in sent] == [1, 2, 2]
 
 
+class _Samples:
+    """FORCE samples as one sampler sends them: its identity, a sequence that goes up."""
+
+    def __init__(self, source_id: int = 7) -> None:
+        self.source_id, self.seq = source_id, 0
+
+    def __call__(self, force_n: float, status: int = 0) -> object:
+        f = Force()
+        self.seq += 1
+        f.force_n, f.status, f.seq, f.source_id = force_n, status, self.seq, self.source_id
+        return f
+
+
 def test_safety_monitor_decisions() -> None:
     cfg = SafetyConfig()
     mon = SafetyMonitor(cfg)
-    f = Force()
-    f.force_n, f.status = 3.0, 0
-    assert mon.on_force(f, 0.0) is None  # not armed before the trial's devices appeared
+    sample = _Samples()
+    assert mon.on_force(sample(3.0), 0.0) is None  # not armed before the devices appeared
     mon.arm_watchdogs()
-    assert "hard limit" in (mon.on_force(f, 0.0) or "")
-    f.force_n = 0.1
+    assert "hard limit" in (mon.on_force(sample(3.0), 0.0) or "")
+    assert "stuck" in (mon.on_force(sample(0.1, Force.STATUS_STUCK), 0.0) or "")
+    f = sample(0.1)
     assert mon.on_force(f, 0.0) is None
     a = ArmState()
     a.fault, a.fault_message = 0, ""
@@ -190,14 +203,56 @@ def test_safety_monitor_decisions() -> None:
     mon.on_deflection(0.0)
     assert mon.check(3 / 128 - 1e-4) is None
     assert "no FORCE" in (mon.check(3 / 128 + 1e-4) or "")
-    mon.on_force(f, 0.2)
+    mon.on_force(sample(0.1), 0.2)
     a2 = ArmState()
     a2.fault, a2.fault_message = 0, ""
     mon.on_arm_state(a2, 0.2)
     assert mon.check(0.2) is None
-    mon.on_force(f, 0.51)
+    mon.on_force(sample(0.1), 0.51)
     mon.on_arm_state(a2, 0.51)
     assert "DEFLECTION" in (mon.check(0.51) or "")
     # a new phase gives the camera a fresh grace period (it may change rate)
     mon.enter(Phase.DRILLING, 0.51)
     assert mon.check(0.51) is None
+
+
+def test_a_second_force_source_or_a_backward_sequence_trips_and_a_restart_does_not() -> None:
+    cfg = SafetyConfig()
+    mon = SafetyMonitor(cfg)
+    ours, theirs = _Samples(1), _Samples(2)
+    assert mon.on_force(ours(0.0), 0.00) is None
+    # Idle: another source is noted (a trial that starts while it lasts is stopped at once) ...
+    assert mon.on_force(theirs(0.0), 0.01) is None
+    mon.arm_watchdogs()
+    assert "second FORCE source" in mon.sources.live_conflict(0.02)
+    assert mon.on_force(ours(0.0), 0.02) is None
+    # ... and while armed it trips on its first sample; its samples never feed the watchdog.
+    assert "second FORCE source" in (mon.on_force(theirs(0.0), 0.03) or "")
+    assert mon.last_force == 0.02
+    assert mon.sources.live_conflict(0.03 + cfg.source_quiet_s + 0.01) == ""
+    # A replay of our own samples: the sequence goes backwards.
+    old = Force()
+    old.seq, old.source_id, old.force_n, old.status = 1, 1, 0.0, 0
+    assert "backwards" in (mon.on_force(old, 0.04) or "")
+    # Our sampler restarted (a new identity after it fell silent): taken over, no trip.
+    restarted = _Samples(3)
+    assert mon.on_force(restarted(0.0), 0.04 + cfg.source_quiet_s + 0.1) is None
+    assert mon.sources.source_id == 3
+
+
+def test_a_frozen_arm_state_trips_only_while_it_reports_motion() -> None:
+    mon = SafetyMonitor(SafetyConfig())
+    mon.arm_watchdogs()
+
+    def state(t: float, x: float, vx: float) -> object:
+        a = ArmState()
+        a.utime, a.fault, a.fault_message = int(t * 1e6), 0, ""
+        a.tip_mm, a.tip_velocity_mm_s = [x, 0.0, 1.0], [vx, 0.0, 0.0]
+        return a
+
+    assert mon.on_arm_state(state(0.00, 0.0, 0.0), 0.00) is None
+    assert mon.on_arm_state(state(0.01, 0.0, 0.0), 0.01) is None  # at rest: the same tip
+    assert mon.on_arm_state(state(0.02, 0.0, 0.05), 0.02) is None  # starts moving
+    assert mon.on_arm_state(state(0.03, 0.0005, 0.05), 0.03) is None
+    assert mon.on_arm_state(state(0.04, 0.0005, 0.05), 0.04) is None  # one repeat: not yet
+    assert "ARM_STATE frozen" in (mon.on_arm_state(state(0.05, 0.0005, 0.05), 0.05) or "")

@@ -318,6 +318,7 @@ def fast_config(**sections) -> WorkflowConfig:
     cfg.motion.approach_speed_mm_s = 5.0
     cfg.motion.settle_s = 0.05
     cfg.touch_off.speed_mm_s = 1.0
+    cfg.touch_off.contact_speed_mm_s = 1.0
     cfg.touch_off.ring_points = 4
     cfg.drilling.feed_mm_s = 10.0
     cfg.drilling.plunge_mm_s = 1.0

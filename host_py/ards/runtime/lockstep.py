@@ -150,19 +150,15 @@ class LockstepTrial:
         from ards.sampler.ads1115 import Ads1115Source
         from ards.sampler.config import SamplerConfig
         from ards.sampler.core import Sampler
-        from sim_devices.ads1115 import Ads1115Emulator
-        from sim_devices.devices import make_loadcell
+        from sim_devices.devices import default_osc_error, make_ads1115
 
-        w = self.world
-        cell = make_loadcell(w)
         osc = self.rt.osc_error
         if osc is None:
-            osc = float(np.random.default_rng([self.seed, 0xAD5]).uniform(-0.08, 0.08))
-        # The chip runs on the runtime's clock, which the sampler moves conversion by conversion.
-        chip = Ads1115Emulator(cell.volts, clock=self.clock, osc_error=osc, sleep=lambda s: None)
-        for spec in w.faults.specs:
-            if spec.name == "sensor_dropout":
-                chip.inject("nack", at=spec.start_s, duration=spec.duration_s)
+            osc = default_osc_error(self.seed)
+        # The chip runs on the runtime's clock, which the sampler moves conversion by conversion;
+        # it listens to the world's faults, so a dropout injected mid-trial reaches it too.
+        chip = make_ads1115(self.world, osc, clock=self.clock, sleep=lambda s: None)
+        cell = chip.loadcell
         scfg = SamplerConfig(
             source="sim", sensitivity=cell.sensitivity_v_per_n, offset=cell.offset_v
         )
@@ -179,7 +175,9 @@ class LockstepTrial:
             name="sim",
         )
         self.chip = chip
-        sampler = Sampler(source, self.bus, scfg, clock=self.clock)
+        # The identity comes from the seed, so that a trial (and its log) is reproducible.
+        sampler_id = int(np.random.default_rng([self.seed, 0x51D]).integers(1, 2**62))
+        sampler = Sampler(source, self.bus, scfg, clock=self.clock, source_id=sampler_id)
         sampler.start()
         return sampler
 

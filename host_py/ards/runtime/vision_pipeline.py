@@ -188,6 +188,7 @@ class PipelinedVision:
         worker_stats = self._results.recv()
         self.stats.frames_read = worker_stats.frames_read
         self.stats.frames_stale = worker_stats.frames_stale
+        self.stats.frames_repeated = worker_stats.frames_repeated
         self.stats.frames_dropped = worker_stats.frames_dropped
         self._proc.join(timeout=10.0)
         if self._proc.is_alive():

@@ -5,6 +5,7 @@ simulated clock) or in its own real-time loop (``run``); the logic is the same."
 from __future__ import annotations
 
 import math
+import os
 import time
 from array import array
 from collections import deque
@@ -15,6 +16,7 @@ from typing import Any
 from ards import channels
 from ards.lcm_bus import Bus
 from ards.sampler.config import SamplerConfig
+from ards.sampler.plausibility import StuckDetector
 from ards.sampler.source import Reading, Source
 
 # The status bits (force_sample_t.STATUS_*), states (sampler_status_t.STATE_*) and commands
@@ -61,8 +63,13 @@ class Sampler:
         bus: Bus,
         config: SamplerConfig | None = None,
         clock: Callable[[], float] = time.monotonic,
+        source_id: int | None = None,
     ) -> None:
+        """``source_id``: this sampler's identity in every FORCE and SAMPLER_STATUS; a fresh
+        random one per start of the process unless given (the lockstep runtime derives it from
+        the seed, so a trial is reproducible)."""
         self.source = source
+        self.source_id = source_id if source_id is not None else _boot_identity()
         self.bus = bus
         self.config = config or SamplerConfig()
         self.clock = clock
@@ -75,9 +82,12 @@ class Sampler:
         self._running = False
         self._stopped_by_command = False
         self._window: deque[tuple[float, int]] = deque()  # (t_read, seq) for the rate
-        self._recent: deque[tuple[float, float]] = deque()  # (t_read, untared force) for tare
+        # (t_read, untared force, raw code) over the tare window: the tare and the noise floor
+        self._recent: deque[tuple[float, float, int]] = deque()
+        self.stuck = StuckDetector()
+        self._floor_pending = True  # the noise floor is measured once the first window is full
         self._next_status = clock()
-        self._reported_health: tuple[int, str] | None = None  # the source's, at the last status
+        self._reported_health: tuple[Any, ...] | None = None  # _health_key() at the last status
         self._force_cls = channels.channel(channels.FORCE).msg_class
         self._status_cls = channels.channel(channels.SAMPLER_STATUS).msg_class
         self._command_cls = channels.channel(channels.SAMPLER_COMMAND).msg_class
@@ -115,7 +125,7 @@ class Sampler:
                 published += 1
         if self.clock() >= self._next_status:
             self.publish_status()
-        elif self._running and self.source.health() != self._reported_health:
+        elif self._running and self._health_key() != self._reported_health:
             # A fault, or the recovery from one, goes out at once: a short one (a stuck value
             # for 0.4 s) could otherwise be overwritten before the next 1 Hz status.
             self.publish_status(scheduled=False)
@@ -216,6 +226,8 @@ class Sampler:
             status |= cls.STATUS_DEGRADED
         if r.lost_before:
             status |= cls.STATUS_GAP_BEFORE
+        if self.stuck.observe(r.raw):
+            status |= cls.STATUS_STUCK
         msg = cls()
         msg.utime = int(self.clock() * 1e6)
         msg.utime_sample = int(r.t_read * 1e6)
@@ -224,14 +236,22 @@ class Sampler:
         msg.volts = r.volts
         msg.force_n = force_untared - self.tare_n
         msg.status = status
+        msg.source_id = self.source_id
         self.bus.publish(channels.FORCE, msg)
         self._publish_delay_s.append(self.clock() - r.t_read)
         self._window.append((r.t_read, self._seq))
         while self._window and self._window[0][0] < r.t_read - RATE_WINDOW_S:
             self._window.popleft()
-        self._recent.append((r.t_read, force_untared))
-        while self._recent and self._recent[0][0] < r.t_read - max(self.config.tare_seconds, 0):
+        self._recent.append((r.t_read, force_untared, r.raw))
+        window = max(self.config.tare_seconds, 0)
+        if self._floor_pending and r.t_read - self._recent[0][0] >= window * 0.99:
+            self._floor_pending = not self._measure_noise_floor()
+        while self._recent and self._recent[0][0] < r.t_read - window:
             self._recent.popleft()
+
+    def _measure_noise_floor(self) -> bool:
+        """The stuck check's noise floor from the tare window; False when it is too short."""
+        return self.stuck.calibrate([c for _, _, c in self._recent]) is not None
 
     def rate_measured_hz(self) -> float:
         """Conversions per second (lost ones included) over the last RATE_WINDOW_S."""
@@ -240,12 +260,26 @@ class Sampler:
         (t0, s0), (t1, s1) = self._window[0], self._window[-1]
         return (s1 - s0) / (t1 - t0) if t1 > t0 else 0.0
 
+    def _stuck_now(self) -> bool:
+        floor = self.stuck.floor
+        return floor is not None and floor.run_codes > 0 and self.stuck.run >= floor.run_codes
+
+    def _health_key(self) -> tuple[Any, ...]:
+        """What a status reports that changes with a fault: the source's health, a stuck run."""
+        return (*self.source.health(), self._stuck_now())
+
     def state(self) -> tuple[int, str]:
         states = self._status_cls
         if not self._running:
             stopped = self._stopped_by_command
             return (states.STATE_STOPPED if stopped else states.STATE_IDLE), self.message
         state, why = self.source.health()
+        floor = self.stuck.floor
+        if floor is not None and self._stuck_now():
+            return states.STATE_DEGRADED, (
+                f"reading stuck: {self.stuck.run} identical codes in a row "
+                f"(noise floor {floor.codes_rms:.1f} codes rms allows {floor.run_codes - 1})"
+            )
         if self.message and state == states.STATE_RUNNING:
             return state, self.message
         return state, why
@@ -255,7 +289,7 @@ class Sampler:
         later), else an extra one for a change of health."""
         now = self.clock()
         state, why = self.state()
-        self._reported_health = self.source.health() if self._running else None
+        self._reported_health = self._health_key() if self._running else None
         msg = self._status_cls()
         msg.utime = int(now * 1e6)
         msg.source = self.source.name
@@ -267,6 +301,10 @@ class Sampler:
         msg.tare_n = float(self.tare_n)
         msg.state = state
         msg.message = why
+        msg.source_id = self.source_id
+        floor = self.stuck.floor
+        msg.noise_codes_rms = floor.codes_rms if floor is not None else 0.0
+        msg.stuck_run_codes = floor.run_codes if floor is not None else 0
         if why == self.message:
             self.message = ""  # a command's answer is reported once
         self.bus.publish(channels.SAMPLER_STATUS, msg)
@@ -285,7 +323,8 @@ class Sampler:
             if not self._recent:
                 self.message = "tare refused: no samples in the tare window"
             else:
-                self.tare_n = sum(f for _, f in self._recent) / len(self._recent)
+                self.tare_n = sum(f for _, f, _ in self._recent) / len(self._recent)
+                self._measure_noise_floor()
                 self.message = f"tared at {self.tare_n:.4f} N over {len(self._recent)} samples"
         elif msg.command == commands.COMMAND_START:
             if not self._running:
@@ -324,6 +363,11 @@ class Sampler:
             "publish_delay_p50_ms": _percentile(self._publish_delay_s, 50) * 1e3,
             "publish_delay_p99_ms": _percentile(self._publish_delay_s, 99) * 1e3,
         }
+
+
+def _boot_identity() -> int:
+    """A random positive 63-bit identity: another sampler, or this one restarted, differs."""
+    return int.from_bytes(os.urandom(8), "big") >> 1
 
 
 def _percentile(values: array, q: float) -> float:

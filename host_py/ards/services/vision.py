@@ -11,10 +11,13 @@ camera's own pacing. Images never go on the bus (DESIGN.md section 2).
 
 from __future__ import annotations
 
+import hashlib
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
+
+import numpy as np
 
 from ards import channels
 from ards.lcm_bus import Bus
@@ -47,12 +50,16 @@ class VisionStats:
     frames_processed: int = 0
     frames_dropped: int = 0  # gaps in the camera's frame counter
     frames_stale: int = 0  # the same frame again (a frozen camera)
+    frames_repeated: int = 0  # the same images under a new seq (a driver re-sending a buffer)
     frames_skipped: int = 0  # read but not processed because of the rate limit
     no_baseline: int = 0  # frames that came before a baseline was captured
     last_seq: int | None = None
+    last_digest: bytes = b""
 
     def count(self, frame: StereoFrame) -> bool:
-        """Count a frame just read: True if it is new, False if it repeats the last (stale)."""
+        """Count a frame just read: True if it is new, False if it repeats the last: the same
+        seq (stale), or the same images under a new seq (repeated: a real sensor's noise makes
+        two identical exposures impossible, so the detector must not read it as a new one)."""
         self.frames_read += 1
         if self.last_seq is not None:
             if frame.seq == self.last_seq:
@@ -61,7 +68,21 @@ class VisionStats:
             if frame.seq > self.last_seq + 1:
                 self.frames_dropped += frame.seq - self.last_seq - 1
         self.last_seq = frame.seq
+        digest = image_digest(frame)
+        if digest == self.last_digest:
+            self.frames_repeated += 1
+            return False
+        self.last_digest = digest
         return True
+
+
+def image_digest(frame: StereoFrame) -> bytes:
+    """A digest of a pair's pixels, every 4th row and column (a repeat is bit-identical)."""
+    h = hashlib.blake2b(digest_size=16)
+    for image in (frame.left, frame.right):
+        a = np.asarray(image)
+        h.update(np.ascontiguousarray(a[::4, ::4] if a.ndim >= 2 else a).tobytes())
+    return h.digest()
 
 
 class VisionService:

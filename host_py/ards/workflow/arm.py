@@ -40,6 +40,7 @@ class ArmLink:
         self.state_time: float | None = None
         self.last: Any = None  # latest arm_command_t sent
         self.last_sent = -math.inf
+        self.seq_sent_at = -math.inf  # when the latest seq was first sent (not a keep-alive)
         self.target: tuple[float, float, float] | None = None
         self.spindle_on = False
 
@@ -71,6 +72,12 @@ class ArmLink:
     def acknowledged(self) -> bool:
         return self.state is not None and self.state.seq_ack >= self.seq
 
+    def unacknowledged_s(self, now: float) -> float:
+        """How long the latest command has waited for ARM_STATE to acknowledge it (0: taken)."""
+        if self.seq == 0 or self.acknowledged():
+            return 0.0
+        return now - self.seq_sent_at
+
     def arrived(self, target: Sequence[float], tol_mm: float) -> bool:
         """The arm took the latest command, is at rest, and its tip is within tol of target."""
         return self.acknowledged() and not self.state.moving and self.distance_to(target) <= tol_mm
@@ -94,7 +101,7 @@ class ArmLink:
         msg.spindle_on = bool(spindle)
         self.bus.publish(channels.ARM_COMMAND, msg)
         self.last = msg
-        self.last_sent = self.clock()
+        self.last_sent = self.seq_sent_at = self.clock()
         self.spindle_on = bool(spindle)
         return self.seq
 

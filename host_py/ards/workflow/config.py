@@ -25,8 +25,15 @@ class TouchOffConfig:
     # Ring radii beyond the drilling circle's radius: on the outer shell, clear of the groove.
     ring_offsets_mm: list[float] = field(default_factory=lambda: [0.8, 1.6])
     centre: bool = False  # also touch the circle's centre (the flap: only on an undrilled egg)
-    speed_mm_s: float = field(default=0.25, metadata=POSITIVE)
+    speed_mm_s: float = field(default=0.25, metadata=POSITIVE)  # down to the surface's bound
+    # Below the upper bound of the surface the touch slows down: the force rises by the shell's
+    # stiffness (15-60 N/mm) times the travel until the arm has stopped (~25 ms after contact),
+    # so at 0.25 mm/s a touch ended at 0.2-0.4 N; at this speed it ends below 0.15 N.
+    contact_speed_mm_s: float = field(default=0.08, metadata=POSITIVE)
     contact_force_n: float = field(default=0.05, metadata=POSITIVE)  # |Fz| that means contact
+    # The touch stops when |Fz| plus its rise over this lead (the arm's latency and a sample)
+    # reaches contact_force_n, as the palpation press does.
+    stop_lead_s: float = field(default=0.02, metadata={"min": 0.0})
     # Each touch starts this far above an upper bound of the surface there: the origin's height
     # (the rings lie lower on a convex specimen; a 3 deg tilt lifts them at most 0.3 mm), or the
     # plane through the touches so far plus prediction_margin_mm (a plane misses an egg's
@@ -133,6 +140,12 @@ class PalpationConfig:
     max_press_depth_mm: float = field(default=0.45, metadata=POSITIVE)  # below the surface
     detachable_frames: int = field(default=2, metadata={"min": 1})  # consecutive, to decide
     zero_window_s: float = field(default=0.25, metadata=POSITIVE)  # force zero before a press
+    # A held reading that still has noise (the stuck-code check cannot see it): once the tip has
+    # advanced held_min_advance_mm past the first contact, the force must have risen by at least
+    # held_stiffness_ratio x the shell stiffness measured at touch-off x the advance (a free
+    # flap on its membrane rises at ~2 % of the shell's stiffness, so 0.3 % never misfires).
+    held_min_advance_mm: float = field(default=0.03, metadata=POSITIVE)
+    held_stiffness_ratio: float = field(default=0.003, metadata={"min": 0.0})  # 0 = off
 
     def validate(self) -> None:
         if self.min_detachable > self.num_points:
@@ -165,6 +178,20 @@ class SafetyConfig:
     drilling_deflection_timeout_s: float = field(default=5.0, metadata={"min": 0.0})  # 0 = off
     arm_state_timeout_s: float = field(default=0.25, metadata=POSITIVE)
     startup_timeout_s: float = field(default=5.0, metadata=POSITIVE)  # devices to appear
+    # A new ARM_COMMAND not acknowledged (ARM_STATE.seq_ack) within this: the arm, or its
+    # reports, are not following (a frozen state, a dead bridge that still publishes).
+    arm_ack_timeout_s: float = field(default=0.15, metadata=POSITIVE)
+    # ARM_STATE that repeats its tip to the bit this many times while it reports a velocity.
+    arm_frozen_states: int = field(default=2, metadata={"min": 1})
+    # A still tip in the air (the zero window before a touch or a press, the descent before
+    # contact): the reading's slope must stay within this (a drifting zero), N/s.
+    max_air_drift_n_s: float = field(default=0.025, metadata=POSITIVE)
+    # A load cell under a specimen is only ever pressed: a reading this far below the last air
+    # zero is a drifting or miscalibrated sensor, N (readings go down to -0.008 N in trials).
+    max_below_zero_n: float = field(default=0.10, metadata=POSITIVE)
+    # A FORCE source not heard for this long has gone; another identity after that is a
+    # restarted sampler (picked up while idle), before it a second source on the channel.
+    source_quiet_s: float = field(default=0.5, metadata=POSITIVE)
 
     @property
     def force_timeout_s(self) -> float:

@@ -68,6 +68,7 @@ TrajectoryMsg = message_class("trajectory_t")
 VisionCommand = message_class("vision_command_t")
 SupervisorCommand = message_class("supervisor_command_t")
 Deflection = message_class("deflection_t")
+ForceSample = message_class("force_sample_t")
 
 PENDING = WorkflowMsg.RESULT_PENDING
 DETACHABLE = WorkflowMsg.RESULT_DETACHABLE
@@ -134,6 +135,11 @@ class Supervisor:
         # a late or bursty delivery (a loaded host, a network hiccup) does not distort.
         self._force_hist: deque[tuple[float, float]] = deque(maxlen=512)
         self._air_zero = 0.0
+        self._air_zero_taken = False
+        # While the tip is pressed into the specimen (a touch-off, a palpation press): what the
+        # press is, for the checks that stop it on any sample the sampler cannot vouch for.
+        self._pressing: str | None = None
+        self.touch_stiffness: list[float] = []  # N/mm, one per touch-off that measured it
         self.deflection: Any = None  # latest deflection_t
         self._deflection_count = 0
         self._exception_streak = 0
@@ -178,7 +184,7 @@ class Supervisor:
         """Time-driven work: watchdogs, the trial's time cap, keep-alive, WORKFLOW at 10 Hz."""
         now = self.now
         if self.state.phase not in STOPPED and self.state.phase is not Phase.IDLE:
-            reason = self.safety.check(now)
+            reason = self.safety.check(now) or self._arm_not_following(now)
             if reason:
                 self._trip(reason)
             elif (
@@ -197,12 +203,29 @@ class Supervisor:
         if self._dirty or now - self._last_workflow >= 1.0 / self.cfg.workflow_rate_hz:
             self._publish_workflow()
 
+    def _arm_not_following(self, now: float) -> str | None:
+        if not self.safety.armed:
+            return None
+        late = self.arm.unacknowledged_s(now)
+        if late > self.cfg.safety.arm_ack_timeout_s:
+            return (
+                f"ARM_COMMAND {self.arm.seq} not acknowledged by ARM_STATE after {late:.2f} s: "
+                "the arm or its reports are not following"
+            )
+        return None
+
     # --- message handlers -------------------------------------------------------------------
     def _on_force(self, msg: Any) -> None:
         now = self.now
+        reason = self.safety.on_force(msg, now)
+        if msg.source_id != self.safety.sources.source_id:
+            if reason and self.state.phase not in STOPPED:
+                self._trip(reason)
+            return  # another source's sample is never used
         self.force_n = float(msg.force_n)
         self._force_hist.append((msg.utime_sample * 1e-6, self.force_n))
-        reason = self.safety.on_force(msg, now)
+        if reason is None and self.safety.armed:
+            reason = self._implausible_force(msg)
         if reason and self.state.phase not in STOPPED:
             self._trip(reason)
             return
@@ -214,6 +237,30 @@ class Supervisor:
             self._pass_count[i] += 1
         if not self._step_paced:
             self._advance()
+
+    def _implausible_force(self, msg: Any) -> str | None:
+        """What this sample shows that a sound force sensor cannot: during a press, any sample
+        the sampler flags (a press must not go on with a reading nobody vouches for); at any
+        time, a reading well below the air zero (a load cell under a specimen is only pressed)."""
+        if self._pressing is not None and msg.status & (
+            ForceSample.STATUS_DEGRADED | ForceSample.STATUS_GAP_BEFORE
+        ):
+            flags = [
+                name
+                for bit, name in (
+                    (ForceSample.STATUS_DEGRADED, "DEGRADED"),
+                    (ForceSample.STATUS_GAP_BEFORE, "GAP_BEFORE"),
+                )
+                if msg.status & bit
+            ]
+            return f"FORCE sample flagged {'+'.join(flags)} during a {self._pressing}: stopped"
+        below = self._air_zero - self.force_n
+        if self._air_zero_taken and below > self.cfg.safety.max_below_zero_n:
+            return (
+                f"force reads {below:.3f} N below the air zero (more than "
+                f"{self.cfg.safety.max_below_zero_n:g} N): a drifting or miscalibrated sensor"
+            )
+        return None
 
     def _on_arm_state(self, msg: Any) -> None:
         self.arm.on_state(msg)
@@ -297,6 +344,7 @@ class Supervisor:
         return self._palpation_round()
 
     def _cancel_activity(self) -> None:
+        self._pressing = None
         self._pass_sum = None
         self._step_paced = False
         act, self._activity = self._activity, None
@@ -377,17 +425,35 @@ class Supervisor:
     def _force_slope(self, window_s: float) -> float:
         """dF/dt over the last ``window_s`` of samples (by their sample times), N/s (0 with
         fewer than 3)."""
+        return self._force_trend(window_s)[0]
+
+    def _force_trend(self, window_s: float) -> tuple[float, float]:
+        """dF/dt over the last ``window_s`` of samples (by their sample times) and its standard
+        error, N/s ((0, inf) with fewer than 3)."""
         if not self._force_hist:
-            return 0.0
+            return 0.0, math.inf
         since = self._force_hist[-1][0] - window_s
         pts = [(t, f) for t, f in self._force_hist if t >= since]
         if len(pts) < 3:
-            return 0.0
+            return 0.0, math.inf
         t = np.array([q[0] for q in pts])
         f = np.array([q[1] for q in pts])
         t = t - t.mean()
         denom = float(t @ t)
-        return float(t @ (f - f.mean()) / denom) if denom > 0 else 0.0
+        if denom <= 0:
+            return 0.0, math.inf
+        slope = float(t @ (f - f.mean()) / denom)
+        resid = f - f.mean() - slope * t
+        se = math.sqrt(float(resid @ resid) / (len(pts) - 2) / denom)
+        return slope, se
+
+    def _drifting(self, window_s: float) -> float:
+        """The slope of the reading over the window if it is a drift the noise cannot explain
+        (beyond ``max_air_drift_n_s`` and 5 standard errors), else 0."""
+        slope, se = self._force_trend(window_s)
+        if abs(slope) > max(self.cfg.safety.max_air_drift_n_s, 5.0 * se):
+            return slope
+        return 0.0
 
     def _force_zero(self, window_s: float) -> float:
         """The mean force over the last ``window_s`` of samples (by their sample times)."""
@@ -428,7 +494,8 @@ class Supervisor:
         park = (m.park_xy_mm[0], m.park_xy_mm[1], m.safe_z_mm)
         yield from self._move(park, m.travel_speed_mm_s, what="park")
         yield from self._sleep(m.settle_s + self.cfg.palpation.zero_window_s)
-        self._air_zero = self._force_zero(self.cfg.palpation.zero_window_s)
+        self._air_zero = self._still_zero(self.cfg.palpation.zero_window_s, "the air zero")
+        self._air_zero_taken = True
 
         self.detail = "taking the vision baseline"
         asked = self.now
@@ -492,16 +559,33 @@ class Supervisor:
         return Event(EventKind.BASELINE_DONE, average=avg)
 
     def _touch(self, x: float, y: float, predicted_z: float) -> Activity:
-        """Descend slowly until contact; returns the tip z at the first contact sample."""
+        """Descend until contact: at ``speed_mm_s`` down to the upper bound of the surface, at
+        ``contact_speed_mm_s`` below it; returns the tip z at the first contact sample. The
+        shell's stiffness there (the force against the travel until the arm is still) goes to
+        ``touch_stiffness``."""
         t, m = self.cfg.touch_off, self.cfg.motion
         start_z = predicted_z + t.start_above_mm
         yield from self._lift_and_travel(x, y, start_z, predicted_z + t.clearance_mm)
         yield from self._sleep(m.settle_s)
-        zero = self._force_zero(self.cfg.palpation.zero_window_s)
+        zero = self._still_zero(
+            self.cfg.palpation.zero_window_s, "the touch-off's zero", m.settle_s
+        )
         low = max(start_z - t.max_travel_mm, t.z_min_mm)
         self.arm.move_to((x, y, low), t.speed_mm_s)
-        deadline = self.now + (start_z - low) / t.speed_mm_s * 1.5 + m.move_timeout_s
-        while abs(self.force_n - zero) < t.contact_force_n:
+        slow = False
+        deadline = self.now + (start_z - low) / t.contact_speed_mm_s * 1.5 + m.move_timeout_s
+        self._pressing = "touch-off"
+        recent: deque[tuple[float, float]] = deque(maxlen=8)  # (tip z, force) while descending
+        while True:
+            f = self.force_n - zero
+            recent.append((self.arm.tip_now()[2], f))
+            rise = max(self._force_slope(0.04) * math.copysign(1.0, f), 0.0) * t.stop_lead_s
+            if abs(f) + rise >= t.contact_force_n:
+                break
+            self._check_air_drift("touch-off")
+            if not slow and self.arm.tip_now()[2] <= predicted_z:
+                self.arm.move_to((x, y, low), t.contact_speed_mm_s)
+                slow = True
             if self.arm.arrived((x, y, low), m.position_tol_mm) or self.now > deadline:
                 raise ActivityError(
                     f"touch-off at ({x:.2f}, {y:.2f}) mm: no contact down to z = {low:.2f} mm"
@@ -509,9 +593,42 @@ class Supervisor:
             yield
         self.arm.stop()
         z = self.arm.tip_now()[2]
-        yield from self._wait_still("touch-off")
+        # The samples already in contact (5 sigma of the noise floor, ~0.01 N) and those until
+        # the arm is still give the shell's stiffness.
+        contact = [(zc, fc) for zc, fc in recent if abs(fc) >= 0.01]
+        while not (self.arm.acknowledged() and not self.arm.state.moving):
+            contact.append((self.arm.tip_now()[2], self.force_n - zero))
+            if self.now > deadline:
+                raise ActivityError("touch-off: the arm did not come to rest")
+            yield
+        contact.append((self.arm.tip[2], self.force_n - zero))
+        self._pressing = None
+        k = _stiffness(contact)
+        if k is not None:
+            self.touch_stiffness.append(k)
         yield from self._move((x, y, z + t.start_above_mm), m.approach_speed_mm_s, what="lift")
         return z
+
+    def _still_zero(self, window_s: float, what: str, still_s: float | None = None) -> float:
+        """The force zero over the last ``window_s``; a reading that drifts while the tip has
+        been still in the air (the last ``still_s``, default the window) beyond
+        ``max_air_drift_n_s`` cannot give one: the trial stops."""
+        slope = self._drifting(min(window_s, window_s if still_s is None else still_s))
+        if slope:
+            raise ActivityError(
+                f"{what}: the reading drifts by {slope:+.3f} N/s with the tip still in the air "
+                f"(zero-drift check, limit {self.cfg.safety.max_air_drift_n_s:g} N/s)"
+            )
+        return self._force_zero(window_s)
+
+    def _check_air_drift(self, what: str) -> None:
+        """Before contact a press's reading cannot fall: pressing only adds force."""
+        slope = self._drifting(self.cfg.palpation.zero_window_s)
+        if slope < 0:
+            raise ActivityError(
+                f"{what}: the reading falls by {slope:+.3f} N/s before contact "
+                f"(zero-drift check, limit {self.cfg.safety.max_air_drift_n_s:g} N/s)"
+            )
 
     # --- DRILLING / REPEAT_DRILLING ---------------------------------------------------------
     def _drill_cycle(self, *, update: bool, rate: bool) -> Activity:
@@ -593,7 +710,8 @@ class Supervisor:
         # In the air and still: refresh the force zero (the load cell drifts over a trial), which
         # the cutting-force profile and the guarded moves are measured against.
         yield from self._sleep(self.cfg.motion.settle_s + self.cfg.palpation.zero_window_s)
-        self._air_zero = self._force_zero(self.cfg.palpation.zero_window_s)
+        self._air_zero = self._still_zero(self.cfg.palpation.zero_window_s, "the air zero")
+        self._air_zero_taken = True
         levels = np.asarray(self.rate_fn(), dtype=float)
         n = self.cfg.planner.num_points
         if levels.shape != (n,) or not np.all(np.isfinite(levels)):
@@ -644,7 +762,7 @@ class Supervisor:
         s = self.surface.at(sp.x_mm, sp.y_mm)
         yield from self._lift_and_travel(sp.x_mm, sp.y_mm, s + p.start_above_mm, s + p.retract_mm)
         yield from self._sleep(m.settle_s)
-        zero = self._force_zero(p.zero_window_s)
+        zero = self._still_zero(p.zero_window_s, "the press's zero", m.settle_s)
         bottom_z = max(s - p.max_press_depth_mm, self.arm.floor(sp.x_mm, sp.y_mm))
         bottom = (sp.x_mm, sp.y_mm, bottom_z)
         began = self.now
@@ -652,8 +770,17 @@ class Supervisor:
         streak = 0
         self.arm.move_to(bottom, p.speed_mm_s)
         deadline = began + (s + p.start_above_mm - bottom_z) / p.speed_mm_s * 1.5 + 5.0
+        self._pressing = "palpation press"
+        first: tuple[float, float] | None = None  # (tip z, force) at the first contact
         while True:
             f = self.force_n - zero
+            if first is None:
+                if abs(f) >= self.cfg.touch_off.contact_force_n:
+                    first = (self.arm.tip_now()[2], f)
+                else:
+                    self._check_air_drift(f"palpation point {j + 1}")
+            else:
+                self._check_force_follows(first, f, j)
             # The limit is judged on the force the arm will have reached by the time it stops:
             # this sample plus its rise over the stop lead (the arm's latency and one step).
             rise = max(self._force_slope(0.04) * math.copysign(1.0, f), 0.0) * p.stop_lead_s
@@ -679,8 +806,27 @@ class Supervisor:
         z_end = self.arm.tip[2]
         d_end = self.deflection.d_mean_mm if self.deflection is not None else math.nan
         yield from self._wait_still("palpation")
+        self._pressing = None
         yield from self._move((sp.x_mm, sp.y_mm, s + p.retract_mm), m.approach_speed_mm_s)
         return PressResult(self.state.palpation_round, sp, result, f, d_end, z_end, reason)
+
+    def _check_force_follows(self, first: tuple[float, float], f: float, j: int) -> None:
+        """Past the first contact the force must rise with the tip's advance: by at least
+        ``held_stiffness_ratio`` of the shell's stiffness measured at touch-off (a held reading
+        whose noise hides it from the stuck-code check stays flat)."""
+        p = self.cfg.palpation
+        if not self.touch_stiffness or p.held_stiffness_ratio <= 0:
+            return
+        advance = first[0] - self.arm.tip_now()[2]
+        if advance < p.held_min_advance_mm:
+            return
+        k_min = p.held_stiffness_ratio * float(np.median(self.touch_stiffness))
+        if abs(f) - abs(first[1]) < k_min * advance:
+            raise ActivityError(
+                f"palpation point {j + 1}: the force rose {abs(f) - abs(first[1]):+.4f} N over "
+                f"{advance * 1e3:.0f} um past contact, less than {k_min:.3f} N/mm allows "
+                "(force-follows-travel check: a held reading?)"
+            )
 
     # --- publishing -------------------------------------------------------------------------
     def _publish_workflow(self) -> None:
@@ -720,6 +866,20 @@ class Supervisor:
         msg.y_mm = [float(v) for v in path.y]
         msg.z_mm = [float(v) for v in path.z]
         self.bus.publish(channels.TRAJECTORY, msg)
+
+
+def _stiffness(pairs: list[tuple[float, float]]) -> float | None:
+    """-dF/dz of (tip z, force) pairs by least squares, N/mm (None: too little travel)."""
+    if len(pairs) < 3:
+        return None
+    z = np.array([q[0] for q in pairs])
+    f = np.array([q[1] for q in pairs])
+    z = z - z.mean()
+    denom = float(z @ z)
+    if denom < (0.5e-3) ** 2 * len(pairs) / 4:  # under ~0.5 um of travel
+        return None
+    k = -float(z @ (f - f.mean())) / denom
+    return k if k > 0 else None
 
 
 def _fmt(p: Sequence[float]) -> str:
