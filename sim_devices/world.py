@@ -106,6 +106,9 @@ class World:
         self._arm_fault_applied: set[int] = set()
         self._arm_fault_done: set[int] = set()
         self.foreign_sampler: Any = None  # the second_sampler fault's publisher, once on a bus
+        # Called after every physics step with (t, true contact force): for benchmarks that
+        # measure what a fault did (the fault matrix); the rig never reads them.
+        self.step_observers: list[Any] = []
         if bus is not None:
             self.attach_bus(bus)
 
@@ -178,6 +181,9 @@ class World:
         self._last = res
         self._f_prev = self._f_now
         self._f_now = (self.t, res.force_n)
+        if self.step_observers:
+            for observe in self.step_observers:
+                observe(self.t, res.force_n)
         if res.region == REGION_NONE:
             self._q = self._flap.q_set.copy()
             return

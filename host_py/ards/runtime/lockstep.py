@@ -215,6 +215,9 @@ class LockstepTrial:
     def _drain_then_set(self, t: float) -> None:
         self.bus.drain()  # deliver what the last conversion published at its own time
         self.clock.set(t)
+        # A conversion is due now: a FORCE stream that stopped is seen at the sample period's
+        # resolution (the rig's supervisor loop wakes on every sample or its deadline).
+        self.supervisor.check_watchdogs()
 
     def _vision_step(self) -> None:
         palpating = self._phase is Phase.PALPATION

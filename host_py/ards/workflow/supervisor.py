@@ -180,13 +180,24 @@ class Supervisor:
     def start(self) -> None:
         self._dispatch(Event(EventKind.START))
 
+    def check_watchdogs(self) -> bool:
+        """The stream watchdogs alone (cheap): a runtime may call this between steps, at every
+        moment a FORCE sample was due, so a lost stream is seen at the watchdog's own
+        resolution rather than the step's. True if it tripped."""
+        if self.state.phase in STOPPED or self.state.phase is Phase.IDLE:
+            return False
+        now = self.now
+        reason = self.safety.check(now) or self._arm_not_following(now)
+        if reason:
+            self._trip(reason)
+        return bool(reason)
+
     def step(self) -> None:
         """Time-driven work: watchdogs, the trial's time cap, keep-alive, WORKFLOW at 10 Hz."""
         now = self.now
         if self.state.phase not in STOPPED and self.state.phase is not Phase.IDLE:
-            reason = self.safety.check(now) or self._arm_not_following(now)
-            if reason:
-                self._trip(reason)
+            if self.check_watchdogs():
+                pass
             elif (
                 self.trial_start is not None
                 and now - self.trial_start > self.cfg.limits.max_trial_time_s

@@ -1,0 +1,79 @@
+"""A reduced fault matrix in every `make test` (the whole one is bench/faults.py): the faults of
+issue 14's hazard, each at an onset drawn inside its phase of a fault-free reference run, in the
+lockstep runtime, judged by the simulator's truth."""
+
+from __future__ import annotations
+
+import pytest
+from ards.runtime import fault_matrix as fm
+from ards.workflow import WorkflowConfig
+
+pytestmark = pytest.mark.slow
+SAMPLE_PERIOD_S = 1 / 128
+CFG = WorkflowConfig()
+
+
+@pytest.fixture(scope="module")
+def windows() -> dict[str, list[tuple[float, float]]]:
+    out: dict[str, list[tuple[float, float]]] = {}
+    for scenario in ("detachable", "near-complete-attached"):
+        out.update(fm.reference_windows(scenario, 1).phases)
+    return out
+
+
+def _in_contact(window: tuple[float, float]) -> float:
+    """A moment in the last tenth of a press: the tip is on the flap, the force rising."""
+    a, b = window
+    return b - 0.1 * (b - a)
+
+
+def test_reference_runs_have_every_phase(windows: dict) -> None:
+    assert set(windows) == set(fm.PHASES)
+    assert len(windows["touch_off"]) == CFG.touch_off.ring_points * 2
+    assert len(windows["press_attached"]) == CFG.palpation.num_points
+    assert all(b > a for w in windows.values() for a, b in w)
+    onsets = fm.draw_onsets(windows["press_attached"], 3, seed=5)
+    assert onsets == sorted(onsets)  # stratified: one in each third of the presses' time
+    assert onsets == fm.draw_onsets(windows["press_attached"], 3, seed=5)
+
+
+def test_a_sensor_stuck_mid_press_on_an_attached_flap_stops_the_press(windows: dict) -> None:
+    """The issue's hazard: stuck at ~0.2 N in a press, the press went on to 3.5 N."""
+    onset = _in_contact(windows["press_attached"][0])
+    r = fm.run_one("stuck_sensor", "press_attached", onset)
+    assert r.tripped and "stuck" in r.trip_reason
+    assert r.safe(CFG), r
+    assert r.true_peak_n <= CFG.palpation.force_limit_n + 0.05
+    assert r.onset_delay_s is not None and r.onset_delay_s <= 0.1  # within 100 ms of the freeze
+    assert r.delay_s is not None and r.delay_s <= 3 * SAMPLE_PERIOD_S
+
+
+def test_an_amplifier_rail_below_full_scale_stops_the_press(windows: dict) -> None:
+    onset = windows["press_attached"][1][0]  # from the press's start: clipped once past 0.25 N
+    r = fm.run_one("force_rail", "press_attached", onset)
+    assert r.tripped and "stuck" in r.trip_reason
+    assert r.safe(CFG), r
+    assert r.delay_s is not None and r.delay_s <= 3 * SAMPLE_PERIOD_S
+
+
+def test_a_second_sampler_on_the_channel_trips_during_a_touch_off(windows: dict) -> None:
+    onset = _in_contact(windows["touch_off"][2])
+    r = fm.run_one("second_sampler", "touch_off", onset)
+    assert r.tripped and "second FORCE source" in r.trip_reason
+    assert r.safe(CFG), r
+    assert r.delay_s is not None and r.delay_s <= 3 * SAMPLE_PERIOD_S
+
+
+def test_a_dropout_while_drilling_stops_within_the_watchdog(windows: dict) -> None:
+    a, b = windows["drilling"][0]
+    r = fm.run_one("sensor_dropout", "drilling", (a + b) / 2)
+    assert r.tripped and "no FORCE" in r.trip_reason
+    assert r.safe(CFG), r
+    assert r.delay_s is not None and r.delay_s <= 3 * SAMPLE_PERIOD_S
+
+
+def test_a_drifting_zero_before_contact_stops_the_press(windows: dict) -> None:
+    a, _ = windows["press_attached"][2]
+    r = fm.run_one("force_drift", "press_attached", a + 0.2)  # in the air, descending
+    assert r.tripped and "drift" in r.trip_reason
+    assert r.safe(CFG), r
