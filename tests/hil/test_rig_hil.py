@@ -69,6 +69,7 @@ def _widened(path: Path, host_slack_s: float) -> dict[str, Any]:
         "# a host that wakes processes late: the watchdogs it can hold\n"
         f"[safety]\nforce_timeout_periods = {wide_s / FORCE_PERIOD_S:.0f}\n"
         f"arm_state_timeout_s = {wide_s}\npalpation_deflection_timeout_s = {wide_s}\n"
+        f"arm_ack_timeout_s = {wide_s}\n"
     )
     timeouts = {"sampler": wide_s, "vision": wide_s}
     return {"config": path, "timeout_s": timeouts, "margin_s": max(0.05, 2 * host_slack_s)}

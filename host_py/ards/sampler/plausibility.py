@@ -37,9 +37,11 @@ class NoiseFloor:
 
 
 def measure_noise_floor(
-    codes: Sequence[int], false_alarm_per_sample: float = 1e-12, max_run: int = 1000
+    codes: Sequence[int], false_alarm_per_sample: float = 1e-12, max_run: int = 128
 ) -> NoiseFloor | None:
-    """The noise floor of a window of codes (None when the window is too short)."""
+    """The noise floor of a window of codes (None when the window is too short). A run longer
+    than ``max_run`` codes (a second at 128 SPS) would not be a useful check and would flag a
+    quiet input's long plateaus: the check is then off (``run_codes`` 0)."""
     n = len(codes)
     if n < MIN_CALIBRATION_CODES:
         return None

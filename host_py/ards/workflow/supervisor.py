@@ -498,6 +498,9 @@ class Supervisor:
             "no FORCE samples or ARM_STATE from the devices",
         )
         self.safety.arm_watchdogs()
+        conflict = self.safety.sources.live_conflict(self.now)
+        if conflict:  # before the arm moves at all
+            raise ActivityError(conflict)
         self.detail = "parking at the safe height"
         tx, ty, tz = self.arm.tip
         if tz < m.safe_z_mm - m.position_tol_mm:
