@@ -15,11 +15,11 @@ Force = channels.message_class("force_sample_t")
 
 def test_the_run_that_flags_follows_the_noise_floor() -> None:
     rng = np.random.default_rng(3)
-    noisy = measure_noise_floor([int(round(v)) for v in rng.normal(0, 8.0, 64)])
+    noisy = measure_noise_floor([round(float(v)) for v in rng.normal(0, 8.0, 64)])
     assert noisy is not None and 6 <= noisy.codes_rms <= 10
     assert 6 <= noisy.run_codes <= 13  # about 70 ms at 128 SPS: within the 100 ms bound
     assert noisy.detect_s(128.0) <= 0.1
-    quiet = measure_noise_floor([int(round(v)) for v in rng.normal(0, 1.0, 64)])
+    quiet = measure_noise_floor([round(float(v)) for v in rng.normal(0, 1.0, 64)])
     assert quiet is not None and quiet.run_codes > noisy.run_codes
     flat = measure_noise_floor([5] * 64)  # a noise-free input: the check cannot work
     assert flat is not None and flat.run_codes == 0
@@ -29,8 +29,8 @@ def test_the_run_that_flags_follows_the_noise_floor() -> None:
 def test_noise_never_flags_and_a_frozen_code_does() -> None:
     rng = np.random.default_rng(4)
     det = StuckDetector()
-    det.calibrate([int(round(v)) for v in rng.normal(100, 8.0, 64)])
-    assert not any(det.observe(int(round(v))) for v in rng.normal(100, 8.0, 128 * 60))
+    det.calibrate([round(float(v)) for v in rng.normal(100, 8.0, 64)])
+    assert not any(det.observe(round(float(v))) for v in rng.normal(100, 8.0, 128 * 60))
     flags = [det.observe(123) for _ in range(20)]
     assert flags.index(True) == det.floor.run_codes - 1
     assert not det.observe(124)
