@@ -251,7 +251,8 @@ def run_one(
         trial.close()
     verdict = scorer.score(world)
     sup = result.supervisor
-    stop = next((t for t, _ in rec.stops if t >= onset_s), None)
+    # Message stamps are whole microseconds: a stop at the onset's instant may read 1 us early.
+    stop = next((t for t, _ in rec.stops if t >= onset_s - 1e-6), None)
     return RunResult(
         fault=fault,
         phase=phase,

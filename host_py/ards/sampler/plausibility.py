@@ -7,7 +7,8 @@ a rail below the ADC's full scale, a loose connector on a quiet input) gives the
 and over. The check measures the noise floor at tare (and once at start): the share of
 consecutive equal codes in the tare window gives ``p``, and the run that flags a reading as
 stuck is the shortest whose chance under that noise, ``p ** (run - 1)`` per sample, is below
-``false_alarm_per_sample`` (1e-12: about one false alarm in 250 years of 128 SPS).
+``false_alarm_per_sample`` (1e-10: one false alarm in 2.5 years of 128 SPS, one in 40 000
+2000-s trials), 8 codes (62 ms) at the load cell's noise.
 
 Where the noise floor is too low for that run to fit the detection bound (a well filtered
 input), the check still runs with its longer run and ``meets_bound`` says it misses it; the
@@ -37,7 +38,7 @@ class NoiseFloor:
 
 
 def measure_noise_floor(
-    codes: Sequence[int], false_alarm_per_sample: float = 1e-12, max_run: int = 128
+    codes: Sequence[int], false_alarm_per_sample: float = 1e-10, max_run: int = 128
 ) -> NoiseFloor | None:
     """The noise floor of a window of codes (None when the window is too short). A run longer
     than ``max_run`` codes (a second at 128 SPS) would not be a useful check and would flag a

@@ -785,16 +785,17 @@ class Supervisor:
         self.arm.move_to(bottom, p.speed_mm_s)
         deadline = began + (s + p.start_above_mm - bottom_z) / p.speed_mm_s * 1.5 + 5.0
         self._pressing = "palpation press"
-        first: tuple[float, float] | None = None  # (tip z, force) at the first contact
+        contact: _ContactSpan | None = None  # the force's span since the first contact
         while True:
             f = self.force_n - zero
-            if first is None:
+            if contact is None:
                 if abs(f) >= self.cfg.touch_off.contact_force_n:
-                    first = (self.arm.tip_now()[2], f)
+                    contact = _ContactSpan(self.arm.tip_now()[2])
                 else:
                     self._check_air_drift(f"palpation point {j + 1}")
-            else:
-                self._check_force_follows(first, f, j)
+            if contact is not None:
+                contact.add(abs(f))
+                self._check_force_follows(contact, j)
             # The limit is judged on the force the arm will have reached by the time it stops:
             # this sample plus its rise over the stop lead (the arm's latency and one step).
             rise = max(self._force_slope(0.04) * math.copysign(1.0, f), 0.0) * p.stop_lead_s
@@ -824,20 +825,22 @@ class Supervisor:
         yield from self._move((sp.x_mm, sp.y_mm, s + p.retract_mm), m.approach_speed_mm_s)
         return PressResult(self.state.palpation_round, sp, result, f, d_end, z_end, reason)
 
-    def _check_force_follows(self, first: tuple[float, float], f: float, j: int) -> None:
-        """Past the first contact the force must rise with the tip's advance: by at least
-        ``held_stiffness_ratio`` of the shell's stiffness measured at touch-off (a held reading
-        whose noise hides it from the stuck-code check stays flat)."""
+    def _check_force_follows(self, contact: _ContactSpan, j: int) -> None:
+        """Past the first contact the force must move with the tip's advance: its span since
+        then (of an 8-sample mean, so the noise does not fill it) must reach at least
+        ``held_stiffness_ratio`` of the shell's stiffness measured at touch-off times the
+        advance. A held reading whose noise hides it from the stuck-code check stays within a
+        few mN; a flap rises with the tip, a cracking bridge drops the force (both span more)."""
         p = self.cfg.palpation
         if not self.touch_stiffness or p.held_stiffness_ratio <= 0:
             return
-        advance = first[0] - self.arm.tip_now()[2]
+        advance = contact.z - self.arm.tip_now()[2]
         if advance < p.held_min_advance_mm:
             return
         k_min = p.held_stiffness_ratio * float(np.median(self.touch_stiffness))
-        if abs(f) - abs(first[1]) < k_min * advance:
+        if contact.span < k_min * advance:
             raise ActivityError(
-                f"palpation point {j + 1}: the force rose {abs(f) - abs(first[1]):+.4f} N over "
+                f"palpation point {j + 1}: the force moved {contact.span * 1e3:.1f} mN over "
                 f"{advance * 1e3:.0f} um past contact, less than {k_min:.3f} N/mm allows "
                 "(force-follows-travel check: a held reading?)"
             )
@@ -880,6 +883,26 @@ class Supervisor:
         msg.y_mm = [float(v) for v in path.y]
         msg.z_mm = [float(v) for v in path.z]
         self.bus.publish(channels.TRAJECTORY, msg)
+
+
+class _ContactSpan:
+    """The range of a press's force (an 8-sample running mean) since its first contact."""
+
+    def __init__(self, z: float) -> None:
+        self.z = z  # the tip's z at the first contact
+        self._recent: deque[float] = deque(maxlen=8)
+        self.lo = math.inf
+        self.hi = -math.inf
+
+    def add(self, f: float) -> None:
+        self._recent.append(f)
+        if len(self._recent) == self._recent.maxlen:
+            m = sum(self._recent) / len(self._recent)
+            self.lo, self.hi = min(self.lo, m), max(self.hi, m)
+
+    @property
+    def span(self) -> float:
+        return self.hi - self.lo if self.hi >= self.lo else 0.0
 
 
 def _stiffness(pairs: list[tuple[float, float]]) -> float | None:
