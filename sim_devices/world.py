@@ -106,6 +106,7 @@ class World:
         self._arm_fault_applied: set[int] = set()
         self._arm_fault_done: set[int] = set()
         self.foreign_sampler: Any = None  # the second_sampler fault's publisher, once on a bus
+        self._foreign_with_physics = True
         # Called after every physics step with (t, true contact force): for benchmarks that
         # measure what a fault did (the fault matrix); the rig never reads them.
         self.step_observers: list[Any] = []
@@ -116,11 +117,16 @@ class World:
     def clock(self) -> float:
         return self.t
 
-    def attach_bus(self, bus: Any) -> None:
+    def attach_bus(self, bus: Any, *, foreign_with_physics: bool = True) -> None:
+        """Put the arm (and the second_sampler fault's publisher) on ``bus``. A runtime that
+        steps its force chain itself after the physics (lockstep) passes
+        ``foreign_with_physics=False`` and steps ``foreign_sampler`` with its own sampler, so a
+        foreign sample is never delivered before the runtime's clock reaches its time."""
         from sim_devices.devices import ForeignSampler
 
         self.arm.attach(bus)
         self.foreign_sampler = ForeignSampler(self, bus)
+        self._foreign_with_physics = foreign_with_physics
 
     def make_bus(self, url: str = "memq://", suffix: str = "") -> Any:
         """A Bus on the world's clock (memq:// for lockstep) with the arm attached."""
@@ -173,7 +179,7 @@ class World:
                 else:
                     self.arm.thaw_state()
         self.arm.advance(h)
-        if self.foreign_sampler is not None:
+        if self.foreign_sampler is not None and self._foreign_with_physics:
             self.foreign_sampler.step(self.t)
         res = self._contact.step(self.arm.tip(), self.arm.spindle, h)
         if res.cutting:

@@ -121,7 +121,7 @@ class LockstepTrial:
         self.clock = SimClock(self.world.t)
         self.tick_s = 1.0 / self.world.config.physics_hz
         self.bus = Bus("memq://", "", clock=self.clock)
-        self.world.attach_bus(self.bus)
+        self.world.attach_bus(self.bus, foreign_with_physics=False)
         self._tmp = tempfile.TemporaryDirectory(prefix="ards-lockstep-")
         self.log_path = Path(log_path) if log_path else Path(self._tmp.name) / "trial.lcmlog"
         self.recorder = EventLogRecorder(self.bus, self.log_path, self.clock)
@@ -240,6 +240,7 @@ class LockstepTrial:
         t_a = pc()
         self.sampler.step_until(t1, self._drain_then_set)
         self.clock.set(t1)
+        self.world.foreign_sampler.step(t1)  # another rig's sampler, if a fault makes one
         self.bus.drain()
         t_b = pc()
         self._vision_step()
