@@ -41,6 +41,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ards import channels
+from ards.auth import Authenticator, write_key_file
 from ards.lcm_bus import DEFAULT_LCM_URL, Bus
 
 ArmCommand = channels.message_class("arm_command_t")
@@ -152,10 +153,12 @@ def run_realtime(seed: int, url: str, timeout_s: float, workflow_config: Path | 
         cmd = [sys.executable, "-m", "ards", "up", "--sim", "--scenario", SCENARIO]
         cmd += ["--seed", str(seed), "--lcm-url", url, "--channel-suffix", suffix]
         cmd += ["--out", str(Path(tmp) / "run"), "--json", "--quiet"]
+        key_file = write_key_file(Path(tmp) / "rig.key")  # the rig's and this listener's
+        cmd += ["--key-file", str(key_file)]
         if workflow_config is not None:
             cmd += ["--workflow-config", str(workflow_config)]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-        bus = Bus(url, suffix, clock=time.monotonic)
+        bus = Bus(url, suffix, clock=time.monotonic, auth=Authenticator.from_key_file(key_file))
         tape = Tape()
         tape.attach(bus)
         t0 = time.monotonic()

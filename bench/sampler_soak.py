@@ -9,7 +9,8 @@ and publish FORCE over udpm LCM on loopback; this process receives both and meas
   own count), and duplicates (conversions read more than once);
 * publish latency: FORCE received here minus utime_sample (when the sample was read), p50/p99;
 * CPU share of each process (its CPU seconds / wall seconds; the sampler's includes its
-  in-process emulator).
+  in-process emulator). Both sign every FORCE sample with a key made for the run (the rig's
+  authentication, docs/security.md); ``--insecure`` measures them without it.
 
 The target for the sampler: every conversion exactly once over 10 minutes, p99 < 2 ms.
 
@@ -23,12 +24,15 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 import uuid
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from ards import channels
+from ards.auth import Authenticator, payload_of, write_key_file
 from ards.lcm_bus import DEFAULT_LCM_URL, Bus
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -41,7 +45,7 @@ def baseline_child(args: argparse.Namespace) -> int:
     chip, _cell = build_sim_chip(time.monotonic, osc_error=args.osc_error)
     cont_128 = (0b001 << 9) | (0b100 << 5)  # AIN0-AIN1, +-4.096 V, continuous, 128 SPS
     chip.write_i2c_block_data(0x48, 1, [cont_128 >> 8, cont_128 & 0xFF])
-    bus = Bus(args.lcm_url, args.suffix, clock=time.monotonic)
+    bus = Bus(args.lcm_url, args.suffix, clock=time.monotonic, auth=_auth(args))
     cls = channels.channel(channels.FORCE).msg_class
     t_end = time.monotonic() + args.seconds
     seq = 0
@@ -120,6 +124,10 @@ def main() -> int:
         "--realtime-priority", type=int, default=0, help="SCHED_FIFO for the sampler and receiver"
     )
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument(
+        "--insecure", action="store_true", help="no authentication (the cost without it)"
+    )
+    p.add_argument("--key-file", help=argparse.SUPPRESS)  # the children's key
     p.add_argument("--baseline-child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--suffix", default="", help=argparse.SUPPRESS)
     args = p.parse_args()
@@ -136,17 +144,21 @@ def main() -> int:
             print(f"sampler_soak: no real-time priority ({exc})", file=sys.stderr)
     tag = uuid.uuid4().hex[:8]
     suffix_s, suffix_b = f"_soakS{tag}", f"_soakB{tag}"
-    bus = Bus(args.lcm_url, "", clock=time.monotonic)
+    key_dir = tempfile.TemporaryDirectory(prefix="ards-soak-")
+    if not args.insecure:  # both sign every FORCE sample, as on the rig
+        args.key_file = str(write_key_file(Path(key_dir.name) / "rig.key"))
+    auth_opts = ["--insecure"] if args.insecure else ["--key-file", args.key_file]
+    bus = Bus(args.lcm_url, "", clock=time.monotonic, auth=_auth(args))
     rx_s, rx_b = Receiver(), Receiver()
     bus.lc.subscribe(channels.FORCE + suffix_s, lambda _c, d: rx_s(_decode(d)))
     bus.lc.subscribe(channels.FORCE + suffix_b, lambda _c, d: rx_b(_decode(d)))
     sampler_cmd = [sys.executable, "-m", "ards", "sampler", "--source", "sim"]
     sampler_cmd += ["--sim-osc-error", str(args.osc_error), "--duration", str(args.seconds)]
     sampler_cmd += ["--lcm-url", args.lcm_url, "--channel-suffix", suffix_s, "--json"]
-    sampler_cmd += ["--realtime-priority", str(args.realtime_priority)]
+    sampler_cmd += ["--realtime-priority", str(args.realtime_priority), *auth_opts]
     baseline_cmd = [sys.executable, os.path.abspath(__file__), "--baseline-child"]
     baseline_cmd += ["--seconds", str(args.seconds), "--osc-error", str(args.osc_error)]
-    baseline_cmd += ["--lcm-url", args.lcm_url, "--suffix", suffix_b]
+    baseline_cmd += ["--lcm-url", args.lcm_url, "--suffix", suffix_b, *auth_opts]
     t0 = time.monotonic()
     procs = {
         "sampler": subprocess.Popen(sampler_cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL),
@@ -166,9 +178,11 @@ def main() -> int:
     wall = time.monotonic() - t0
     bus.drain()
     summaries = {name: json.loads(pr.communicate()[0]) for name, pr in procs.items()}
+    key_dir.cleanup()
     result = {
         "seconds": args.seconds,
         "osc_error": args.osc_error,
+        "authentication": not args.insecure,
         "sampler": figures("sampler (continuous + ALERT/RDY)", summaries["sampler"], rx_s, wall),
         "naive": figures("naive (read, sleep 1/128 s)", summaries["naive"], rx_b, wall),
     }
@@ -195,7 +209,13 @@ def _cell(value: Any) -> str:
 
 
 def _decode(data: bytes) -> Any:
-    return channels.channel(channels.FORCE).msg_class.decode(data)
+    return channels.channel(channels.FORCE).msg_class.decode(payload_of(data))
+
+
+def _auth(args: argparse.Namespace) -> Authenticator:
+    if args.insecure:
+        return Authenticator.insecure()
+    return Authenticator.from_key_file(args.key_file)
 
 
 if __name__ == "__main__":

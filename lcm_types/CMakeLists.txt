@@ -11,6 +11,7 @@ set(ARDS_LCM_TYPES
   force_sample_t
   sampler_command_t
   sampler_status_t
+  signed_t
   supervisor_command_t
   trajectory_t
   vision_command_t
@@ -44,13 +45,14 @@ set(_entries "")
 foreach(_row IN LISTS _rows)
   string(REPLACE "," ";" _cols "${_row}")
   list(LENGTH _cols _n)
-  if(NOT _n EQUAL 4)
-    message(FATAL_ERROR "lcm_types/channels.csv: row '${_row}' needs 4 columns: channel,type,rate_hz,logged")
+  if(NOT _n EQUAL 5)
+    message(FATAL_ERROR "lcm_types/channels.csv: row '${_row}' needs 5 columns: channel,type,rate_hz,logged,auth")
   endif()
   list(GET _cols 0 _ch)
   list(GET _cols 1 _ty)
   list(GET _cols 2 _rate)
   list(GET _cols 3 _logged)
+  list(GET _cols 4 _auth)
   if(NOT _ty IN_LIST ARDS_LCM_TYPES)
     message(FATAL_ERROR "lcm_types/channels.csv: channel ${_ch} names type '${_ty}', which is not an lcm type here.")
   endif()
@@ -59,7 +61,12 @@ foreach(_row IN LISTS _rows)
   else()
     set(_logged_cpp false)
   endif()
-  string(APPEND _entries "    ChannelInfo{\"${_ch}\", \"${_ty}\", ${_rate}, ${_logged_cpp}},\n")
+  if(_auth)
+    set(_auth_cpp true)
+  else()
+    set(_auth_cpp false)
+  endif()
+  string(APPEND _entries "    ChannelInfo{\"${_ch}\", \"${_ty}\", ${_rate}, ${_logged_cpp}, ${_auth_cpp}},\n")
 endforeach()
 set(ARDS_CHANNEL_ENTRIES "${_entries}")
 configure_file(channels.hpp.in "${_gen}/cpp/ards_msgs/channels.hpp" @ONLY)

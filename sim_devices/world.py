@@ -111,11 +111,12 @@ class World:
     def attach_bus(self, bus: Any) -> None:
         self.arm.attach(bus)
 
-    def make_bus(self, url: str = "memq://", suffix: str = "") -> Any:
-        """A Bus on the world's clock (memq:// for lockstep) with the arm attached."""
+    def make_bus(self, url: str = "memq://", suffix: str = "", auth: Any = None) -> Any:
+        """A Bus on the world's clock (memq:// for lockstep) with the arm attached; ``auth``:
+        the rig's key (ards.auth.Authenticator; memq:// makes an ephemeral one)."""
         from ards.lcm_bus import Bus
 
-        bus = Bus(url, suffix, clock=self.clock)
+        bus = Bus(url, suffix, clock=self.clock, auth=auth)
         self.attach_bus(bus)
         return bus
 

@@ -6,10 +6,12 @@ import math
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 from ards import channels
+from ards.auth import Authenticator, write_key_file
 from ards.lcm_bus import Bus
 
 from sim_devices.arm import (
@@ -162,7 +164,8 @@ def test_arm_state_at_100_hz_on_the_bus_with_seq_ack() -> None:
 
 
 @pytest.mark.hil
-def test_standalone_sim_arm_process_over_udpm(udpm_url: str, suffix: str) -> None:
+def test_standalone_sim_arm_process_over_udpm(udpm_url: str, suffix: str, tmp_path: Path) -> None:
+    key_file = write_key_file(tmp_path / "rig.key")
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -178,19 +181,41 @@ def test_standalone_sim_arm_process_over_udpm(udpm_url: str, suffix: str) -> Non
             suffix,
             "--duration",
             "20",
+            "--key-file",
+            str(key_file),
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     try:
-        bus = Bus(udpm_url, suffix, clock=time.monotonic)
+        bus = Bus(
+            udpm_url, suffix, clock=time.monotonic, auth=Authenticator.from_key_file(key_file)
+        )
         states = []
         bus.subscribe(channels.ARM_STATE, states.append)
         deadline = time.monotonic() + 10
         while not states and time.monotonic() < deadline:
             bus.handle(0.1)
         assert states, "no ARM_STATE from the sim arm process"
+        # Forged (another key), tampered and plain commands for 1 s: the arm does not move.
+        tip0 = list(states[-1].tip_mm)
+        full = bus.full_name(channels.ARM_COMMAND)
+        forger = Authenticator.ephemeral(clock=time.time)
+        t_end = time.monotonic() + 1.0
+        seq = 100
+        while time.monotonic() < t_end:
+            seq += 1
+            bad = make_command(MODE_MOVE_TO, seq=seq, target=(3.0, 0.0, 4.0), max_speed=5.0)
+            data = bad.encode()
+            bus.lc.publish(full, forger.sign(full, data))
+            bus.lc.publish(full, data)
+            good = bytearray(bus.auth.sign(full, data))
+            good[40] ^= 0x01  # a payload byte changed on the way
+            bus.lc.publish(full, bytes(good))
+            bus.handle(0.02)
+        assert all(s.seq_ack < 100 for s in states), "a refused ARM_COMMAND was applied"
+        assert list(states[-1].tip_mm) == pytest.approx(tip0, abs=1e-9)
         cmd = make_command(MODE_MOVE_TO, seq=42, target=(2.0, 0.0, 4.0), max_speed=5.0)
         sent = False
         deadline = time.monotonic() + 10

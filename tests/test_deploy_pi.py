@@ -5,7 +5,9 @@ fresh venv without the host-only parts."""
 from __future__ import annotations
 
 import configparser
+import os
 import shutil
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -32,6 +34,8 @@ def test_unit_keys() -> None:
     assert svc["Restart"] == "on-failure" and float(svc["RestartSec"]) > 0
     assert svc["KillSignal"] == "SIGTERM"
     assert "ARDS_LCM_URL=udpm://239.255.76.67:7667?ttl=1" in svc["Environment"]
+    assert '"ARDS_KEY_FILE=/etc/ards/rig.key"' in svc["Environment"]
+    assert "time-sync.target" in unit["Unit"]["After"]  # the freshness window needs the clock
     assert unit["Unit"]["StartLimitIntervalSec"] == "0"
     assert unit["Install"]["WantedBy"] == "multi-user.target"
     assert svc["CPUSchedulingPolicy"] == "fifo"
@@ -70,6 +74,111 @@ def test_install_script_parses() -> None:
         ["bash", str(PI / "install.sh"), "--bogus"], capture_output=True, text=True
     )
     assert help_out.returncode == 2 and "unknown option --bogus" in help_out.stderr
+
+
+STUBS = {
+    # Commands the root part runs, each logging its arguments; `id -u` says root.
+    "apt-get": "",
+    "raspi-config": None,  # absent: the script edits config.txt and /etc/modules itself
+    "getent": "exit 0",
+    "groupadd": "",
+    "useradd": "",
+    "usermod": "",
+    "id": '[ "$1" = "-u" ] && echo 0; exit 0',
+    "chown": "",
+    "systemctl": '[ -n "$SYSTEMCTL_FAILS" ] && exit 1; exit 0',
+}
+
+
+def _fake_install(tmp_path: Path, *, systemd_running: bool, systemctl_fails: bool = False):
+    """install.sh as root on a stand-in root directory, with the system commands stubbed and
+    the venv already built (its python a stub: the Pi-profile build is the slow test below)."""
+    root, stubs, prefix = tmp_path / "root", tmp_path / "bin", tmp_path / "opt"
+    calls = tmp_path / "calls.log"
+    for d in (root / "boot" / "firmware", root / "etc", stubs, prefix / "venv" / "bin"):
+        d.mkdir(parents=True)
+    (root / "boot" / "firmware" / "config.txt").write_text("# pi\n")
+    if systemd_running:
+        (root / "run" / "systemd" / "system").mkdir(parents=True)
+    for name, body in STUBS.items():
+        if body is None:
+            continue
+        stub = stubs / name
+        stub.write_text(f'#!/bin/sh\necho "{name} $*" >>"{calls}"\n{body}\n')
+        stub.chmod(0o755)
+    venv = prefix / "venv" / "bin"
+    for name in ("python", "ards-sampler"):
+        (venv / name).write_text("#!/bin/sh\nexit 0\n")
+        (venv / name).chmod(0o755)
+    (venv / "ards").write_text(f'#!/bin/sh\nexec "{sys.executable}" -m ards "$@"\n')
+    (venv / "ards").chmod(0o755)
+    env = {
+        "PATH": f"{stubs}:/usr/bin:/bin",
+        "ARDS_PI_ROOT": str(root),
+        "HOME": str(tmp_path),
+    } | ({"SYSTEMCTL_FAILS": "1"} if systemctl_fails else {})
+    out = subprocess.run(
+        ["bash", str(PI / "install.sh"), "--prefix", str(prefix)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    return root, calls.read_text().splitlines(), out.stdout
+
+
+def test_install_on_a_running_pi_reloads_and_enables_and_makes_a_private_key(
+    tmp_path: Path,
+) -> None:
+    root, calls, out = _fake_install(tmp_path, systemd_running=True)
+    apt = next(c for c in calls if c.startswith("apt-get") and "install" in c)
+    assert "libglib2.0-0" in apt.split()  # the lcm wheel's liblcm needs GLib
+    assert "systemctl daemon-reload" in calls and "systemctl enable ards-sampler.service" in calls
+    key = root / "etc" / "ards" / "rig.key"
+    from ards.auth import load_key_file
+
+    assert stat.S_IMODE(key.stat().st_mode) == 0o600 and len(load_key_file(key)) == 32
+    assert f"chown ards:ards {key}" in calls
+    assert "copy it to the host PC" in out
+    assert (root / "etc" / "systemd" / "system" / "ards-sampler.service").is_file()
+    assert "dtparam=i2c_arm=on" in (root / "boot" / "firmware" / "config.txt").read_text()
+
+
+@pytest.mark.parametrize("systemctl_fails", [False, True])
+def test_install_in_a_chroot_enables_offline_without_daemon_reload(
+    tmp_path: Path, systemctl_fails: bool
+) -> None:
+    root, calls, out = _fake_install(
+        tmp_path, systemd_running=False, systemctl_fails=systemctl_fails
+    )
+    assert not any("daemon-reload" in c for c in calls), calls
+    assert "enabling the unit offline" in out
+    wants = root / "etc/systemd/system/multi-user.target.wants/ards-sampler.service"
+    if systemctl_fails:  # an older systemctl that cannot enable offline: the symlink by hand
+        assert os.readlink(wants) == "/etc/systemd/system/ards-sampler.service"
+    else:
+        assert "systemctl enable ards-sampler.service" in calls and not wants.exists()
+
+
+def test_install_keeps_a_key_and_installs_a_given_one(tmp_path: Path) -> None:
+    from ards.auth import load_key_file, write_key_file
+
+    given = write_key_file(tmp_path / "host.key")
+    root = tmp_path / "root"
+    _fake_install(tmp_path, systemd_running=True)
+    key = root / "etc" / "ards" / "rig.key"
+    first = load_key_file(key)
+    out = subprocess.run(
+        ["bash", str(PI / "install.sh"), "--prefix", str(tmp_path / "opt"), "--key", str(given)],
+        capture_output=True,
+        text=True,
+        env={"PATH": f"{tmp_path / 'bin'}:/usr/bin:/bin", "ARDS_PI_ROOT": str(root)},
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert load_key_file(key) == load_key_file(given) != first
+    assert stat.S_IMODE(key.stat().st_mode) == 0o600
 
 
 def test_readme_gives_the_pi_install_command_of_deploy_pi() -> None:

@@ -39,16 +39,32 @@ def test_wrong_type_and_unknown_channel_are_refused() -> None:
 def test_malformed_and_foreign_packets_are_counted_and_skipped() -> None:
     bus = memq_bus("_m")
     got = []
-    bus.subscribe(channels.FORCE, got.append)
-    bus.lc.publish("FORCE_m", b"\x00\x01garbage")  # too short, wrong fingerprint
+    bus.subscribe(channels.SAMPLER_STATUS, got.append)  # a plain (unauthenticated) channel
+    bus.lc.publish("SAMPLER_STATUS_m", b"\x00\x01garbage")  # too short, wrong fingerprint
     foreign = channels.channel(channels.ARM_STATE).msg_class().encode()
-    bus.lc.publish("FORCE_m", foreign)  # a valid packet of another type
-    good = channels.channel(channels.FORCE).msg_class()
-    bus.publish(channels.FORCE, good)
+    bus.lc.publish("SAMPLER_STATUS_m", foreign)  # a valid packet of another type
+    good = channels.channel(channels.SAMPLER_STATUS).msg_class()
+    bus.publish(channels.SAMPLER_STATUS, good)
     bus.drain()
-    assert bus.stats.decode_errors[channels.FORCE] == 2
+    assert bus.stats.decode_errors[channels.SAMPLER_STATUS] == 2
     assert len(got) == 1
-    assert "FORCE: 2" in bus.decode_error_report()
+    assert "SAMPLER_STATUS: 2" in bus.decode_error_report()
+
+
+def test_on_an_authenticated_channel_garbage_is_refused_and_a_signed_foreign_one_undecodable() -> (
+    None
+):
+    bus = memq_bus("_m")
+    got = []
+    bus.subscribe(channels.FORCE, got.append)
+    bus.lc.publish("FORCE_m", b"\x00\x01garbage")  # not an envelope: refused before decoding
+    foreign = channels.channel(channels.ARM_STATE).msg_class().encode()
+    bus.lc.publish("FORCE_m", bus.auth.sign("FORCE_m", foreign))  # genuine, but not a FORCE
+    bus.publish(channels.FORCE, channels.channel(channels.FORCE).msg_class())
+    bus.drain()
+    assert len(got) == 1
+    assert bus.stats.refused[channels.FORCE, "untagged"] == 1
+    assert bus.stats.decode_errors[channels.FORCE] == 1
 
 
 def test_open_failure_names_the_fix() -> None:
@@ -66,8 +82,8 @@ def test_registry_types_all_import() -> None:
 
 
 def test_registry_parse_rejects_bad_rows() -> None:
-    with pytest.raises(ValueError, match="needs 4 columns"):
-        channels.parse_registry("FORCE,force_sample_t,128\n")
+    with pytest.raises(ValueError, match="needs 5 columns"):
+        channels.parse_registry("FORCE,force_sample_t,128,1\n")
 
 
 def test_lcm_module_is_the_wheel() -> None:

@@ -20,6 +20,7 @@ class Channel:
     type_name: str
     rate_hz: float  # 0 = on demand or per cycle
     logged: bool
+    authenticated: bool  # safety-relevant: HMAC-signed in a signed_t envelope (ards.auth)
 
     @property
     def msg_class(self) -> type[Any]:
@@ -30,12 +31,12 @@ def parse_registry(text: str) -> dict[str, Channel]:
     rows = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
     channels: dict[str, Channel] = {}
     for row in csv.reader(io.StringIO("\n".join(rows))):
-        if len(row) != 4:
+        if len(row) != 5:
             raise ValueError(
-                f"channels.csv: row {row!r} needs 4 columns: channel,type,rate_hz,logged"
+                f"channels.csv: row {row!r} needs 5 columns: channel,type,rate_hz,logged,auth"
             )
-        name, type_name, rate, logged = (c.strip() for c in row)
-        channels[name] = Channel(name, type_name, float(rate), logged == "1")
+        name, type_name, rate, logged, auth = (c.strip() for c in row)
+        channels[name] = Channel(name, type_name, float(rate), logged == "1", auth == "1")
     return channels
 
 

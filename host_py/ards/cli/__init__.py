@@ -17,6 +17,8 @@ from ards import __version__
 SUBCOMMANDS: list[str] = [
     "doctor",
     "lcm_check",
+    "keygen",
+    "unwrap",
     "sampler",
     "completion",
     "depth",
@@ -66,10 +68,12 @@ def run(argv: list[str] | None = None) -> int:
         return 130
     except Exception as exc:
         # Known failure kinds give one line; anything else keeps its traceback for a bug report.
+        from ards.auth import AuthError
         from ards.config import ConfigError
         from ards.lcm_bus import LcmOpenError
 
-        if isinstance(exc, CliError | ConfigError | LcmOpenError | FileNotFoundError):
+        known = CliError | ConfigError | LcmOpenError | AuthError | FileNotFoundError
+        if isinstance(exc, known):
             print(f"ards {args.command}: {exc}", file=sys.stderr)
             return 2
         raise

@@ -9,7 +9,7 @@ import subprocess
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
-from ards.lcm_bus import DEFAULT_LCM_URL, MULTICAST_FIX
+from ards.lcm_bus import DEFAULT_LCM_URL, MULTICAST_FIX, add_lcm_arguments
 
 
 @dataclass
@@ -96,7 +96,66 @@ def check_cnn_model() -> Check:
     )
 
 
-def all_checks() -> list[Check]:
+DEFAULT_KEY_FILE = "/etc/ards/rig.key"
+
+
+def check_key_file(key_file: str | None) -> Check:
+    """The rig's key: usable by this user and by nobody else. Without one (a development
+    machine) that is fine: `ards up --sim`, `ards trial` and the tests make their own."""
+    from pathlib import Path
+
+    from ards.auth import AuthError, key_id, load_key_file
+
+    what = "rig key (authenticated LCM streams)"
+    path = key_file or (DEFAULT_KEY_FILE if Path(DEFAULT_KEY_FILE).exists() else None)
+    if path is None:
+        return Check(what, True, f"none here ({DEFAULT_KEY_FILE}): needed on a rig only")
+    try:
+        key = load_key_file(path)
+    except AuthError as exc:
+        return Check(what, False, str(exc), f"chmod 600 {path}, or `ards keygen {path}`")
+    return Check(what, True, f"{path}, key id {key_id(key)} (the same on the Pi and the host)")
+
+
+def check_bus_authentication(args: argparse.Namespace) -> Check:
+    """Listen to the bus for ``--listen`` seconds: who is heard on the authenticated channels
+    with a good tag, and what was refused (another rig's key, a replay, a plain publisher)."""
+    import time
+
+    from ards import channels
+    from ards.lcm_bus import Bus
+
+    what = f"authenticated streams on {args.lcm_url}{' ' + args.channel_suffix or ''}"
+    try:
+        bus = Bus.from_args(args, ephemeral_ok=False)
+    except Exception as exc:
+        return Check(what, False, str(exc))
+    for ch in channels.registry().values():
+        if ch.authenticated:
+            bus.subscribe(ch.name, lambda _m: None)
+    end = time.monotonic() + args.listen
+    while time.monotonic() < end:
+        bus.handle(0.05)
+    s = bus.auth_summary()
+    senders = {k.split("/")[1] for k in s["accepted_by_sender"]}
+    heard = ", ".join(f"{ch} {n}" for ch, n in sorted(bus.stats.received.items()) if n) or "nothing"
+    detail = f"{args.listen:g} s: accepted from {len(senders)} sender(s) ({heard}); "
+    detail += bus.refusal_report()
+    if s["refused_by_sender"]:
+        detail += " [by sender: " + ", ".join(f"{k} {n}" for k, n in s["refused_by_sender"].items())
+        detail += "]"
+    ok = not bus.stats.refused and bus.auth.secure
+    fix = "" if ok else "a process with another key or none (docs/threat_model.md: rotating keys)"
+    if not bus.auth.secure:
+        fix = "authentication is off (--insecure)"
+    return Check(what, ok, detail, fix)
+
+
+def all_checks(args: argparse.Namespace | None = None) -> list[Check]:
+    key_file = getattr(args, "key_file", None)
+    extra = []
+    if args is not None and args.listen > 0:
+        extra.append(check_bus_authentication(args))
     return [
         check_multicast_route(),
         check_lcm_loopback(),
@@ -109,11 +168,13 @@ def all_checks() -> list[Check]:
         check_module("smbus2", "smbus2 (ADS1115 over I2C)", "pip install smbus2"),
         check_module("can", "python-can (CAN sensor node)", "pip install python-can"),
         check_cnn_model(),
+        check_key_file(key_file),
+        *extra,
     ]
 
 
 def run(args: argparse.Namespace) -> int:
-    checks = all_checks()
+    checks = all_checks(args)
     if args.json:
         print(json.dumps([asdict(c) for c in checks], indent=2))
     else:
@@ -130,4 +191,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "doctor", help="check this machine's set-up and say how to fix what is missing"
     )
     p.add_argument("--json", action="store_true", help="print the checks as JSON")
+    p.add_argument(
+        "--listen",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="listen this long to the rig's bus (--lcm-url, --key-file): senders heard and "
+        "messages refused per channel and sender",
+    )
+    add_lcm_arguments(p)
     p.set_defaults(func=run)

@@ -8,12 +8,13 @@ import time
 import uuid
 
 from ards import channels
+from ards.auth import Authenticator
 from ards.lcm_bus import Bus, add_lcm_arguments
 
 
 def self_round_trip(url: str, timeout_s: float = 2.0) -> float:
     """Publish one message to a private channel suffix and wait for it; returns ms."""
-    bus = Bus(url, suffix=f"_chk{uuid.uuid4().hex[:8]}")
+    bus = Bus(url, suffix=f"_chk{uuid.uuid4().hex[:8]}", auth=Authenticator.ephemeral())
     got: list[float] = []
     cls = channels.channel(channels.SUPERVISOR_COMMAND).msg_class
     bus.subscribe(channels.SUPERVISOR_COMMAND, lambda _m: got.append(time.perf_counter()))
@@ -29,7 +30,9 @@ def self_round_trip(url: str, timeout_s: float = 2.0) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    bus = Bus(args.lcm_url, suffix=args.channel_suffix or f"_chk{uuid.uuid4().hex[:8]}")
+    # It hears only itself: an ephemeral key unless one is given (--key-file checks that one).
+    args.channel_suffix = args.channel_suffix or f"_chk{uuid.uuid4().hex[:8]}"
+    bus = Bus.from_args(args, ephemeral_ok=True)
     received: dict[str, int] = {}
     for name in channels.registry():
         bus.subscribe(name, lambda _m, n=name: received.__setitem__(n, received.get(n, 0) + 1))

@@ -17,7 +17,12 @@ def run(args: argparse.Namespace) -> int:
     log = Path(args.log)
     if not log.is_file():
         raise CliError(f"log {log} does not exist")
-    events = read_events(log, args.channel_suffix)
+    key = None
+    if args.key_file:
+        from ards.auth import load_key_file
+
+        key = load_key_file(args.key_file)
+    events = read_events(log, args.channel_suffix, key)
     try:
         report = replay_workflow(events, load_config(args.config), step_hz=args.step_hz)
     except ValueError as exc:
@@ -51,6 +56,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("log", help="LCM event log of the run (trial.lcmlog)")
     p.add_argument("--channel-suffix", default="", help="the run's channel suffix")
+    p.add_argument(
+        "--key-file", help="the run's key: only messages with a good tag (default: unchecked)"
+    )
     p.add_argument("--config", help="workflow TOML the run used (default: the paper's values)")
     p.add_argument("--frames", help="frames recorded by `ards vision --record DIR`")
     p.add_argument("--detector-config", help="detector TOML the run used")

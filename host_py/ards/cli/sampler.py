@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     if config.realtime_priority:
         set_realtime(config.realtime_priority, "sampler")
-    bus = Bus(args.lcm_url, args.channel_suffix, clock=time.monotonic)
+    bus = Bus.from_args(args, clock=time.monotonic, key_file=config.key_file)
     sampler = Sampler(source, bus, config, clock=time.monotonic)
 
     stop = {"flag": False}
@@ -145,13 +145,15 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"sampler: {s.counters.samples_total} samples, {s.rate_measured_hz():.2f} /s, "
             f"{s.counters.drops_total} lost, {s.source.errors} errors, state {state}"
-            + (f" ({why})" if why else ""),
+            + (f" ({why})" if why else "")
+            + f" | {bus.auth_note()}",
             file=sys.stderr,
             flush=True,
         )
 
     print(
-        f"sampler: source {config.source}, {config.rate:g} /s, LCM {args.lcm_url}",
+        f"sampler: source {config.source}, {config.rate:g} /s, LCM {args.lcm_url}, "
+        f"{bus.auth_note()}",
         file=sys.stderr,
         flush=True,
     )

@@ -55,7 +55,7 @@ def run_arm(args: argparse.Namespace) -> int:
     # Before LCM starts its receive thread, so that thread is real-time too (the camera process
     # started below lowers itself back to normal scheduling).
     set_realtime(args.realtime_priority, "ards sim arm")
-    bus = Bus(args.lcm_url, args.channel_suffix, clock=world.clock)
+    bus = Bus.from_args(args, clock=world.clock)
     world.attach_bus(bus)
     node = None
     if args.can:
@@ -102,7 +102,8 @@ def run_arm(args: argparse.Namespace) -> int:
                 tip = world.arm.tip()
                 print(
                     f"t={now - start:6.1f}s tip=({tip[0]:.3f}, {tip[1]:.3f}, {tip[2]:.3f}) "
-                    f"F={world.contact_force_n():.3f} N states={world.arm.published}",
+                    f"F={world.contact_force_n():.3f} N states={world.arm.published} | "
+                    f"{bus.auth_note()}",
                     file=sys.stderr,
                 )
     except KeyboardInterrupt:

@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     clock = time.monotonic
     set_realtime(args.realtime_priority, "supervisor")  # before LCM's receive thread starts
-    bus = Bus(args.lcm_url, args.channel_suffix, clock=clock)
+    bus = Bus.from_args(args, clock=clock)
     try:
         overview = open_overview(
             args.overview, **({"wait_s": 30.0} if args.overview.startswith("shm:") else {})
@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     supervisor = Supervisor(bus, cfg, rate, clock)
     stop = threading.Event()
     if args.keys or sys.stdin.isatty():
-        terminal_commands(functools.partial(Bus, args.lcm_url, args.channel_suffix), stop)
+        terminal_commands(functools.partial(Bus.from_args, args, clock=clock), stop)
 
     def status(sup: Supervisor) -> None:
         s = sup.state
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
             f"[supervisor] {s.phase.name.lower():<15} cycle {s.cycle:3d} "
             f"avg {100 * s.average:5.1f} % "
             f"palp {s.palpation_round} rep {s.repeat_round} F {sup.force_n:+.3f} N  "
-            f"{sup.detail or s.message}",
+            f"{sup.detail or s.message} | {bus.auth_note()}",
             file=sys.stderr,
             flush=True,
         )

@@ -18,18 +18,25 @@ import time
 import uuid
 from pathlib import Path
 
+from ards.auth import authenticator_for, write_key_file
 from ards.cli import CliError
 from ards.config import load_toml
 from ards.lcm_bus import Bus, add_lcm_arguments, lcm_tool
 
 
-def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
+def auth_argv(key_file: str | None, insecure: bool) -> list[str]:
+    """The key options every child of the rig is given (the same key for all)."""
+    return ["--insecure"] if insecure else ["--key-file", str(key_file)]
+
+
+def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str, key_file: str | None) -> list:
     from ards.rig.launcher import ProcSpec, ards_argv
 
     tag = uuid.uuid4().hex[:8]
     can_group = f"239.255.{random.randint(2, 250)}.{random.randint(2, 250)}"
     stereo_shm, overview_shm = f"ards_{tag}_stereo", f"ards_{tag}_overview"
     lcm = ["--lcm-url", args.lcm_url, "--channel-suffix", suffix]
+    lcm += auth_argv(key_file, args.insecure)
     rt = str(args.realtime_priority)
     world = ards_argv("sim", "arm", "--scenario", args.scenario, "--seed", str(args.seed), *lcm)
     world += ["--can", f"udp_multicast:{can_group}", "--stereo-shm", stereo_shm]
@@ -79,12 +86,14 @@ def logger_spec(url: str, suffix: str, run_dir: Path):
     )
 
 
-def rig_specs(path: str, run_dir: Path) -> tuple[list, str, str]:
+def rig_specs(path: str, run_dir: Path, args: argparse.Namespace) -> tuple[list, str, str, str]:
     from ards.rig.config import RigConfig
     from ards.rig.launcher import ProcSpec, ards_argv
 
     cfg = load_toml(RigConfig, path)
+    key_file = args.key_file or cfg.key_file
     lcm = ["--lcm-url", cfg.lcm_url, "--channel-suffix", cfg.channel_suffix]
+    lcm += auth_argv(key_file, args.insecure)
     specs = [logger_spec(cfg.lcm_url, cfg.channel_suffix, run_dir)]
     if cfg.arm_bridge.command:
         specs.append(ProcSpec("arm-bridge", cfg.arm_bridge.command, critical=True))
@@ -119,7 +128,7 @@ def rig_specs(path: str, run_dir: Path) -> tuple[list, str, str]:
     if cfg.supervisor.wait_for_start:
         sup += ["--wait-for-start"]
     specs += [ProcSpec("vision", vision), ProcSpec("supervisor", sup, ends_run=True)]
-    return specs, cfg.lcm_url, cfg.channel_suffix
+    return specs, cfg.lcm_url, cfg.channel_suffix, key_file
 
 
 def run(args: argparse.Namespace) -> int:
@@ -131,12 +140,19 @@ def run(args: argparse.Namespace) -> int:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.out or f"out/up-{stamp}").resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
+    ephemeral_key: Path | None = None
     if args.sim:
-        suffix = args.channel_suffix
-        specs, url = sim_specs(args, run_dir, suffix), args.lcm_url
+        suffix, url = args.channel_suffix, args.lcm_url
+        key_file = args.key_file
+        if not key_file and not args.insecure:
+            # The simulated rig's own key, for this run only: it moves no other rig's arm.
+            ephemeral_key = write_key_file(run_dir / "rig.key", force=True)
+            key_file = str(ephemeral_key)
+        specs = sim_specs(args, run_dir, suffix, key_file)
     else:
-        specs, url, suffix = rig_specs(args.config, run_dir)
-    bus = Bus(url, suffix, clock=time.monotonic)
+        specs, url, suffix, key_file = rig_specs(args.config, run_dir, args)
+    auth = authenticator_for(key_file, args.insecure)
+    bus = Bus(url, suffix, clock=time.monotonic, auth=auth)
     health = HealthMonitor(bus, time.monotonic)
     for spec in specs:
         if spec.name == "supervisor":
@@ -156,8 +172,11 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     reason = launcher.run(tick)
     wall = time.monotonic() - t0
+    if ephemeral_key is not None:
+        ephemeral_key.unlink(missing_ok=True)
     print(f"[up] stopped: {reason}", file=sys.stderr)
     result = {"run_dir": str(run_dir), "end_reason": reason, "wall_time_s": round(wall, 1)}
+    result["auth"] = bus.auth_summary()
     sup_path = run_dir / "supervisor.json"
     if sup_path.exists():
         result["supervisor"] = json.loads(sup_path.read_text())
@@ -175,6 +194,7 @@ def run(args: argparse.Namespace) -> int:
             verdict=verdict,
             wall_time_s=wall,
             suffix=suffix,
+            key=bus.auth.key,  # this rig's messages only, whoever else shares the group
         )
         result["report"] = str(run_dir / "report" / "report.md")
         result["outcome"] = summary.outcome
@@ -217,5 +237,5 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="SCHED_FIFO priority of the simulated world (sampler +10, supervisor +5; "
         "0 = normal scheduling for all)",
     )
-    add_lcm_arguments(p)
+    add_lcm_arguments(p)  # --sim without --key-file: a key made for the run, deleted at its end
     p.set_defaults(func=run)

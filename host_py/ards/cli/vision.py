@@ -17,7 +17,7 @@ def run(args: argparse.Namespace) -> int:
     from ards.vision import DeflectionDetector, StereoCalibration, load_detector_config
 
     clock = time.monotonic
-    bus = Bus(args.lcm_url, args.channel_suffix, clock=clock)
+    bus = Bus.from_args(args, clock=clock)
     try:
         source = open_stereo(
             args.stereo, **({"wait_s": 30.0} if args.stereo.startswith("shm:") else {})
@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     service = VisionService(bus, source, detector, clock, rate_hz=args.rate)
     stats = run_vision(bus, service, clock=clock, duration_s=args.duration)
     if args.json:
-        print(json.dumps(stats))
+        print(json.dumps(stats | {"auth": bus.auth_summary()}))
     return 0
 
 

@@ -12,10 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import lcm
 import numpy as np
 
 from ards import channels
+from ards.auth import read_log
 
 # What a report reads. ARM_STATE and ARM_COMMAND stay in the log for replay but are not decoded.
 REPORT_CHANNELS = (
@@ -40,18 +40,14 @@ class TrialRecord:
     counts: dict[str, int] = field(default_factory=dict)  # events per channel in the log
 
     @classmethod
-    def load(cls, path: str | Path, suffix: str = "") -> TrialRecord:
-        log = lcm.EventLog(str(path), "r")
-        wanted = {ch + suffix: ch for ch in REPORT_CHANNELS}
+    def load(cls, path: str | Path, suffix: str = "", key: bytes | None = None) -> TrialRecord:
+        """``key``: keep only authenticated messages with a good tag (ards.auth.read_log)."""
         counts: dict[str, int] = defaultdict(int)
         raw: dict[str, list[bytes]] = defaultdict(list)
-        known = {ch + suffix: ch for ch in channels.registry()}
-        for ev in log:
-            name = known.get(ev.channel, ev.channel)
+        for _, name, data in read_log(path, suffix, key):
             counts[name] += 1
-            if ev.channel in wanted:
-                raw[wanted[ev.channel]].append(ev.data)
-        log.close()
+            if name in REPORT_CHANNELS:
+                raw[name].append(data)
         return cls.from_raw(raw, dict(counts))
 
     @classmethod

@@ -67,10 +67,13 @@ def write_report(
     plots: bool = True,
     suffix: str = "",
     force_limit_n: float = 0.40,
+    key: bytes | None = None,
 ) -> TrialSummary:
+    """``key``: the run's key, so that only its own authenticated messages are reported (another
+    rig on the same multicast group is in the logger's file too)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rec = TrialRecord.load(log_path, suffix)
+    rec = TrialRecord.load(log_path, suffix, key)
     s = summarise(
         rec, scenario=scenario, seed=seed, verdict=verdict, wall_time_s=wall_time_s, extra=extra
     )

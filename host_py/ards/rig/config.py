@@ -31,6 +31,9 @@ class CommandConfig:
 class RigConfig:
     lcm_url: str = "udpm://239.255.76.67:7667?ttl=1"
     channel_suffix: str = ""
+    # The rig's key (`ards keygen`, mode 0600), the same file as the Pi's; --key-file overrides.
+    # There is no TOML switch for --insecure: a bench setting must not live in a rig's config.
+    key_file: str = "/etc/ards/rig.key"
     out_dir: str = "runs"
     vision: VisionProcessConfig = field(default_factory=VisionProcessConfig)
     supervisor: SupervisorProcessConfig = field(default_factory=SupervisorProcessConfig)

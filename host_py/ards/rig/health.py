@@ -25,8 +25,13 @@ class HealthMonitor:
         self.window_s = window_s
         self.arrivals: dict[str, deque[float]] = {ch: deque() for ch in WATCHED}
         self.latest: dict[str, Any] = {}
+        self.bus = bus
         for ch in WATCHED:
             bus.subscribe(ch, lambda msg, ch=ch: self._on(ch, msg))
+        # The commands too, only so that forged or replayed ones show in the health line.
+        for ch in channels.registry().values():
+            if ch.authenticated and ch.name not in WATCHED:
+                bus.subscribe(ch.name, lambda _msg: None)
 
     def _on(self, channel: str, msg: Any) -> None:
         now = self.clock()
@@ -75,4 +80,8 @@ class HealthMonitor:
             )
         else:
             parts.append("workflow: waiting")
+        refused = self.bus.stats.refused
+        if refused:
+            parts.append(f"REFUSED {self.bus.refusal_report()}")
+        parts.append(self.bus.auth.note())
         return " | ".join(parts)

@@ -19,9 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import lcm
-
 from ards import channels
+from ards.auth import read_log
 from ards.lcm_bus import Bus
 
 INPUTS = (channels.FORCE, channels.DEFLECTION, channels.ARM_STATE, channels.SUPERVISOR_COMMAND)
@@ -112,14 +111,12 @@ class DecisionLog:
             self.decisions.append(Decision("arm", mode, t - self.t0))
 
 
-def read_events(path: str | Path, suffix: str) -> list[tuple[int, str, bytes]]:
-    known = {c + suffix: c for c in channels.registry()}
-    out = []
-    for ev in lcm.EventLog(str(path), "r"):
-        name = known.get(ev.channel)
-        if name is not None:
-            out.append((ev.timestamp, name, ev.data))
-    return out
+def read_events(
+    path: str | Path, suffix: str, key: bytes | None = None
+) -> list[tuple[int, str, bytes]]:
+    """The log's ARDS events as plain messages (envelopes unwrapped; with ``key``, only those
+    with a good tag: a second rig heard on the same group is left out)."""
+    return list(read_log(path, suffix, key))
 
 
 def log_clock_offset(events: list[tuple[int, str, bytes]]) -> float:
@@ -188,7 +185,7 @@ def replay_workflow(
         elif ch == channels.ARM_COMMAND:
             recorded.on_arm_command(arm_t.decode(data), t)
         elif ch in INPUTS:
-            bus.lc.publish(ch, data)
+            bus.publish_encoded(ch, data)  # signed afresh with the replay bus's own key
             bus.drain()
     report = ReplayReport(recorded.decisions, replayed.decisions)
     n = min(len(report.recorded), len(report.replayed))

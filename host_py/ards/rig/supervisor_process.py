@@ -86,6 +86,7 @@ class SupervisorRunResult:
     wall_time_s: float
     trip_reason: str
     decode_errors: dict[str, int]
+    auth: dict[str, Any]  # refused / accepted messages per channel and sender (Bus.auth_summary)
 
 
 def run_supervisor(
@@ -147,6 +148,7 @@ def run_supervisor(
         wall_time_s=clock() - t0,
         trip_reason=getattr(supervisor, "trip_reason", ""),
         decode_errors=dict(bus.stats.decode_errors),
+        auth=bus.auth_summary(),
     )
 
 
@@ -162,5 +164,6 @@ def write_summary(path: str | Path, result: SupervisorRunResult, supervisor: Any
         "repeat_drilling_rounds": s.repeat_round,
         "trip_reason": result.trip_reason,
         "decode_errors": result.decode_errors,
+        "auth": result.auth,
     }
     Path(path).write_text(json.dumps(data, indent=2))

@@ -50,12 +50,13 @@ def run_vision(
                 next_report += report_every_s
                 s = service.stats
                 log.info(
-                    "vision: %d processed, %d dropped, %d stale, %d skipped, baseline %s",
+                    "vision: %d processed, %d dropped, %d stale, %d skipped, baseline %s | %s",
                     s.frames_processed,
                     s.frames_dropped,
                     s.frames_stale,
                     s.frames_skipped,
                     "yes" if service.has_baseline else "no",
+                    bus.auth_note(),
                 )
     finally:
         signal.signal(signal.SIGTERM, old)

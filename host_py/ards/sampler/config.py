@@ -45,6 +45,8 @@ class SamplerConfig:
     # SCHED_FIFO priority for the sampler process (0 = normal scheduling). A late loop merges
     # conversions, so on a busy machine real-time priority is what keeps exactly-once.
     realtime_priority: int = field(default=0, metadata={"min": 0, "max": 99})
+    # The rig's key for the authenticated channels (mode 0600); --key-file overrides it.
+    key_file: str = ""
 
     def validate(self) -> None:
         if self.sensitivity == 0:

@@ -269,11 +269,24 @@ class Sampler:
         msg.message = why
         if why == self.message:
             self.message = ""  # a command's answer is reported once
+        auth = self._auth_status()
+        if auth:
+            msg.message = f"{why}; {auth}" if why else auth
         self.bus.publish(channels.SAMPLER_STATUS, msg)
         self.counters.status_published += 1
         if scheduled:
             period = self.config.status_period_s
             self._next_status = max(self._next_status + period, now + period * 0.5)
+
+    def _auth_status(self) -> str:
+        """What SAMPLER_STATUS says of authentication: refused SAMPLER_COMMANDs (forged, replayed,
+        untagged) while there are any, and the insecure mode in every status while it is on."""
+        bus = self.bus
+        if not bus.auth.secure:
+            return bus.auth.note()
+        if not bus.stats.refused:
+            return ""
+        return f"auth: {bus.stats.refused_total()} refused ({bus.refusal_report()})"
 
     # ---- commands ------------------------------------------------------------------------------
 
@@ -323,6 +336,7 @@ class Sampler:
             "loop_stall_budget": self.stalls.budget,
             "publish_delay_p50_ms": _percentile(self._publish_delay_s, 50) * 1e3,
             "publish_delay_p99_ms": _percentile(self._publish_delay_s, 99) * 1e3,
+            "auth": self.bus.auth_summary(),
         }
 
 
