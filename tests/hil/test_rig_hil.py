@@ -23,6 +23,7 @@ from typing import Any
 
 import pytest
 from ards import channels
+from ards.auth import Authenticator, write_key_file
 from ards.lcm_bus import Bus
 from ards.realtime import wake_latency
 
@@ -79,14 +80,17 @@ class RigRun:
 
     def __init__(self, url: str, suffix: str, out: Path, config: Path, *args: str) -> None:
         self.suffix, self.out = suffix, out
+        out.parent.mkdir(parents=True, exist_ok=True)
+        # The rig's key, shared with this listener (authentication is on, as on a real rig).
+        self.key_file = write_key_file(out.parent / f"{out.name}.key", force=True)
         cmd = [sys.executable, "-m", "ards", "up", "--sim", "--lcm-url", url]
         cmd += ["--channel-suffix", suffix, "--out", str(out), "--workflow-config", str(config)]
-        cmd += ["--json", "--quiet", *args]
-        out.parent.mkdir(parents=True, exist_ok=True)
+        cmd += ["--key-file", str(self.key_file), "--json", "--quiet", *args]
         self.stderr_path = out.parent / f"{out.name}.stderr"  # a file: a pipe could fill and block
         with self.stderr_path.open("w") as err:
             self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True)
-        self.bus = Bus(url, suffix, clock=time.monotonic)
+        auth = Authenticator.from_key_file(self.key_file)
+        self.bus = Bus(url, suffix, clock=time.monotonic, auth=auth)
         self.force: list[tuple[float, Any]] = []
         self.deflection: list[tuple[float, Any]] = []
         self.arm_commands: list[tuple[float, Any]] = []
@@ -263,3 +267,34 @@ def test_losing_a_stream_during_palpation_stops_the_arm(
     assert timeout * 0.5 <= reaction <= timeout + watchdogs["margin_s"], (reaction, watchdogs)
     sup = result.get("supervisor", {})
     assert sup.get("outcome") == "aborted" and sup.get("trip_reason"), result
+
+
+@long_run
+def test_two_rigs_with_different_keys_on_one_group_and_channel_names_do_not_cross_talk(
+    udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+) -> None:
+    """Two simulated rigs side by side, both on the same multicast group with the same channel
+    names (a second rig in the lab left on the defaults), each with its own key: each rig's
+    processes take only their own messages, each supervisor ends its own trial, and each run
+    counts the other's messages as refused (bad tag) instead of acting on them."""
+    config = watchdogs["config"]
+    a = RigRun(udpm_url, suffix, tmp_path / "a", config, "--scenario", "detachable")
+    b = RigRun(udpm_url, suffix, tmp_path / "b", config, "--scenario", "detachable", "--seed", "2")
+    try:
+        deadline = time.monotonic() + 900
+        while any(r.proc.poll() is None for r in (a, b)) and time.monotonic() < deadline:
+            a.bus.handle(0.02)
+            b.bus.handle(0.02)
+    finally:
+        results = [a.finish(), b.finish()]
+    for run, result in zip((a, b), results):
+        sup = result["supervisor"]
+        assert sup["outcome"] == "done" and sup["trip_reason"] == "", result
+        # The other rig's FORCE and ARM_STATE reached this rig's supervisor and were refused.
+        refused = sup["auth"]["refused"]
+        assert refused.get("FORCE/bad_tag", 0) > 100 and refused.get("ARM_STATE/bad_tag", 0) > 100
+        assert not any(k.endswith("/untagged") for k in refused), refused
+        # Its own report holds its own FORCE only: one sender, the rig's sampler (or its restart).
+        senders = {k for k in sup["auth"]["accepted_by_sender"] if k.startswith("FORCE/")}
+        assert 1 <= len(senders) <= 2, senders
+        assert run.bus.stats.refused[channels.FORCE, "bad_tag"] > 0  # the listener's view too

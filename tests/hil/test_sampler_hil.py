@@ -16,11 +16,14 @@ import json
 import random
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import pytest
 from ards import channels
+from ards.auth import Authenticator, write_key_file
 from ards.lcm_bus import Bus
 
 from sim_devices.force_waveform import staircase_force_n, step_boundaries
@@ -30,9 +33,15 @@ pytestmark = pytest.mark.hil
 LSB_N = 4.096 / 32768 / 0.5
 
 
+# The key every sampler here and its listener share (authentication on, as on the rig).
+KEY_FILE = write_key_file(Path(tempfile.mkdtemp(prefix="ards-hil-")) / "rig.key")
+
+
 class Listener:
     def __init__(self, url: str, suffix: str) -> None:
-        self.bus = Bus(url, suffix, clock=time.monotonic)
+        self.bus = Bus(
+            url, suffix, clock=time.monotonic, auth=Authenticator.from_key_file(KEY_FILE)
+        )
         self.force: list[Any] = []
         self.status: list[Any] = []
         self.bus.subscribe(channels.FORCE, self._on_force)
@@ -56,7 +65,7 @@ class Listener:
 
 def start_sampler(url: str, suffix: str, *args: str) -> subprocess.Popen[str]:
     cmd = [sys.executable, "-m", "ards", "sampler", "--lcm-url", url, "--channel-suffix", suffix]
-    cmd += ["--json", "--realtime-priority", "10", *args]
+    cmd += ["--json", "--realtime-priority", "10", "--key-file", str(KEY_FILE), *args]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
