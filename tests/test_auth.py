@@ -443,3 +443,76 @@ def test_the_sampler_process_refuses_forged_replayed_and_plain_commands(
     }, err
     assert any("tared" in s.message for s in status)  # type: ignore[attr-defined]
     assert any("auth: 4 refused" in s.message for s in status), [s.message for s in status]  # type: ignore[attr-defined]
+
+
+# ---- status and doctor ------------------------------------------------------------------------
+
+
+def test_the_health_line_shows_refusals_and_insecure_mode() -> None:
+    from ards.rig.health import HealthMonitor
+
+    bus = Bus("memq://", "", clock=Clock())
+    health = HealthMonitor(bus, Clock())
+    assert health.line().endswith("auth on")
+    bus.lc.publish("ARM_COMMAND", channels.channel(channels.ARM_COMMAND).msg_class().encode())
+    bus.drain()
+    assert "REFUSED ARM_COMMAND: untagged 1" in health.line()
+    insecure = HealthMonitor(Bus("memq://", "", auth=Authenticator.insecure()), Clock())
+    assert "INSECURE" in insecure.line()
+
+
+def test_doctor_checks_the_key_file(tmp_path: Path) -> None:
+    from ards.cli.doctor import check_key_file
+
+    path = write_key_file(tmp_path / "rig.key")
+    good = check_key_file(str(path))
+    assert good.ok and auth.key_id(load_key_file(path)) in good.detail
+    os.chmod(path, 0o640)
+    bad = check_key_file(str(path))
+    assert not bad.ok and "readable by group or others" in bad.detail
+
+
+@pytest.mark.hil
+def test_doctor_listening_names_the_senders_and_what_was_refused(
+    udpm_url: str, suffix: str, tmp_path: Path
+) -> None:
+    import argparse
+    import threading
+
+    from ards.cli.doctor import check_bus_authentication
+
+    key_file = write_key_file(tmp_path / "rig.key")
+    rig = Bus(udpm_url, suffix, auth=Authenticator.from_key_file(key_file))
+    stranger = Bus(udpm_url, suffix, auth=Authenticator.ephemeral())  # another rig's key
+    done = threading.Event()
+
+    def publish() -> None:
+        msg = channels.channel(channels.FORCE).msg_class()
+        while not done.is_set():
+            rig.publish(channels.FORCE, msg)
+            stranger.publish(channels.FORCE, msg)
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=publish)
+    thread.start()
+    try:
+        args = argparse.Namespace(
+            lcm_url=udpm_url, channel_suffix=suffix, key_file=str(key_file), insecure=False
+        )
+        args.listen = 1.0
+        check = check_bus_authentication(args)
+    finally:
+        done.set()
+        thread.join()
+    assert not check.ok
+    assert "accepted from 1 sender(s)" in check.detail and "FORCE: bad_tag" in check.detail
+    assert f"FORCE/{stranger.auth.sender_id:016x}" in check.detail
+
+
+def test_insecure_is_on_every_status_line_of_the_sampler(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    argv = ["sampler", "--source", "sim", "--duration", "0.3", "--lcm-url", "memq://"]
+    assert ards_run([*argv, "--insecure"]) == 0
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("sampler:")]
+    assert len(lines) >= 2 and all("INSECURE" in ln for ln in lines), lines
