@@ -516,3 +516,38 @@ def test_insecure_is_on_every_status_line_of_the_sampler(
     assert ards_run([*argv, "--insecure"]) == 0
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("sampler:")]
     assert len(lines) >= 2 and all("INSECURE" in ln for ln in lines), lines
+
+
+def test_the_vision_service_takes_no_baseline_on_a_refused_command() -> None:
+    from test_vision_service import make
+
+    t, bus, src, det, svc, _ = make()
+    cmd = channels.message_class("vision_command_t")()
+    cmd.command = cmd.COMMAND_CAPTURE_BASELINE
+    for data in _bad_copies(bus, channels.VISION_COMMAND, cmd):
+        bus.lc.publish("VISION_COMMAND", data)
+    bus.drain()
+    src.seqs = [1, 2]
+    for now in (0.0, 0.05):
+        t[0] = now
+        svc.step()
+    assert det.baseline is None and not svc.has_baseline
+    assert bus.stats.refused_total() == 3
+
+
+def test_a_forged_arm_fault_or_deflection_changes_nothing() -> None:
+    rig = FakeRig()
+    rig.sup.start()
+    rig.run(200, until=lambda: rig.sup.phase is Phase.DRILLING)
+    state = channels.channel(channels.ARM_STATE).msg_class()
+    state.fault = 3
+    state.fault_message = "forged"
+    defl = channels.channel(channels.DEFLECTION).msg_class()
+    defl.state, defl.d_mean_mm = defl.STATE_DETACHABLE, 0.5  # a "crack"
+    for _ in range(20):
+        for ch, msg in ((channels.ARM_STATE, state), (channels.DEFLECTION, defl)):
+            for data in _bad_copies(rig.bus, ch, msg):
+                rig.bus.lc.publish(ch, data)
+        rig.run(0.05)
+    assert rig.sup.phase is Phase.DRILLING and not rig.sup.trip_reason
+    assert rig.bus.stats.refused_total() == 20 * 2 * 3
