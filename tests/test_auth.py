@@ -551,3 +551,34 @@ def test_a_forged_arm_fault_or_deflection_changes_nothing() -> None:
         rig.run(0.05)
     assert rig.sup.phase is Phase.DRILLING and not rig.sup.trip_reason
     assert rig.bus.stats.refused_total() == 20 * 2 * 3
+
+
+def test_a_real_rigs_processes_all_get_the_rig_key(tmp_path: Path) -> None:
+    import argparse
+
+    from ards.cli.up import rig_specs
+
+    key = write_key_file(tmp_path / "rig.key")
+    toml = tmp_path / "rig.toml"
+    toml.write_text(f'key_file = "{key}"\n[sampler]\ncommand = ["my-sampler"]\n')
+    args = argparse.Namespace(key_file=None, insecure=False)
+    specs, _url, _suffix, key_file = rig_specs(str(toml), tmp_path, args)
+    assert key_file == str(key)
+    ards_children = [s for s in specs if "ards" in s.argv]
+    assert {s.name for s in ards_children} == {"vision", "supervisor"}
+    for spec in ards_children:
+        i = spec.argv.index("--key-file")
+        assert spec.argv[i + 1] == str(key) and "--insecure" not in spec.argv
+
+
+def test_up_refuses_a_readable_rig_key_before_starting_anything(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    key = write_key_file(tmp_path / "rig.key")
+    key.chmod(0o644)
+    toml = tmp_path / "rig.toml"
+    toml.write_text(f'key_file = "{key}"\n')
+    assert ards_run(["up", "--config", str(toml), "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "chmod 600" in err[0], err
+    assert not (tmp_path / "run" / "supervisor.log").exists()

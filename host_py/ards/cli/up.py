@@ -170,10 +170,12 @@ def run(args: argparse.Namespace) -> int:
 
     print(f"[up] run directory {run_dir}", file=sys.stderr)
     t0 = time.monotonic()
-    reason = launcher.run(tick)
+    try:
+        reason = launcher.run(tick)
+    finally:
+        if ephemeral_key is not None:
+            ephemeral_key.unlink(missing_ok=True)
     wall = time.monotonic() - t0
-    if ephemeral_key is not None:
-        ephemeral_key.unlink(missing_ok=True)
     print(f"[up] stopped: {reason}", file=sys.stderr)
     result = {"run_dir": str(run_dir), "end_reason": reason, "wall_time_s": round(wall, 1)}
     result["auth"] = bus.auth_summary()
