@@ -107,8 +107,23 @@ def load_key_file(path: str | Path) -> bytes:
 # ---- signing and checking -------------------------------------------------------------------
 
 
-def _mac(key: bytes, full_channel: str, signed_part: bytes) -> bytes:
-    return hmac.digest(key, full_channel.encode() + b"\0" + signed_part, "sha256")
+class _Mac:
+    """HMAC-SHA256 under one key, the channel name absorbed once per channel: each message then
+    costs a copy of a keyed state and one update (OpenSSL 3 spends more on setting up an HMAC
+    than on hashing a FORCE sample; ``hmac.digest`` per message was 1.5x the CPU here)."""
+
+    def __init__(self, key: bytes) -> None:
+        self._keyed = hmac.new(key, digestmod="sha256")
+        self._per_channel: dict[str, hmac.HMAC] = {}
+
+    def __call__(self, full_channel: str, signed_part: bytes) -> bytes:
+        state = self._per_channel.get(full_channel)
+        if state is None:
+            state = self._per_channel[full_channel] = self._keyed.copy()
+            state.update(full_channel.encode() + b"\0")
+        h = state.copy()
+        h.update(signed_part)
+        return h.digest()
 
 
 def _parse(data: bytes) -> tuple[str | None, int, int, int]:
@@ -143,6 +158,7 @@ class Authenticator:
         origin: str = "",
     ) -> None:
         self.key = key
+        self._mac = _Mac(key) if key is not None else None
         self.clock = clock  # None: the Bus sets it (its own clock on memq://, else wall clock)
         self.window_s = window_s
         self.origin = origin  # where the key came from, for status lines
@@ -187,18 +203,19 @@ class Authenticator:
             len(payload),
         )
         signed = head + payload
-        return signed + _mac(self.key, full_channel, signed)
+        assert self._mac is not None
+        return signed + self._mac(full_channel, signed)
 
     def check(self, full_channel: str, data: bytes) -> tuple[str | None, int, int]:
         """(refusal reason or None, sender, counter) of one received packet; the replay check
         (is the counter new?) is the caller's, per subscription."""
-        if self.key is None:
+        if self._mac is None:
             return None, UNTAGGED_SENDER, 0
         if self._last == (full_channel, data):  # the same packet, another subscription
             return self._last_verdict
         reason, utime, sender, counter = _parse(data)
         if reason is None:
-            tag = _mac(self.key, full_channel, data[:-TAG_BYTES])
+            tag = self._mac(full_channel, data[:-TAG_BYTES])
             if not hmac.compare_digest(tag, data[-TAG_BYTES:]):
                 reason = "bad_tag"
             else:
@@ -210,11 +227,11 @@ class Authenticator:
 
     def tag_ok(self, full_channel: str, data: bytes) -> bool:
         """The tag alone (a recorded log: its times are old by nature)."""
-        if self.key is None:
+        if self._mac is None:
             return True
         reason, *_ = _parse(data)
         return reason is None and hmac.compare_digest(
-            _mac(self.key, full_channel, data[:-TAG_BYTES]), data[-TAG_BYTES:]
+            self._mac(full_channel, data[:-TAG_BYTES]), data[-TAG_BYTES:]
         )
 
 
