@@ -314,6 +314,7 @@ class Bus:
         s = self.stats
         return {
             "authentication": "on" if self.auth.secure else "off (insecure)",
+            "key": self.auth.origin,  # the key file, "ephemeral" or "insecure"
             "refused": {f"{ch}/{why}": n for (ch, why), n in sorted(s.refused.items())},
             "refused_by_sender": {
                 f"{ch}/{snd:016x}" if snd >= 0 else f"{ch}/untagged": n
