@@ -4,6 +4,7 @@ sender and never handed to a handler; the supervisor and the sim arm do not act 
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import stat
 import subprocess
@@ -35,13 +36,13 @@ class Clock:
 
 
 def test_the_registry_marks_the_safety_relevant_streams() -> None:
-    assert sorted(
-        [
-            "ARM_COMMAND", "ARM_STATE", "DEFLECTION", "FORCE", "SAMPLER_COMMAND",
-            "SUPERVISOR_COMMAND", "VISION_COMMAND",
-        ]
-    ) == PROTECTED  # fmt: skip
-    assert not channels.channel(channels.WORKFLOW).authenticated
+    safety = {
+        "ARM_COMMAND", "ARM_STATE", "DEFLECTION", "FORCE", "SAMPLER_COMMAND",
+        "SUPERVISOR_COMMAND", "VISION_COMMAND",
+    }  # fmt: skip
+    assert safety <= set(PROTECTED)
+    # and the reports, so that a second rig on the group cannot enter this one's trial record
+    assert {"WORKFLOW", "SAMPLER_STATUS", "COMPLETION", "TRAJECTORY"} <= set(PROTECTED)
 
 
 # ---- keys -------------------------------------------------------------------------------------
@@ -240,14 +241,20 @@ def test_insecure_sends_plain_and_says_so() -> None:
     assert "INSECURE" in bus.auth_note()
 
 
-def test_unprotected_channels_travel_plain() -> None:
+def test_a_channel_marked_auth_0_travels_plain(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A future channel with auth = 0 in channels.csv (say, a debug preview) goes out plain."""
+    reg = dict(channels.registry())
+    reg["WORKFLOW"] = dataclasses.replace(reg["WORKFLOW"], authenticated=False)
+    monkeypatch.setattr(channels, "registry", lambda: reg)
     bus = Bus("memq://", "")
     raw: list[bytes] = []
     bus.lc.subscribe("WORKFLOW", lambda _c, d: raw.append(d))
+    got: list[object] = []
+    bus.subscribe(channels.WORKFLOW, got.append)
     msg = channels.channel(channels.WORKFLOW).msg_class()
     bus.publish(channels.WORKFLOW, msg)
     bus.drain()
-    assert raw == [msg.encode()]
+    assert raw == [msg.encode()] and len(got) == 1
 
 
 # ---- never acted on ---------------------------------------------------------------------------
@@ -372,7 +379,9 @@ def test_logs_unwrap_and_another_rigs_messages_are_left_out(
     for i, who in enumerate((ours, theirs, ours)):
         force.seq = i
         log.write_event(i, "FORCE", who.sign("FORCE", force.encode()))
-    log.write_event(9, "WORKFLOW", channels.channel(channels.WORKFLOW).msg_class().encode())
+    log.write_event(
+        9, "WORKFLOW", ours.sign("WORKFLOW", channels.channel("WORKFLOW").msg_class().encode())
+    )
     log.close()
     cls = channels.channel(channels.FORCE).msg_class
     unchecked = [cls.decode(d).seq for _, ch, d in read_log(path) if ch == "FORCE"]

@@ -37,34 +37,21 @@ def test_wrong_type_and_unknown_channel_are_refused() -> None:
 
 
 def test_malformed_and_foreign_packets_are_counted_and_skipped() -> None:
-    bus = memq_bus("_m")
-    got = []
-    bus.subscribe(channels.SAMPLER_STATUS, got.append)  # a plain (unauthenticated) channel
-    bus.lc.publish("SAMPLER_STATUS_m", b"\x00\x01garbage")  # too short, wrong fingerprint
-    foreign = channels.channel(channels.ARM_STATE).msg_class().encode()
-    bus.lc.publish("SAMPLER_STATUS_m", foreign)  # a valid packet of another type
-    good = channels.channel(channels.SAMPLER_STATUS).msg_class()
-    bus.publish(channels.SAMPLER_STATUS, good)
-    bus.drain()
-    assert bus.stats.decode_errors[channels.SAMPLER_STATUS] == 2
-    assert len(got) == 1
-    assert "SAMPLER_STATUS: 2" in bus.decode_error_report()
-
-
-def test_on_an_authenticated_channel_garbage_is_refused_and_a_signed_foreign_one_undecodable() -> (
-    None
-):
+    """Garbage is refused before decoding (not an envelope); a genuine envelope whose message
+    is not of the channel's type is an undecodable packet."""
     bus = memq_bus("_m")
     got = []
     bus.subscribe(channels.FORCE, got.append)
     bus.lc.publish("FORCE_m", b"\x00\x01garbage")  # not an envelope: refused before decoding
+    bus.lc.publish("FORCE_m", bus.auth.sign("FORCE_m", b"\x00\x01garbage"))  # too short
     foreign = channels.channel(channels.ARM_STATE).msg_class().encode()
-    bus.lc.publish("FORCE_m", bus.auth.sign("FORCE_m", foreign))  # genuine, but not a FORCE
+    bus.lc.publish("FORCE_m", bus.auth.sign("FORCE_m", foreign))  # a valid packet of another type
     bus.publish(channels.FORCE, channels.channel(channels.FORCE).msg_class())
     bus.drain()
     assert len(got) == 1
     assert bus.stats.refused[channels.FORCE, "untagged"] == 1
-    assert bus.stats.decode_errors[channels.FORCE] == 1
+    assert bus.stats.decode_errors[channels.FORCE] == 2
+    assert "FORCE: 2" in bus.decode_error_report()
 
 
 def test_open_failure_names_the_fix() -> None:

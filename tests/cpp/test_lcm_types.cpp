@@ -20,7 +20,7 @@ TEST(ChannelRegistry, NamesAreUniqueAndTyped) {
   EXPECT_EQ(force->type, std::string_view(ards_msgs::force_sample_t::getTypeName()));
   EXPECT_DOUBLE_EQ(force->rate_hz, 128.0);
   EXPECT_TRUE(force->authenticated);  // channels.csv's auth column (docs/security.md)
-  EXPECT_FALSE(ards_msgs::find_channel("WORKFLOW")->authenticated);
+  EXPECT_TRUE(ards_msgs::find_channel("WORKFLOW")->authenticated);
   EXPECT_EQ(ards_msgs::find_channel("NO_SUCH_CHANNEL"), nullptr);
 }
 

@@ -289,7 +289,7 @@ def test_two_rigs_with_different_keys_on_one_group_and_channel_names_do_not_cros
         results = [a.finish(), b.finish()]
     for run, result in zip((a, b), results):
         sup = result["supervisor"]
-        assert sup["outcome"] == "done" and sup["trip_reason"] == "", result
+        assert sup["outcome"] == "done", (sup["outcome"], sup["trip_reason"], run.out)
         # The other rig's FORCE and ARM_STATE reached this rig's supervisor and were refused.
         refused = sup["auth"]["refused"]
         assert refused.get("FORCE/bad_tag", 0) > 100 and refused.get("ARM_STATE/bad_tag", 0) > 100
