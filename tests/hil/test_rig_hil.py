@@ -23,7 +23,7 @@ from typing import Any
 
 import pytest
 from ards import channels
-from ards.auth import Authenticator, write_key_file
+from ards.auth import Authenticator, read_log, write_key_file
 from ards.lcm_bus import Bus
 from ards.realtime import wake_latency
 
@@ -269,32 +269,71 @@ def test_losing_a_stream_during_palpation_stops_the_arm(
     assert sup.get("outcome") == "aborted" and sup.get("trip_reason"), result
 
 
+def _wait_all(runs: list[RigRun], what: str, cond: Any, timeout_s: float) -> None:
+    """Handle every run's listener until ``cond()``; a run that ends meanwhile is a failure
+    unless ``cond`` allows it."""
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"no {what} within {timeout_s:.0f} s")
+        for r in runs:
+            r.bus.handle(0.01)
+
+
 @long_run
 def test_two_rigs_with_different_keys_on_one_group_and_channel_names_do_not_cross_talk(
     udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
 ) -> None:
-    """Two simulated rigs side by side, both on the same multicast group with the same channel
-    names (a second rig in the lab left on the defaults), each with its own key: each rig's
-    processes take only their own messages, each supervisor ends its own trial, and each run
-    counts the other's messages as refused (bad tag) instead of acting on them."""
-    config = watchdogs["config"]
-    a = RigRun(udpm_url, suffix, tmp_path / "a", config, "--scenario", "detachable")
-    b = RigRun(udpm_url, suffix, tmp_path / "b", config, "--scenario", "detachable", "--seed", "2")
+    """Two simulated rigs side by side on the same multicast group with the same channel names
+    (a second rig in the lab left on the defaults), each with its own key. Rig A's operator
+    starts A: B stays idle; B is started; A's operator stops A: B runs on; B's stops B. Each rig
+    ends its own trial on its own command, no watchdog trips, and each counts the other's
+    messages as refused instead of acting on them. The vision path's start-up and crack-monitor
+    timeouts are widened: two rigs render four cameras on this 2-core host."""
+    text = watchdogs["config"].read_text()
+    if "[safety]" not in text:
+        text += "[safety]\n"
+    config = tmp_path / "workflow.toml"
+    config.write_text(text + "startup_timeout_s = 60.0\ndrilling_deflection_timeout_s = 30.0\n")
+    idle, stopped = Workflow.PHASE_IDLE, Workflow.PHASE_ABORTED
+    a = RigRun(udpm_url, suffix, tmp_path / "a", config, "--scenario", "detachable",
+               "--wait-for-start")  # fmt: skip
+    b = RigRun(udpm_url, suffix, tmp_path / "b", config, "--scenario", "detachable",
+               "--seed", "2", "--wait-for-start")  # fmt: skip
+    runs = [a, b]
     try:
-        deadline = time.monotonic() + 900
-        while any(r.proc.poll() is None for r in (a, b)) and time.monotonic() < deadline:
-            a.bus.handle(0.02)
-            b.bus.handle(0.02)
+        _wait_all(runs, "WORKFLOW from both rigs", lambda: bool(a.workflow and b.workflow), 300)
+        a.command(Command.COMMAND_START)
+        _wait_all(runs, "rig A's start", lambda: a.phase() not in (None, idle), 60)
+        t = time.monotonic()
+        _wait_all(runs, "3 s", lambda: time.monotonic() > t + 3.0, 10)
+        assert b.phase() == idle, "rig A's START started rig B"
+        assert {m.phase for m in b.workflow} == {idle}  # B's listener never saw A's phases
+        b.command(Command.COMMAND_START)
+        _wait_all(runs, "rig B's start", lambda: b.phase() not in (None, idle), 60)
+        t = time.monotonic()
+        _wait_all(runs, "10 s of both trials", lambda: time.monotonic() > t + 10.0, 30)
+        a.command(Command.COMMAND_STOP)
+        _wait_all(runs, "rig A's end", lambda: a.proc.poll() is not None, 120)
+        assert b.proc.poll() is None and b.phase() != stopped, "rig A's STOP stopped rig B"
+        b.command(Command.COMMAND_STOP)
+        _wait_all(runs, "rig B's end", lambda: b.proc.poll() is not None, 120)
     finally:
         results = [a.finish(), b.finish()]
-    for run, result in zip((a, b), results):
+    for run, result in zip(runs, results):
         sup = result["supervisor"]
-        assert sup["outcome"] == "done", (sup["outcome"], sup["trip_reason"], run.out)
+        assert (sup["outcome"], sup["trip_reason"]) == ("aborted", ""), (sup, run.out)
+        assert run.workflow[-1].message == "stopped by the operator"
         # The other rig's FORCE and ARM_STATE reached this rig's supervisor and were refused.
         refused = sup["auth"]["refused"]
         assert refused.get("FORCE/bad_tag", 0) > 100 and refused.get("ARM_STATE/bad_tag", 0) > 100
         assert not any(k.endswith("/untagged") for k in refused), refused
-        # Its own report holds its own FORCE only: one sender, the rig's sampler (or its restart).
+        # It took FORCE from one sender, its own rig's sampler (two if that one was restarted).
         senders = {k for k in sup["auth"]["accepted_by_sender"] if k.startswith("FORCE/")}
         assert 1 <= len(senders) <= 2, senders
-        assert run.bus.stats.refused[channels.FORCE, "bad_tag"] > 0  # the listener's view too
+        assert run.bus.stats.refused[channels.WORKFLOW, "bad_tag"] > 0  # the listener's view too
+        # The run's report holds its own trial only: the logger recorded both rigs' WORKFLOW.
+        summary = json.loads((run.out / "report" / "summary.json").read_text())
+        reported = summary["extra"]["log_events"]["WORKFLOW"]
+        logged = sum(ch == "WORKFLOW" for _, ch, _ in read_log(run.out / "trial.lcmlog", suffix))
+        assert 0 < reported < logged, (reported, logged)
