@@ -282,15 +282,16 @@ def _wait_all(runs: list[RigRun], what: str, cond: Any, timeout_s: float) -> Non
 
 @long_run
 def test_two_rigs_with_different_keys_on_one_group_and_channel_names_do_not_cross_talk(
-    udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+    udpm_url: str, suffix: str, tmp_path: Path, wide_watchdogs: dict[str, Any]
 ) -> None:
     """Two simulated rigs side by side on the same multicast group with the same channel names
     (a second rig in the lab left on the defaults), each with its own key. Rig A's operator
     starts A: B stays idle; B is started; A's operator stops A: B runs on; B's stops B. Each rig
     ends its own trial on its own command, no watchdog trips, and each counts the other's
-    messages as refused instead of acting on them. The vision path's start-up and crack-monitor
-    timeouts are widened: two rigs render four cameras on this 2-core host."""
-    text = watchdogs["config"].read_text()
+    messages as refused instead of acting on them. The watchdogs are the wide ones (this is about
+    cross-talk, not reaction times: two rigs are twice the load on this 2-core host), and so are
+    the vision path's start-up and crack-monitor timeouts (four cameras rendered)."""
+    text = wide_watchdogs["config"].read_text()
     if "[safety]" not in text:
         text += "[safety]\n"
     config = tmp_path / "workflow.toml"
