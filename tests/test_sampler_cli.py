@@ -98,9 +98,13 @@ def test_sigterm_stops_cleanly() -> None:
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(1.5)
+    # Its first line comes after the signal handlers are set (a loaded host can take longer
+    # than a fixed sleep to import and get there); then let it sample a while.
+    first = proc.stderr.readline() if proc.stderr is not None else ""
+    assert first.startswith("sampler: source sim"), first
+    time.sleep(0.5)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=10)
-    assert proc.returncode == 0, err
+    assert proc.returncode == 0, first + err
     summary = json.loads(out)
     assert summary["samples_total"] > 0 and summary["state"] == 4  # STATE_STOPPED
