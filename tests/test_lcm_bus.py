@@ -37,17 +37,20 @@ def test_wrong_type_and_unknown_channel_are_refused() -> None:
 
 
 def test_malformed_and_foreign_packets_are_counted_and_skipped() -> None:
+    """Garbage is refused before decoding (not an envelope); a genuine envelope whose message
+    is not of the channel's type is an undecodable packet."""
     bus = memq_bus("_m")
     got = []
     bus.subscribe(channels.FORCE, got.append)
-    bus.lc.publish("FORCE_m", b"\x00\x01garbage")  # too short, wrong fingerprint
+    bus.lc.publish("FORCE_m", b"\x00\x01garbage")  # not an envelope: refused before decoding
+    bus.lc.publish("FORCE_m", bus.auth.sign("FORCE_m", b"\x00\x01garbage"))  # too short
     foreign = channels.channel(channels.ARM_STATE).msg_class().encode()
-    bus.lc.publish("FORCE_m", foreign)  # a valid packet of another type
-    good = channels.channel(channels.FORCE).msg_class()
-    bus.publish(channels.FORCE, good)
+    bus.lc.publish("FORCE_m", bus.auth.sign("FORCE_m", foreign))  # a valid packet of another type
+    bus.publish(channels.FORCE, channels.channel(channels.FORCE).msg_class())
     bus.drain()
-    assert bus.stats.decode_errors[channels.FORCE] == 2
     assert len(got) == 1
+    assert bus.stats.refused[channels.FORCE, "untagged"] == 1
+    assert bus.stats.decode_errors[channels.FORCE] == 2
     assert "FORCE: 2" in bus.decode_error_report()
 
 
@@ -66,8 +69,8 @@ def test_registry_types_all_import() -> None:
 
 
 def test_registry_parse_rejects_bad_rows() -> None:
-    with pytest.raises(ValueError, match="needs 4 columns"):
-        channels.parse_registry("FORCE,force_sample_t,128\n")
+    with pytest.raises(ValueError, match="needs 5 columns"):
+        channels.parse_registry("FORCE,force_sample_t,128,1\n")
 
 
 def test_lcm_module_is_the_wheel() -> None:

@@ -51,13 +51,14 @@ def run_vision(
                 s = service.stats
                 log.info(
                     "vision: %d processed, %d dropped, %d stale, %d repeated, %d skipped, "
-                    "baseline %s",
+                    "baseline %s | %s",
                     s.frames_processed,
                     s.frames_dropped,
                     s.frames_stale,
                     s.frames_repeated,
                     s.frames_skipped,
                     "yes" if service.has_baseline else "no",
+                    bus.auth_note(),
                 )
     finally:
         signal.signal(signal.SIGTERM, old)
