@@ -81,3 +81,37 @@ target_link_libraries(ards_msgs INTERFACE lcm-coretypes)
 
 install(DIRECTORY "${_gen}/py/ards_msgs" DESTINATION "${ARDS_PY_INSTALL_DIR}"
         PATTERN "__pycache__" EXCLUDE)
+
+# Java classes of the types in a jar, so that lcm-spy (`ards spy`) decodes every ARDS channel.
+# Built only where a JDK is found (AUTO); ON requires one, OFF skips it. Installed beside the
+# Python package, where `ards spy` finds it.
+set(ARDS_LCM_JAVA AUTO CACHE STRING "Build ards_msgs.jar for lcm-spy: AUTO (when a JDK is found), ON or OFF")
+if(NOT ARDS_LCM_JAVA STREQUAL "OFF")
+  if(ARDS_LCM_JAVA STREQUAL "ON")
+    find_package(Java 1.8 REQUIRED COMPONENTS Development)
+  else()
+    find_package(Java 1.8 COMPONENTS Development)
+  endif()
+  set(_lcm_jar "${ARDS_LCM_PREFIX}/share/java/lcm.jar")
+  if(Java_FOUND AND NOT EXISTS "${_lcm_jar}")
+    message(WARNING "the lcm wheel has no ${_lcm_jar}: ards_msgs.jar is not built")
+  elseif(Java_FOUND)
+    include(UseJava)
+    set(_java_sources "")
+    foreach(_t IN LISTS ARDS_LCM_TYPES)
+      list(APPEND _java_sources "${_gen}/java/ards_msgs/${_t}.java")
+    endforeach()
+    add_custom_command(
+      OUTPUT ${_java_sources}
+      COMMAND lcm-gen -j --jpath "${_gen}/java" ${_lcm_sources}
+      DEPENDS ${_lcm_sources}
+      COMMENT "lcm-gen: ards_msgs (Java, for lcm-spy)"
+      VERBATIM)
+    add_jar(ards_msgs_java SOURCES ${_java_sources} INCLUDE_JARS "${_lcm_jar}" OUTPUT_NAME ards_msgs)
+    get_target_property(_jar ards_msgs_java JAR_FILE)
+    install(FILES "${_jar}" DESTINATION "${ARDS_PY_INSTALL_DIR}/ards_msgs")
+    message(STATUS "ards_msgs.jar (lcm-spy) will be built with ${Java_JAVAC_EXECUTABLE}")
+  else()
+    message(STATUS "no JDK found: ards_msgs.jar (lcm-spy) is not built (ARDS_LCM_JAVA=${ARDS_LCM_JAVA})")
+  endif()
+endif()

@@ -29,6 +29,11 @@ SUBCOMMANDS: list[str] = [
     "replay",
     "trial",
     "campaign",
+    "operator",
+    "view",
+    "export",
+    "spy",
+    "dbc",
 ]
 
 

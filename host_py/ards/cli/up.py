@@ -43,7 +43,7 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
     sampler += ["--can-channel", can_group, "--config", str(run_dir / "sampler.toml"), *lcm]
     sampler += ["--realtime-priority", str(args.realtime_priority + 10)]
     vision = ards_argv("vision", *lcm, "--stereo", f"shm:{stereo_shm}")
-    vision += ["--calib", str(run_dir / "mscs.yaml")]
+    vision += ["--calib", str(run_dir / "mscs.yaml"), *preview_args(run_dir)]
     if args.record_frames:
         vision += ["--record", str(run_dir / "frames")]
     supervisor = ards_argv("supervisor", *lcm, "--overview", f"shm:{overview_shm}")
@@ -56,8 +56,10 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
         supervisor += ["--max-wall-s", str(args.max_wall_s)]
     if args.wait_for_start:
         supervisor += ["--wait-for-start"]
+    page = operator_specs(args, args.lcm_url, suffix, run_dir, 0, "127.0.0.1")
     return [
         logger_spec(args.lcm_url, suffix, run_dir),
+        *page,
         ProcSpec("world", world, critical=True, wait_for=[run_dir / "sampler.toml"]),
         ProcSpec("sampler", sampler, restart_after_s=1.0),
         ProcSpec("vision", vision),
@@ -79,13 +81,58 @@ def logger_spec(url: str, suffix: str, run_dir: Path):
     )
 
 
-def rig_specs(path: str, run_dir: Path) -> tuple[list, str, str]:
+def preview_args(run_dir: Path) -> list[str]:
+    """The vision process writes the operator page's stereo preview (images never go on LCM)."""
+    return [
+        "--preview",
+        str(run_dir / "preview.jpg"),
+        "--preview-history",
+        str(run_dir / "previews"),
+    ]
+
+
+def operator_specs(
+    args: argparse.Namespace, url: str, suffix: str, run_dir: Path, port: int, bind: str
+) -> list:
+    """The operator page's server (docs/operator_view.md), unless --no-operator."""
+    from ards.cli.operator import TOKEN_ENV
+    from ards.operator.server import new_token
+    from ards.rig.launcher import ProcSpec, ards_argv
+
+    if args.no_operator:
+        return []
+    port = args.operator_port if args.operator_port is not None else port
+    argv = ards_argv("operator", "--lcm-url", url, "--channel-suffix", suffix)
+    argv += ["--bind", args.operator_bind or bind, "--port", str(port)]
+    argv += [
+        "--preview",
+        str(run_dir / "preview.jpg"),
+        "--url-file",
+        str(run_dir / "operator.json"),
+    ]
+    if args.workflow_config:
+        argv += ["--workflow-config", args.workflow_config]
+    (run_dir / "operator.json").unlink(missing_ok=True)
+    env = {TOKEN_ENV: new_token()}  # in the environment, not on the command line (ps shows it)
+    return [
+        ProcSpec(
+            "operator", argv, env=env, wait_for=[run_dir / "operator.json"], restart_after_s=1.0
+        )
+    ]
+
+
+def rig_specs(
+    path: str, run_dir: Path, args: argparse.Namespace | None = None
+) -> tuple[list, str, str]:
     from ards.rig.config import RigConfig
     from ards.rig.launcher import ProcSpec, ards_argv
 
     cfg = load_toml(RigConfig, path)
     lcm = ["--lcm-url", cfg.lcm_url, "--channel-suffix", cfg.channel_suffix]
     specs = [logger_spec(cfg.lcm_url, cfg.channel_suffix, run_dir)]
+    if cfg.operator.enabled and args is not None:
+        op = cfg.operator
+        specs += operator_specs(args, cfg.lcm_url, cfg.channel_suffix, run_dir, op.port, op.bind)
     if cfg.arm_bridge.command:
         specs.append(ProcSpec("arm-bridge", cfg.arm_bridge.command, critical=True))
     if cfg.sampler.command:
@@ -99,6 +146,7 @@ def rig_specs(path: str, run_dir: Path) -> tuple[list, str, str]:
         cfg.vision.calib,
         "--rate",
         str(cfg.vision.rate_hz),
+        *preview_args(run_dir),
     )
     if cfg.vision.detector_config:
         vision += ["--detector-config", cfg.vision.detector_config]
@@ -135,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
         suffix = args.channel_suffix
         specs, url = sim_specs(args, run_dir, suffix), args.lcm_url
     else:
-        specs, url, suffix = rig_specs(args.config, run_dir)
+        specs, url, suffix = rig_specs(args.config, run_dir, args)
     bus = Bus(url, suffix, clock=time.monotonic)
     health = HealthMonitor(bus, time.monotonic)
     for spec in specs:
@@ -143,10 +191,12 @@ def run(args: argparse.Namespace) -> int:
             spec.gate = health.streams_steady
     launcher = Launcher(specs, run_dir)
     next_line = [time.monotonic() + 1.0]
+    page = PageUrl(run_dir / "operator.json")
 
     def tick() -> None:
         bus.handle(0.05)
         bus.drain()
+        page.print_if_new()
         if time.monotonic() >= next_line[0]:
             next_line[0] += 1.0
             if not args.quiet:
@@ -186,6 +236,23 @@ def run(args: argparse.Namespace) -> int:
     return 0 if outcome in ("done", "stopped_for_manual_check") else 1
 
 
+class PageUrl:
+    """Prints the operator page's URL (with its token) when the server has written it."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.shown = ""
+
+    def print_if_new(self) -> None:
+        try:
+            url = json.loads(self.path.read_text())["url"]
+        except (FileNotFoundError, ValueError, KeyError):
+            return
+        if url != self.shown:
+            self.shown = url
+            print(f"[up] operator page: {url}", file=sys.stderr, flush=True)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("up", help="start the whole rig (simulated or real) as separate processes")
     p.add_argument("--sim", action="store_true", help="emulated devices (the simulated rig)")
@@ -208,6 +275,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="save stereo frames for `ards replay --frames` (--sim)",
     )
+    p.add_argument("--operator-bind", help="operator page's address (default 127.0.0.1 / rig.toml)")
+    p.add_argument(
+        "--operator-port", type=int, help="operator page's port (default: --sim 0 = free; rig.toml)"
+    )
+    p.add_argument("--no-operator", action="store_true", help="do not serve the operator page")
     p.add_argument("--json", action="store_true", help="print the run's result as JSON")
     p.add_argument("--quiet", action="store_true", help="no health line")
     p.add_argument(

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
+from typing import Any
 
 from ards.cli import CliError
 from ards.lcm_bus import Bus, add_lcm_arguments
@@ -27,11 +29,42 @@ def run(args: argparse.Namespace) -> int:
     detector = DeflectionDetector(
         StereoCalibration.load(args.calib), load_detector_config(args.detector_config)
     )
+    source, detector = wrap(args, source, detector, clock)
     service = VisionService(bus, source, detector, clock, rate_hz=args.rate)
     stats = run_vision(bus, service, clock=clock, duration_s=args.duration)
     if args.json:
         print(json.dumps(stats))
     return 0
+
+
+def wrap(args: argparse.Namespace, source: Any, detector: Any, clock: Any) -> tuple[Any, Any]:
+    """The frame recorder (--record) and the operator page's preview (--preview) around the
+    camera and the detector; both see the frames the detector sees."""
+    from ards.rig.vision_process import FrameRecorder
+
+    if args.preview:
+        if args.preview_hz <= 0:
+            raise CliError(f"--preview-hz {args.preview_hz}: must be > 0")
+        from ards.operator.preview import PreviewDetector
+
+        history = Path(args.preview_history) if args.preview_history else None
+        preview = PreviewDetector(
+            detector, Path(args.preview), clock, 1.0 / args.preview_hz, history_dir=history
+        )
+        inner = source
+
+        class Seq:  # names the preview history by the camera's frame counter
+            def read(self) -> Any:
+                frame = inner.read()
+                if frame is not None:
+                    preview.frame_seq = frame.seq
+                return frame
+
+        source, detector = Seq(), preview
+    if args.record:
+        rec = FrameRecorder(Path(args.record), args.record_every, Path(args.calib))
+        source, detector = rec.wrap_source(source), rec.wrap_detector(detector)
+    return source, detector
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -46,5 +79,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--record", metavar="DIR", help="save the baseline and frames for ards replay")
     p.add_argument("--record-every", type=int, default=20, help="save every N-th frame")
+    p.add_argument("--preview", metavar="JPG", help="write the operator page's stereo preview here")
+    p.add_argument("--preview-hz", type=float, default=2.0, help="previews per second")
+    p.add_argument("--preview-history", metavar="DIR", help="keep a preview every 2 s here")
     p.add_argument("--json", action="store_true", help="print frame statistics at the end")
     p.set_defaults(func=run)

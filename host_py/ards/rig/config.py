@@ -28,12 +28,20 @@ class CommandConfig:
 
 
 @dataclass
+class OperatorPageConfig:
+    enabled: bool = True
+    bind: str = "127.0.0.1"  # "0.0.0.0" serves the rig's LAN too (the token still applies)
+    port: int = field(default=8765, metadata={"min": 0, "max": 65535})  # 0 = a free port
+
+
+@dataclass
 class RigConfig:
     lcm_url: str = "udpm://239.255.76.67:7667?ttl=1"
     channel_suffix: str = ""
     out_dir: str = "runs"
     vision: VisionProcessConfig = field(default_factory=VisionProcessConfig)
     supervisor: SupervisorProcessConfig = field(default_factory=SupervisorProcessConfig)
+    operator: OperatorPageConfig = field(default_factory=OperatorPageConfig)
     # The arm bridge speaks ARM_COMMAND / ARM_STATE to the robot (deploy/RIG.md has the contract).
     arm_bridge: CommandConfig = field(default_factory=CommandConfig)
     # The sampler normally runs on the Pi under systemd; give a command to run it here instead.
