@@ -11,8 +11,12 @@ CPP_SOURCES := $(shell find CMakeLists.txt pyproject.toml lcm_types firmware_pro
 PIP_EXTRAS ?= host,dev
 PYTEST_ARGS ?=
 DEMO_ARGS ?= --scenario near-complete-attached --seed 1 --out out/demo
+comma := ,
+# $(call pip_install,EXTRAS): the editable install of ards with those extras (C++ in BUILD_DIR).
+pip_install = $(PY) -m pip install -q --no-build-isolation -e ".[$(1)]" \
+  -Cbuild-dir=$(BUILD_DIR) -Ceditable.mode=redirect -Ccmake.define.ARDS_BUILD_TESTS=ON
 
-.PHONY: setup build demo test test-cpp test-py test-rig lint format clean
+.PHONY: setup build demo test test-cpp test-py test-rig test-browser lint format clean
 
 setup: $(VENV)/.ards-setup
 $(VENV)/.ards-setup: scripts/setup.sh pyproject.toml
@@ -22,8 +26,7 @@ $(VENV)/.ards-setup: scripts/setup.sh pyproject.toml
 build: $(VENV)/.ards-built
 $(VENV)/.ards-built: $(VENV)/.ards-setup $(CPP_SOURCES)
 	bash scripts/setup.sh >/dev/null  # cheap: re-checks the multicast route and packages
-	$(PY) -m pip install -q --no-build-isolation -e ".[$(PIP_EXTRAS)]" \
-	  -Cbuild-dir=$(BUILD_DIR) -Ceditable.mode=redirect -Ccmake.define.ARDS_BUILD_TESTS=ON
+	$(call pip_install,$(PIP_EXTRAS))
 	touch $@
 
 demo: build
@@ -53,6 +56,16 @@ test-py: build
 test-rig: build
 	bash scripts/setup.sh >/dev/null
 	ARDS_RIG_HIL=1 $(VENV)/bin/pytest tests/hil/test_rig_hil.py -v -s $(PYTEST_ARGS)
+
+# The operator page in Debian's headless chromium during `ards up --sim` (about 2 minutes);
+# it writes docs/operator_view.png. Installs chromium and the browser extra (playwright) first.
+test-browser: $(VENV)/.ards-browser
+	ARDS_BROWSER=1 ARDS_SCREENSHOT=docs/operator_view.png \
+	  $(VENV)/bin/pytest tests/hil/test_operator_browser.py -v -s $(PYTEST_ARGS)
+$(VENV)/.ards-browser: $(VENV)/.ards-built
+	ARDS_SETUP_EXTRAS=browser bash scripts/setup.sh >/dev/null
+	$(call pip_install,$(PIP_EXTRAS)$(comma)browser)
+	touch $@
 
 clean:
 	rm -rf build out $(VENV)

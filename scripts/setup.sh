@@ -19,6 +19,14 @@ APT_PACKAGES=(
 if [ "${ARDS_PROFILE:-host}" = "pi" ]; then
   APT_PACKAGES=(build-essential cmake ninja-build python3 python3-venv python3-dev libglib2.0-0 iproute2 i2c-tools)
 fi
+# Opt-in parts: ARDS_SETUP_EXTRAS="browser java" (space-separated).
+for extra in ${ARDS_SETUP_EXTRAS:-}; do
+  case "$extra" in
+    browser) APT_PACKAGES+=(chromium) ;;           # the operator page's test (make test-browser)
+    java) APT_PACKAGES+=(default-jdk-headless) ;;  # ards_msgs.jar for lcm-spy (ards spy)
+    *) log "unknown word in ARDS_SETUP_EXTRAS: $extra (known: browser java)"; exit 1 ;;
+  esac
+done
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

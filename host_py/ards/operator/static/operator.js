@@ -17,7 +17,6 @@ let limits = {};
 let windowS = 60;
 const force = { t: [], v: [] };
 const dd = { t: [], v: [] };
-let lastT = 0;
 
 function limitLines(lines) {
   // Horizontal dashed lines at each limit, drawn over the plot.
@@ -171,25 +170,45 @@ function updateHealth(msg) {
   document.getElementById("devices").innerHTML = parts.join("<br>");
 }
 
+// One image request at a time: on a slow link (or a loaded host) a new src every push would
+// cancel the previous load before it finished, and the image would never change.
+let frameLoading = false;
+let frameWanted = null;
 function updateFrame(msg) {
   if (!msg.frame || msg.frame.version === ards.frameVersion) return;
   ards.frameVersion = msg.frame.version;
-  const img = document.getElementById("stereo");
   const q = MODE === "view" ? `t=${msg.t}&v=${msg.frame.version}` : `v=${msg.frame.version}`;
-  img.src = `/frame?${q}`;
+  frameWanted = `/frame?${q}`;
+  if (!frameLoading) loadFrame();
 }
-document.getElementById("stereo").addEventListener("load", () => { ards.frameLoads++; });
+function loadFrame() {
+  if (frameWanted === null) { frameLoading = false; return; }
+  frameLoading = true;
+  document.getElementById("stereo").src = frameWanted;
+  frameWanted = null;
+}
+const stereo = document.getElementById("stereo");
+stereo.addEventListener("load", () => { ards.frameLoads++; loadFrame(); });
+stereo.addEventListener("error", () => loadFrame());
+
+// Redraw a panel only when what it shows changed (the page gets 5 messages a second).
+const shown = {};
+function changed(key, value) {
+  const text = JSON.stringify(value);
+  if (shown[key] === text) return false;
+  shown[key] = text;
+  return true;
+}
 
 function onState(msg) {
   ards.stateMessages++;
   ards.t = msg.t;
-  lastT = msg.t;
   updateHeader(msg);
   updateTraces(msg);
-  updateTimeline(msg);
-  updateRing(msg);
-  updatePalpation(msg);
-  updateHealth(msg);
+  if (changed("timeline", [msg.timeline, Math.round(msg.t)])) updateTimeline(msg);
+  if (changed("ring", msg.completion)) updateRing(msg);
+  if (changed("palpation", msg.palpation)) updatePalpation(msg);
+  if (changed("health", msg.health)) updateHealth(msg);
   updateFrame(msg);
 }
 
