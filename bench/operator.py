@@ -23,7 +23,7 @@ from ards.vision import DeflectionDetector, DetectorConfig
 from ards.workflow.config import WorkflowConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from vision import render_frames  # noqa: E402  (the same rendered pairs as bench/vision.py)
+from vision import render_frames
 
 
 def median_ms(times: list[float]) -> float:
