@@ -12,6 +12,8 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -56,7 +58,11 @@ def test_the_page_shows_the_rig_and_its_buttons_drive_it(
     if chromium is None:
         pytest.skip("no chromium: ARDS_SETUP_EXTRAS=browser bash scripts/setup.sh")
     out = tmp_path / "run"
-    run = RigRun(udpm_url, suffix, out, wide_watchdogs["config"], "--scenario", "detachable")
+    # The rig must keep running while a slow, shared VM starts chromium: the widened watchdogs,
+    # and time for the first DEFLECTION after the baseline (the detector can take seconds here).
+    config = tmp_path / "workflow.toml"
+    config.write_text(wide_watchdogs["config"].read_text() + "startup_timeout_s = 120.0\n")
+    run = RigRun(udpm_url, suffix, out, config, "--scenario", "detachable")
     try:
         url_file = out / "operator.json"
         run.wait("the operator page's URL", url_file.exists, 180)
@@ -110,3 +116,32 @@ def test_the_page_shows_the_rig_and_its_buttons_drive_it(
     paused_at = phases.index(Workflow.PHASE_PAUSED)
     assert any(p != Workflow.PHASE_PAUSED for p in phases[paused_at:]), "never resumed"
     assert phases[-1] == Workflow.PHASE_ABORTED
+    check_view(sync_api, chromium, out / "trial.lcmlog")
+
+
+def check_view(sync_api: Any, chromium: str, log_path: Path) -> None:
+    """`ards view` of the same run: the slider takes the page back to before the pause."""
+    view = subprocess.Popen(
+        [sys.executable, "-m", "ards", "view", str(log_path), "--json"],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        info = json.loads(view.stdout.readline())
+        assert info["events"] > 1000 and info["frames"] >= 1
+        with sync_api.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=chromium, args=["--disable-gpu"])
+            page = browser.new_page(viewport={"width": 1400, "height": 1000})
+            page.goto(info["url"])
+            page.wait_for_function("window.ards.phase === 'ABORTED'", timeout=WAIT_MS)
+            assert page.is_disabled("#btn-pause")  # a recorded run has no buttons
+            # the slider to 1 s in (before the supervisor's first state), as a drag does
+            page.eval_on_selector(
+                "#slider", "s => { s.value = 1; s.dispatchEvent(new Event('input')); }"
+            )
+            page.wait_for_function(
+                "window.ards.t < 2 && window.ards.phase !== 'ABORTED'", timeout=WAIT_MS
+            )
+            browser.close()
+    finally:
+        view.terminate()
+        view.wait(timeout=30)

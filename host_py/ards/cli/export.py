@@ -9,18 +9,18 @@ import sys
 from pathlib import Path
 
 from ards.cli import CliError
+from ards.cli.view import add_run_arguments
 
 
 def run(args: argparse.Namespace) -> int:
     from ards.export_mcap import export_mcap
-    from ards.operator.recorded import default_frame_dirs, guess_suffix
+    from ards.operator.recorded import run_inputs
 
     log = Path(args.mcap)
     if not log.is_file():
         raise CliError(f"{log} is not a file")
     out = Path(args.out) if args.out else log.with_suffix(".mcap")
-    suffix = args.channel_suffix if args.channel_suffix is not None else guess_suffix(log)
-    dirs = [Path(d) for d in args.frames] if args.frames else default_frame_dirs(log)
+    suffix, dirs = run_inputs(log, args.channel_suffix, args.frames)
     quiet = args.json
 
     def progress(n: int) -> None:
@@ -45,11 +45,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export", help="a recorded run as MCAP (Foxglove, Lichtblick, PlotJuggler)")
     p.add_argument("--mcap", required=True, metavar="LOG", help="the LCM log to export")
     p.add_argument("--out", help="MCAP file to write (default: LOG with .mcap)")
-    p.add_argument(
-        "--channel-suffix", help="the suffix the log's channels carry (default: guessed)"
-    )
-    p.add_argument(
-        "--frames", action="append", help="directory of recorded frames (default: beside the log)"
-    )
+    add_run_arguments(p)
     p.add_argument("--json", action="store_true", help="print the messages per topic as JSON")
     p.set_defaults(func=run)

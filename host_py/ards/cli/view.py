@@ -14,8 +14,8 @@ from ards.cli.operator import add_server_arguments
 
 
 def run(args: argparse.Namespace) -> int:
-    from ards.operator.logview import frame_dirs, frames_by_time, load_state, recorded_frames
-    from ards.operator.recorded import guess_suffix
+    from ards.operator.logview import frames_by_time, load_state, recorded_frames
+    from ards.operator.recorded import run_inputs
     from ards.operator.server import OperatorApp, new_token, serve
     from ards.operator.state import Limits
     from ards.workflow.config import load_config
@@ -24,14 +24,14 @@ def run(args: argparse.Namespace) -> int:
     if not log.is_file():
         raise CliError(f"{log} is not a file")
     limits = Limits.from_config(load_config(args.workflow_config))
-    suffix = args.channel_suffix if args.channel_suffix is not None else guess_suffix(log)
+    suffix, dirs = run_inputs(log, args.channel_suffix, args.frames)
     try:
         state, n = load_state(log, suffix, limits, progress=not args.json)
     except OSError as exc:
         raise CliError(f"{log}: not an LCM log ({exc})") from None
     if n == 0:
         raise CliError(f"{log}: no ARDS events (channel suffix {suffix!r}; see --channel-suffix)")
-    frames = recorded_frames(state, frame_dirs(log, args.frames))
+    frames = recorded_frames(state, dirs)
     app = OperatorApp(state, new_token(), "view", frames=frames_by_time(frames), title=log.name)
 
     async def main() -> None:
@@ -62,15 +62,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("view", help="the operator page for a recorded run (LCM log), with a slider")
-    p.add_argument("log", help="an LCM log (trial.lcmlog of ards up / ards trial)")
-    add_server_arguments(p, 0)
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """What a recorded run's readers (view, export) take besides the log."""
     p.add_argument(
         "--channel-suffix", help="the suffix the log's channels carry (default: guessed)"
     )
     p.add_argument(
         "--frames", action="append", help="directory of recorded frames (default: beside the log)"
     )
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("view", help="the operator page for a recorded run (LCM log), with a slider")
+    p.add_argument("log", help="an LCM log (trial.lcmlog of ards up / ards trial)")
+    add_server_arguments(p, 0)
+    add_run_arguments(p)
     p.add_argument("--json", action="store_true", help="print the URL and the log's size as JSON")
     p.set_defaults(func=run)

@@ -10,7 +10,6 @@ from pathlib import Path
 from ards import channels
 from ards.operator.recorded import (
     RecordedFrame,
-    default_frame_dirs,
     find_frames,
     frame_clock,
     read_events,
@@ -57,7 +56,3 @@ def frames_by_time(frames: list[RecordedFrame]) -> Frames:
         return i - 1, f.path.read_bytes(), f.mime
 
     return Frames(at=at)
-
-
-def frame_dirs(log_path: Path, given: list[str] | None) -> list[Path]:
-    return [Path(d) for d in given] if given else default_frame_dirs(log_path)

@@ -107,3 +107,12 @@ def find_frames(dirs: list[Path], clock: Callable[[int], float | None]) -> list[
 
 def default_frame_dirs(log_path: Path) -> list[Path]:
     return [log_path.parent / "previews", log_path.parent / "frames"]
+
+
+def run_inputs(
+    log_path: Path, suffix: str | None, frames: list[str] | None
+) -> tuple[str, list[Path]]:
+    """The channel suffix (guessed from the log unless given) and the frame directories
+    (beside the log unless given) of a recorded run."""
+    guessed = suffix if suffix is not None else guess_suffix(log_path)
+    return guessed, [Path(d) for d in frames] if frames else default_frame_dirs(log_path)
