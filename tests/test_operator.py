@@ -257,3 +257,34 @@ def test_preview_file_versions(tmp_path: Path) -> None:
     assert not pf.poll()
     write_jpeg(tmp_path / "p.jpg", out[:20])
     assert pf.poll() and pf.version == 2
+
+
+def test_ards_up_starts_the_page_with_its_token_out_of_argv(tmp_path: Path) -> None:
+    from ards.cli import build_parser
+    from ards.cli.operator import TOKEN_ENV
+    from ards.cli.up import rig_specs, sim_specs
+
+    args = build_parser().parse_args(["up", "--sim", "--channel-suffix", "_x"])
+    specs = {s.name: s for s in sim_specs(args, tmp_path, "_x")}
+    op = specs["operator"]
+    token = op.env[TOKEN_ENV]
+    assert len(token) >= 16 and not any(token in a for a in op.argv)
+    assert op.argv[op.argv.index("--port") + 1] == "0"  # --sim: a free port, no collisions
+    assert op.wait_for == [tmp_path / "operator.json"] and not op.critical
+    assert "--preview" in specs["vision"].argv  # the vision process writes the stereo preview
+    names = list(specs)
+    assert names.index("operator") < names.index("world")  # up before anything moves
+    off = build_parser().parse_args(["up", "--sim", "--no-operator"])
+    assert "operator" not in {s.name for s in sim_specs(off, tmp_path, "")}
+    rig = tmp_path / "rig.toml"
+    rig.write_text('[operator]\nbind = "0.0.0.0"\nport = 9000\n')
+    args = build_parser().parse_args(["up", "--config", str(rig)])
+    specs_rig, _, _ = rig_specs(str(rig), tmp_path, args)
+    op = next(s for s in specs_rig if s.name == "operator")
+    assert op.argv[op.argv.index("--bind") + 1] == "0.0.0.0"
+    assert op.argv[op.argv.index("--port") + 1] == "9000"
+    rig.write_text("[operator]\nport = 70000\n")
+    from ards.config import ConfigError
+
+    with pytest.raises(ConfigError, match="operator.port"):
+        rig_specs(str(rig), tmp_path, args)
