@@ -286,5 +286,45 @@ def test_ards_up_starts_the_page_with_its_token_out_of_argv(tmp_path: Path) -> N
     rig.write_text("[operator]\nport = 70000\n")
     from ards.config import ConfigError
 
-    with pytest.raises(ConfigError, match="operator.port"):
+    with pytest.raises(ConfigError, match=r"operator\.port"):
         rig_specs(str(rig), tmp_path, args)
+
+
+def test_preview_detector_writes_now_and_then_and_passes_every_result(tmp_path: Path) -> None:
+    import types
+
+    import numpy as np
+    from ards.operator.preview import PreviewDetector
+
+    calls: list[bool] = []
+
+    class FakeDetector:  # the DeflectionDetector surface the preview uses
+        calib = types.SimpleNamespace(
+            rectification=types.SimpleNamespace(rectify_left=lambda img: img)
+        )
+        path_centre_px, path_radius_px, has_baseline = (40.0, 30.0), 20.0, True
+
+        def process(self, left: Any, right: Any, masks: bool = False) -> Any:
+            calls.append(masks)
+            inner = np.zeros((60, 80), np.uint8)
+            inner[20:40, 30:50] = 255
+            return types.SimpleNamespace(
+                crop=(0, 0, 80, 60), inner_mask=inner if masks else None, outer_mask=None
+            )
+
+    now = [0.0]
+    pd = PreviewDetector(
+        FakeDetector(), tmp_path / "p.jpg", lambda: now[0], every_s=0.5,
+        history_dir=tmp_path / "hist", history_every_s=1.0,
+    )  # fmt: skip
+    img = np.full((60, 80, 3), 128, np.uint8)
+    for i in range(20):  # 2 s at 10 frames per second
+        now[0] = i / 10
+        pd.frame_seq = 100 + i
+        assert pd.process(img, img).crop == (0, 0, 80, 60)
+        pd.flush()
+    assert calls.count(True) == 4 and len(calls) == 20  # at 0, 0.5, 1.0, 1.5 s
+    assert pd.written == 4 and (tmp_path / "p.jpg").read_bytes()[:2] == b"\xff\xd8"
+    assert sorted(p.name for p in (tmp_path / "hist").iterdir()) == [
+        "preview_00000100.jpg", "preview_00000110.jpg",
+    ]  # fmt: skip

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import re
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -47,15 +48,18 @@ def render_preview(
 
     x, y, w, h = crop
     img = left_rect[y : y + h, x : x + w].copy()
-    for mask, colour in ((outer, OUTER_BGR), (inner, INNER_BGR)):
-        if mask is None or mask.shape[:2] != img.shape[:2]:
-            continue
-        on = mask > 0
-        tint = np.empty_like(img)
-        tint[:] = colour
-        img[on] = (0.6 * img[on] + 0.4 * tint[on]).astype(np.uint8)
+    regions = [
+        (m > 0, colour)
+        for m, colour in ((outer, OUTER_BGR), (inner, INNER_BGR))
+        if m is not None and m.shape[:2] == img.shape[:2]
+    ]
+    overlay = img.copy()
+    for on, colour in regions:
+        overlay[on] = colour
+    cv2.addWeighted(overlay, 0.4, img, 0.6, 0.0, dst=img)  # unmasked pixels stay as they were
+    for on, colour in regions:
         contours, _ = cv2.findContours(
-            on.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+            on.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
         )
         cv2.drawContours(img, contours, -1, colour, 2)
     cx, cy = path_centre_px[0] - x, path_centre_px[1] - y
@@ -103,6 +107,8 @@ class PreviewDetector:
         self._next_history = -1e18
         self.frame_seq = 0  # set by the caller before process(); names the history files
         self.written = 0
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="preview")
+        self._pending: Future[None] | None = None
 
     def set_baseline(self, left: Any, right: Any) -> None:
         self.detector.set_baseline(left, right)
@@ -113,10 +119,19 @@ class PreviewDetector:
 
     def process(self, left: Any, right: Any) -> Any:
         now = self.clock()
-        if now < self._next:
+        busy = self._pending is not None and not self._pending.done()
+        if now < self._next or busy:
             return self.detector.process(left, right)
         self._next = now + self.every_s
         result = self.detector.process(left, right, masks=True)
+        keep = self.history_dir is not None and now >= self._next_history
+        if keep:
+            self._next_history = now + self.history_every_s
+        # Drawn and encoded beside the detector loop (OpenCV releases the GIL), never in it.
+        self._pending = self._worker.submit(self._write, left, result, self.frame_seq, keep)
+        return result
+
+    def _write(self, left: Any, result: Any, seq: int, keep: bool) -> None:
         img = render_preview(
             self.detector.calib.rectification.rectify_left(left),
             result.crop,
@@ -127,10 +142,13 @@ class PreviewDetector:
         )
         write_jpeg(self.path, img)
         self.written += 1
-        if self.history_dir is not None and now >= self._next_history:
-            self._next_history = now + self.history_every_s
-            write_jpeg(self.history_dir / history_name(self.frame_seq), img)
-        return result
+        if keep and self.history_dir is not None:
+            write_jpeg(self.history_dir / history_name(seq), img)
+
+    def flush(self) -> None:
+        """Wait for the preview being written (tests, benchmarks)."""
+        if self._pending is not None:
+            self._pending.result()
 
 
 class PreviewFile:

@@ -3,7 +3,7 @@ rectified, drawn and JPEG-encoded, 2 per second) against a plain detector frame,
 server's work per push (state snapshot + last-minute traces as JSON) with a full minute held.
 Prints figures; asserts nothing.
 
-    .venv/bin/python bench/operator.py [--frames 10] [--json]
+    .venv/bin/python bench/operator_page.py [--frames 10] [--json]
 """
 
 from __future__ import annotations
@@ -33,21 +33,25 @@ def median_ms(times: list[float]) -> float:
 def bench_preview(n: int, tmp: Path) -> dict[str, float]:
     path, initial, frames, _ = render_frames(n, 1, tmp)
     det = DeflectionDetector(path, DetectorConfig())
-    det.set_baseline(initial.left, initial.right)
-    plain, preview = [], []
+    det.set_baseline(*initial)
+    plain, preview, drawn = [], [], []
     wrapped = PreviewDetector(det, tmp / "preview.jpg", time.monotonic, every_s=0.0)
     for f in frames:
         t = time.perf_counter()
-        det.process(f.left, f.right)
+        det.process(*f)
         plain.append(time.perf_counter() - t)
         t = time.perf_counter()
-        wrapped.process(f.left, f.right)
+        wrapped.process(*f)
         preview.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        wrapped.flush()
+        drawn.append(time.perf_counter() - t)
     size = (tmp / "preview.jpg").stat().st_size
     return {
         "detector_frame_ms": median_ms(plain),
         "preview_frame_ms": median_ms(preview),
         "preview_extra_ms": round(median_ms(preview) - median_ms(plain), 2),
+        "preview_drawing_ms": median_ms(drawn),  # in the preview thread, after process()
         "preview_jpeg_bytes": size,
     }
 
@@ -89,7 +93,7 @@ def main() -> int:
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args()
     if args.frames < 1:
-        print("bench/operator.py: --frames must be >= 1", file=sys.stderr)
+        print("bench/operator_page.py: --frames must be >= 1", file=sys.stderr)
         return 2
     print(f"[bench/operator] rendering {args.frames} pairs", file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory() as tmp:
@@ -101,6 +105,7 @@ def main() -> int:
         print(
             f"preview: {p['preview_frame_ms']} ms for a previewed frame against "
             f"{p['detector_frame_ms']} ms plain (+{p['preview_extra_ms']} ms, 2 per second), "
+            f"then {p['preview_drawing_ms']} ms drawing in its own thread, "
             f"{p['preview_jpeg_bytes']} B JPEG\n"
             f"server: {s['push_ms']} ms and {s['push_bytes']} B per push (5 per second per page); "
             f"first message {s['first_message_ms']} ms, {s['first_message_bytes']} B"
