@@ -4,7 +4,10 @@ the Python twin (ards.proto) decodes them."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -119,3 +122,20 @@ def test_random_frames_decode_as_the_python_twin(function: int, node_id: int, da
     kind, fields = twin_fields(twin)
     decoded = db(node_id).decode_message(ident, data, decode_choices=False, scaling=False)
     assert decoded == dbc_fields(kind, {k: str(v) for k, v in fields.items()})
+
+
+def test_cantools_decode_reads_candump_lines(tmp_path: Path) -> None:
+    """What a lab types: candump's output piped into `cantools decode` with the DBC."""
+    dbc = tmp_path / "ards_node.dbc"
+    dbc.write_text(dbc_text(1))
+    lines = [f"  can0  {kv['id'][2:]}   [8]  {' '.join(kv['data'][i:i+2] for i in range(0, 16, 2))}"
+             for kind, kv in VALID if kv["node_id"] == "1"]  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "cantools", "decode", str(dbc)],
+        input="\n".join(lines) + "\n", capture_output=True, text=True, timeout=120, check=True,
+    ).stdout  # fmt: skip
+    assert out.count("SAMPLE(") == sum(kv["id"] == "0x181" for _, kv in VALID)
+    assert "t_us: 123456 us" in out and "raw: -2 counts" in out
+    assert "state: RUNNING" in out and "command: TARE" in out
+    assert "result: UNKNOWN_COMMAND" in out  # an ACK of a command code the node did not know
+    assert "Unknown frame" not in out
