@@ -50,6 +50,9 @@ class Session:
     ws: web.WebSocketResponse
     sent_t: float | None = None  # live: the traces are sent up to here
     frame_version: int = -1
+    # The page says "ready" after drawing a state: until then it gets no new one, so a slow
+    # page (a loaded host, a weak laptop) gets fewer, larger increments instead of a backlog.
+    waiting: bool = False
 
 
 @dataclass
@@ -154,6 +157,9 @@ class OperatorApp:
             if self.mode != "view":
                 return {"type": "error", "error": "seek is for a recorded log"}
             return self.view_message(session, (self.state.t0 or 0.0) + float(msg["t"]))
+        if kind == "ready":
+            session.waiting = False
+            return None
         if kind == "command":
             return self.command(str(msg["command"]), bool(msg.get("confirm", False)))
         return {"type": "error", "error": f"unknown message type {kind!r}"}
@@ -177,6 +183,7 @@ class OperatorApp:
         msg = {"type": "state", "full": full, **self.state.snapshot(now)}
         msg |= self.state.traces(now, since=session.sent_t)
         session.sent_t = now
+        session.waiting = True
         if self.frames.latest is not None:
             version, data = self.frames.latest()
             if data is not None and version != session.frame_version:
@@ -196,7 +203,7 @@ class OperatorApp:
         while True:
             await asyncio.sleep(1.0 / self.push_hz)
             for session in list(self.sessions):
-                if session.ws.closed:
+                if session.ws.closed or session.waiting:
                     continue
                 try:
                     await session.ws.send_json(self.live_message(session))

@@ -233,7 +233,10 @@ function connect() {
     if (msg.type === "hello") {
       limits = msg.limits; windowS = msg.window_s;
       if (MODE === "view") setupSlider(msg.range);
-    } else if (msg.type === "state") onState(msg);
+    } else if (msg.type === "state") {
+      onState(msg);
+      send({ type: "ready" }); // the server sends the next state only after this
+    }
     else if (msg.type === "ack") {
       ards.lastAck = msg;
       notice(msg.ok ? `${msg.command} sent` : `${msg.command} not sent: ${msg.error}`);
