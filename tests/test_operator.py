@@ -109,6 +109,13 @@ def test_health_rates_and_watchdogs() -> None:
     assert s.watchdog_s(channels.DEFLECTION, Phase.PALPATION) == 0.5
     assert s.watchdog_s(channels.DEFLECTION, Phase.DRILLING) == 5.0
     assert s.watchdog_s(channels.DEFLECTION, Phase.IDLE) is None
+    assert s.health(139.0, None)["sampler"] is None
+    st = channels.message_class("sampler_status_t")()
+    st.state, st.message, st.drops_total = 2, "recovered from a stall", 7
+    s.on_event(channels.SAMPLER_STATUS, st, 139.5)
+    h2 = s.health(139.9, None)
+    assert h2["sampler"]["state"] == "degraded" and h2["sampler"]["drops_total"] == 7
+    assert h2["vision"]["state"] == "non_detachable"  # the last dD of feed() was valid
 
 
 async def _client_session(app: Any) -> Any:

@@ -238,29 +238,15 @@ class OperatorState:
                     "late": bool(wd is not None and (age is None or age > wd)),
                 }
             )
-        sampler = None
-        st = self.sampler.latest(t)
-        if st is not None:
-            m = st[1]
-            sampler = {
-                "state": SAMPLER_STATES.get(m.state, str(m.state)),
-                "message": m.message,
-                "source": m.source,
-                "rate_measured_hz": m.rate_measured_hz,
-                "drops_total": m.drops_total,
-                "errors_total": m.errors_total,
-            }
+        sampler = _latest_fields(
+            self.sampler.latest(t), SAMPLER_STATES,
+            ("message", "source", "rate_measured_hz", "drops_total", "errors_total"),
+        )  # fmt: skip
+        vision = _latest_fields(
+            self.deflection.latest(t), DEFLECTION_STATES,
+            ("valid_fraction", "processing_ms", "frame_seq"),
+        )  # fmt: skip
         fault = self.arm_faults.latest(t)
-        d = self.deflection.latest(t)
-        vision = None
-        if d is not None:
-            m = d[1]
-            vision = {
-                "state": DEFLECTION_STATES.get(m.state, str(m.state)),
-                "valid_fraction": m.valid_fraction,
-                "processing_ms": m.processing_ms,
-                "frame_seq": m.frame_seq,
-            }
         return {
             "streams": streams,
             "sampler": sampler,
@@ -270,3 +256,13 @@ class OperatorState:
 
     def limits_json(self) -> dict[str, float]:
         return dict(vars(self.limits))
+
+
+def _latest_fields(
+    latest: tuple[float, Any] | None, states: dict[int, str], names: tuple[str, ...]
+) -> dict[str, Any] | None:
+    """A status message's state by name and the named fields, or None before the first."""
+    if latest is None:
+        return None
+    m = latest[1]
+    return {"state": states.get(m.state, str(m.state))} | {k: getattr(m, k) for k in names}
