@@ -190,12 +190,14 @@ def test_websocket_state_and_commands_through_the_bus() -> None:
             await ws.send_json({"type": "command", "command": "self-destruct"})
             assert (await next_of(ws, "ack"))["error"] == "unknown command"
             pusher = asyncio.create_task(app.push_loop())  # what run_live runs
-            await asyncio.sleep(0.6)
-            session = next(iter(app.sessions))
-            assert session.waiting  # no push before the page says it drew the last state
-            await ws.send_json({"type": "ready"})
-            push = await next_of(ws, "state")
-            pusher.cancel()
+            try:
+                await asyncio.sleep(0.6)
+                session = next(iter(app.sessions))
+                assert session.waiting  # no push before the page says it drew the last state
+                await ws.send_json({"type": "ready"})
+                push = await next_of(ws, "state")
+            finally:
+                pusher.cancel()
             assert not push["full"]  # pushes after the first carry only what is new
             await ws.close()
         finally:
