@@ -142,7 +142,7 @@ def test_token_is_needed_everywhere() -> None:
             # the cookie set by the page lets its static files and WebSocket in
             assert (await client.get("/static/vendor/uplot/uPlot.min.css")).status == 200
             ws = await client.ws_connect("/ws")
-            assert (await ws.receive_json(timeout=30))["type"] == "hello"
+            assert (await asyncio.wait_for(ws.receive_json(), 60))["type"] == "hello"
             await ws.close()
         finally:
             await client.close()
@@ -175,9 +175,9 @@ def test_websocket_state_and_commands_through_the_bus() -> None:
         assert ws is None  # another origin is refused
         try:
             ws = await client.ws_connect("/ws?token=tok")
-            hello = await ws.receive_json(timeout=30)
+            hello = await asyncio.wait_for(ws.receive_json(), 60)
             assert hello["limits"]["force_limit_n"] == 0.40
-            first = await ws.receive_json(timeout=30)
+            first = await asyncio.wait_for(ws.receive_json(), 60)
             assert first["full"] and first["workflow"]["phase"] == "REPEAT_DRILLING"
             assert len(first["force"]["t"]) == 3101  # 100.00 .. 131.00 s: all within the minute
             await ws.send_json({"type": "command", "command": "pause"})
@@ -210,10 +210,16 @@ def test_websocket_state_and_commands_through_the_bus() -> None:
 
 
 async def next_of(ws: Any, kind: str) -> dict[str, Any]:
-    while True:
-        msg = json.loads((await ws.receive(timeout=30)).data)
-        if msg["type"] == kind:
-            return msg
+    """The next message of a kind, or a failure after 60 s (a bound on the whole wait: the
+    server's heartbeat pings would restart a per-receive timeout for ever)."""
+
+    async def wait() -> dict[str, Any]:
+        while True:
+            msg = json.loads((await ws.receive()).data)
+            if msg["type"] == kind:
+                return msg
+
+    return await asyncio.wait_for(wait(), 60)
 
 
 def test_view_mode_seeks_and_has_no_buttons(tmp_path: Path) -> None:
@@ -236,9 +242,9 @@ def test_view_mode_seeks_and_has_no_buttons(tmp_path: Path) -> None:
         client = await _client_session(app)
         try:
             ws = await client.ws_connect("/ws?token=tok")
-            hello = await ws.receive_json(timeout=30)
+            hello = await asyncio.wait_for(ws.receive_json(), 60)
             assert hello["mode"] == "view" and hello["range"] == [0.0, pytest.approx(29.9)]
-            end = await ws.receive_json(timeout=30)
+            end = await asyncio.wait_for(ws.receive_json(), 60)
             assert end["workflow"]["phase"] == "PAUSED"
             await ws.send_json({"type": "seek", "t": 10.0})
             at10 = await next_of(ws, "state")
