@@ -31,6 +31,11 @@ SUBCOMMANDS: list[str] = [
     "replay",
     "trial",
     "campaign",
+    "operator",
+    "view",
+    "export",
+    "spy",
+    "dbc",
 ]
 
 
