@@ -23,6 +23,7 @@ SUBCOMMANDS: list[str] = [
     "deflection",
     "calibrate",
     "sim",
+    "arm_bridge",
     "vision",
     "supervisor",
     "up",

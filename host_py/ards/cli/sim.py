@@ -56,6 +56,8 @@ def run_arm(args: argparse.Namespace) -> int:
     # started below lowers itself back to normal scheduling).
     set_realtime(args.realtime_priority, "ards sim arm")
     bus = Bus(args.lcm_url, args.channel_suffix, clock=world.clock)
+    if args.arm == "ros":
+        world.arm = _joint_space_arm(args, world)
     world.attach_bus(bus)
     node = None
     if args.can:
@@ -110,6 +112,22 @@ def run_arm(args: argparse.Namespace) -> int:
     finally:
         extras.close()
     return 0
+
+
+def _joint_space_arm(args: argparse.Namespace, world: Any) -> Any:
+    """The joint-space robot behind SmartArmStack's ROS interface (for ``ards arm-bridge``)."""
+    from ards.bridge.kinematics import Kinematics
+    from ards.bridge.model import default_model_path, load_model
+    from ards.bridge.ros1 import Ros1Driver, RosUnavailable
+    from sim_devices.joint_arm import JointServoArm
+
+    kin = Kinematics(load_model(args.robot or default_model_path()))
+    try:
+        driver = Ros1Driver(args.ros_prefix, args.spindle_topic, kin.model.names)
+    except RosUnavailable as exc:
+        raise CliError(str(exc)) from None
+    start = world.config.arm.start_mm
+    return JointServoArm(kin, driver, world.clock, start, seed=args.seed)
 
 
 def run_scenarios(args: argparse.Namespace) -> int:
@@ -177,6 +195,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         "arm_fault); may repeat",
     )
     a.add_argument("--can", metavar="INTERFACE:CHANNEL", help="also run the CAN sensor node")
+    a.add_argument(
+        "--arm",
+        choices=("task", "ros"),
+        default="task",
+        help="task: the task-space arm on LCM; ros: a joint-space robot behind SmartArmStack's "
+        "ROS 1 topics (drive it with `ards arm-bridge`)",
+    )
+    a.add_argument("--robot", help="robot model TOML for --arm ros (default: the CVR038 chain)")
+    a.add_argument("--ros-prefix", default="/arm1", help="driver topic prefix for --arm ros")
+    a.add_argument("--spindle-topic", default="/ards/spindle", help="spindle topic (--arm ros)")
     a.add_argument("--stereo-shm", metavar="NAME", help="render the MSCS pair into shared memory")
     a.add_argument("--overview-shm", metavar="NAME", help="render the overview into shared memory")
     a.add_argument(

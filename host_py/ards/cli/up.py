@@ -37,6 +37,9 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
     world += ["--score-out", str(run_dir / "score.json"), "--realtime-priority", rt]
     for fault in args.fault or []:
         world += ["--fault", fault]
+    ros_specs: list = []
+    if args.arm == "ros":  # the joint-space robot behind ROS, driven by `ards arm-bridge`
+        world, ros_specs = ros_arm_specs(args, run_dir, lcm, world)
     # The sampler and the supervisor run SCHED_FIFO above the world: the force watchdog is
     # three samples (23 ms) long.
     sampler = ards_argv("sampler", "--source", "can", "--can-interface", "udp_multicast")
@@ -56,12 +59,51 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
         supervisor += ["--max-wall-s", str(args.max_wall_s)]
     if args.wait_for_start:
         supervisor += ["--wait-for-start"]
+    ros_env = ros_specs[0].env if ros_specs else {}
     return [
         logger_spec(args.lcm_url, suffix, run_dir),
-        ProcSpec("world", world, critical=True, wait_for=[run_dir / "sampler.toml"]),
+        *ros_specs[:1],
+        ProcSpec(
+            "world", world, critical=True, wait_for=[run_dir / "sampler.toml"], env=ros_env
+        ),
+        *ros_specs[1:],
         ProcSpec("sampler", sampler, restart_after_s=1.0),
         ProcSpec("vision", vision),
         ProcSpec("supervisor", supervisor, ends_run=True),
+    ]
+
+
+def ros_arm_specs(
+    args: argparse.Namespace, run_dir: Path, lcm: list[str], world: list[str]
+) -> tuple[list[str], list]:
+    """A ROS master of this run's own (a free port: parallel runs do not meet), the world with
+    the joint-space robot, and the arm bridge between ROS and LCM."""
+    import shutil
+    import socket
+
+    from ards.rig.launcher import ProcSpec, ards_argv
+
+    master = shutil.which("rosmaster")
+    if master is None:
+        raise CliError("--arm ros needs rosmaster: `ARDS_SETUP_EXTRAS=ros bash scripts/setup.sh`")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {
+        "ROS_MASTER_URI": f"http://127.0.0.1:{port}",
+        "ROS_HOSTNAME": "127.0.0.1",
+        "ROS_LOG_DIR": str(run_dir / "ros"),
+    }
+    prefix = "/arm1"
+    world = [*world, "--arm", "ros", "--ros-prefix", prefix]
+    bridge = ards_argv("arm-bridge", *lcm, "--prefix", prefix)
+    bridge += ["--realtime-priority", str(args.realtime_priority + 5)]
+    if args.arm_config:
+        bridge += ["--config", args.arm_config]
+    rosmaster = [master, "--core", "-p", str(port)]
+    return world, [
+        ProcSpec("rosmaster", rosmaster, critical=True, start_delay_s=1.0, env=env),
+        ProcSpec("arm-bridge", bridge, critical=True, env=env),
     ]
 
 
@@ -86,7 +128,15 @@ def rig_specs(path: str, run_dir: Path) -> tuple[list, str, str]:
     cfg = load_toml(RigConfig, path)
     lcm = ["--lcm-url", cfg.lcm_url, "--channel-suffix", cfg.channel_suffix]
     specs = [logger_spec(cfg.lcm_url, cfg.channel_suffix, run_dir)]
-    if cfg.arm_bridge.command:
+    if cfg.arm.backend == "ros":
+        arm = ards_argv("arm-bridge", *lcm, "--prefix", cfg.arm.prefix)
+        arm += ["--spindle-topic", cfg.arm.spindle_topic]
+        if cfg.arm.robot:
+            arm += ["--robot", cfg.arm.robot]
+        if cfg.arm.config:
+            arm += ["--config", cfg.arm.config]
+        specs.append(ProcSpec("arm-bridge", arm, critical=True))
+    elif cfg.arm_bridge.command:
         specs.append(ProcSpec("arm-bridge", cfg.arm_bridge.command, critical=True))
     if cfg.sampler.command:
         specs.append(ProcSpec("sampler", cfg.sampler.command, restart_after_s=1.0))
@@ -196,6 +246,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--fault", action="append", help="inject a simulated fault (ards sim arm --help)"
     )
     p.add_argument("--workflow-config", help="workflow TOML for the supervisor")
+    p.add_argument(
+        "--arm",
+        choices=("task", "ros"),
+        default="task",
+        help="(--sim) task: the task-space sim arm on LCM; ros: roscore, a joint-space "
+        "simulated robot behind SmartArmStack's ROS topics and `ards arm-bridge`",
+    )
+    p.add_argument("--arm-config", help="(--arm ros) `ards arm-bridge --config` TOML")
     p.add_argument("--max-wall-s", type=float, help="stop the trial after this many seconds")
     p.add_argument(
         "--wait-for-start",

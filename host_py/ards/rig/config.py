@@ -28,6 +28,17 @@ class CommandConfig:
 
 
 @dataclass
+class ArmBackendConfig:
+    # "command": [arm_bridge].command runs the bridge; "ros": `ards arm-bridge` to a
+    # SmartArmStack driver over ROS 1 (the lab's ROS master, from ROS_MASTER_URI).
+    backend: str = field(default="command", metadata={"choices": ("command", "ros")})
+    robot: str = ""  # robot model TOML; "" = deploy/rig/robot_cvr038.toml
+    prefix: str = "/arm1"  # the driver's topic prefix
+    spindle_topic: str = "/ards/spindle"
+    config: str = ""  # `ards arm-bridge --config` ([guard], [control])
+
+
+@dataclass
 class RigConfig:
     lcm_url: str = "udpm://239.255.76.67:7667?ttl=1"
     channel_suffix: str = ""
@@ -36,5 +47,6 @@ class RigConfig:
     supervisor: SupervisorProcessConfig = field(default_factory=SupervisorProcessConfig)
     # The arm bridge speaks ARM_COMMAND / ARM_STATE to the robot (deploy/RIG.md has the contract).
     arm_bridge: CommandConfig = field(default_factory=CommandConfig)
+    arm: ArmBackendConfig = field(default_factory=ArmBackendConfig)
     # The sampler normally runs on the Pi under systemd; give a command to run it here instead.
     sampler: CommandConfig = field(default_factory=CommandConfig)
