@@ -22,7 +22,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
 from ards.bridge.controller import TaskController
 from ards.bridge.kinematics import Kinematics
 from ards.bridge.transport import DriverTransport
@@ -86,7 +85,9 @@ class JointServoArm:
         while self._pending and self._pending[0][0] <= now:
             self.q_target = self._pending.popleft()[1]
         if not self._drive_fault:
-            step = np.clip(self.q_target - self.q, -self.kin.max_velocity * dt, self.kin.max_velocity * dt)
+            step = np.clip(
+                self.q_target - self.q, -self.kin.max_velocity * dt, self.kin.max_velocity * dt
+            )
             q = np.clip(self.q + step, self.kin.lower, self.kin.upper)
             self.qd = (q - self.q) / dt
             self.q = q

@@ -29,7 +29,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
 from ards.bridge.guard import ArmGuard, ArmGuardConfig
 from ards.bridge.kinematics import Kinematics
 from ards.bridge.model import ControlConfig
@@ -148,14 +147,15 @@ class TaskController:
             self._refusal = None
         self._check_guard()
         p_ref = np.array(ref.pos)
-        dq, _, self.w_rel = self._dls(self.q_cmd, p_ref)
+        moving = any(abs(v) > 1e-9 for v in ref.vel)
+        dq, _, self.w_rel = self._dls(self.q_cmd, p_ref, moving)
         scale = self._velocity_scale(dq, dt)
         slow = min(1.0, self.w_rel / self.cfg.slow_below) if self.cfg.slow_below > 0 else 1.0
         self.speed_scale = min(scale, max(slow, 0.05))
         if self.speed_scale < 1.0:  # the reference slows with the joints: no run-away lag
             ref.pos = list(p_before + (p_ref - p_before) * self.speed_scale)
             ref.vel = [v * self.speed_scale for v in ref.vel]
-            dq, _, _ = self._dls(self.q_cmd, np.array(ref.pos))
+            dq, _, _ = self._dls(self.q_cmd, np.array(ref.pos), moving)
             dq *= min(1.0, self._velocity_scale(dq, dt))
         q_new = self.q_cmd + dq
         reason = self._step_refusal(self.q_cmd, q_new)
@@ -173,9 +173,12 @@ class TaskController:
             )
         return self.q_cmd.copy()
 
-    def _dls(self, q: np.ndarray, p_target: np.ndarray) -> tuple[np.ndarray, float, float]:
+    def _dls(
+        self, q: np.ndarray, p_target: np.ndarray, posture: bool = True
+    ) -> tuple[np.ndarray, float, float]:
         """Weighted damped least squares toward the tip target with the axis down, plus the
-        null-space pull toward home. Returns the joint step, the task error (mm, the axis's
+        null-space pull toward home (only while the tip moves: a
+        held arm keeps its joints still). Returns the joint step, the task error (mm, the axis's
         part weighted by ``axis_weight_mm``) and the manipulability relative to home's."""
         c, kin = self.cfg, self.kin
         p, a, jt, jl = kin.jacobians(q)
@@ -190,13 +193,13 @@ class TaskController:
         # One solve gives the task step and the (damped) projector onto the task space.
         x = np.linalg.solve(jw @ jac.T + (lam2 + 1e-9) * np.eye(6), np.column_stack([e, jac]))
         dq = jw.T @ x[:, 0]
-        if c.posture_gain > 0:
+        if posture and c.posture_gain > 0:
             null = np.eye(kin.dof) - jw.T @ x[:, 1:]
             dq += null @ ((self.home - q) * c.posture_gain / c.rate_hz)
         return dq, float(np.linalg.norm(e)), w_rel
 
     def _velocity_scale(self, dq: np.ndarray, dt: float) -> float:
-        over = np.abs(dq) / (self.kin.max_velocity * dt)
+        over = np.abs(dq) / (self.kin.max_velocity * self.cfg.joint_speed_fraction * dt)
         worst = float(over.max()) if over.size else 0.0
         return 1.0 if worst <= 1.0 else 1.0 / worst
 
@@ -259,9 +262,7 @@ class TaskController:
                 self.guard_latched = False
                 ref.fault, ref.fault_message = FAULT_NONE, ""
             return
-        moving_down = ref.vel[2] < -1e-6 or (
-            ref.mode == MODE_VELOCITY and ref.cmd_velocity[2] < 0
-        )
+        moving_down = ref.vel[2] < -1e-6 or (ref.mode == MODE_VELOCITY and ref.cmd_velocity[2] < 0)
         reason = self.guard.check(
             t, tip_z_mm=tip_z, moving_down=moving_down, spindle_on=bool(ref.spindle_cmd)
         )

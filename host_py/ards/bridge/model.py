@@ -69,6 +69,9 @@ class ControlConfig:
     # speed drops below ``slow_below``; below ``fault_below`` the arm stops (a singular fault).
     slow_below: float = field(default=0.3, metadata={"min": 0.0, "max": 1.0})
     fault_below: float = field(default=0.05, metadata={"min": 0.0, "max": 1.0})
+    # Joint targets move at most this fraction of a joint's velocity limit: the servo's jitter
+    # can deliver two targets in one of its cycles.
+    joint_speed_fraction: float = field(default=0.8, metadata={"min": 0.01, "max": 1.0})
     joint_margin: float = field(default=0.02, metadata={"min": 0.0})  # rad or m inside a limit
     posture_gain: float = field(default=0.5, metadata={"min": 0.0})  # 1/s, null-space -> home
     tracking_bound_mm: float = field(default=1.0, metadata=POSITIVE)

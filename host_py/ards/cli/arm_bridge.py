@@ -114,4 +114,3 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_lcm_arguments(p)
     p.set_defaults(func=run)
-

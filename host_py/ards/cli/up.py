@@ -63,9 +63,7 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
     return [
         logger_spec(args.lcm_url, suffix, run_dir),
         *ros_specs[:1],
-        ProcSpec(
-            "world", world, critical=True, wait_for=[run_dir / "sampler.toml"], env=ros_env
-        ),
+        ProcSpec("world", world, critical=True, wait_for=[run_dir / "sampler.toml"], env=ros_env),
         *ros_specs[1:],
         ProcSpec("sampler", sampler, restart_after_s=1.0),
         ProcSpec("vision", vision),
