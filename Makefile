@@ -12,7 +12,7 @@ PIP_EXTRAS ?= host,dev
 PYTEST_ARGS ?=
 DEMO_ARGS ?= --scenario near-complete-attached --seed 1 --out out/demo
 
-.PHONY: setup build demo test test-cpp test-py test-rig lint format clean
+.PHONY: setup build demo test test-cpp test-py test-rig test-ros lint format clean
 
 setup: $(VENV)/.ards-setup
 $(VENV)/.ards-setup: scripts/setup.sh pyproject.toml
@@ -53,6 +53,12 @@ test-py: build
 test-rig: build
 	bash scripts/setup.sh >/dev/null
 	ARDS_RIG_HIL=1 $(VENV)/bin/pytest tests/hil/test_rig_hil.py -v -s $(PYTEST_ARGS)
+
+# The arm bridge over ROS 1 (roscore, the joint-space simulated robot, `ards arm-bridge`) in a
+# whole `ards up --sim --arm ros` trial: minutes; installs the ROS 1 packages first.
+test-ros: build
+	ARDS_SETUP_EXTRAS=ros bash scripts/setup.sh >/dev/null
+	ARDS_ROS_HIL=1 $(VENV)/bin/pytest tests/hil/test_arm_bridge_ros.py -v -s $(PYTEST_ARGS)
 
 clean:
 	rm -rf build out $(VENV)

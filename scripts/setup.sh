@@ -19,6 +19,11 @@ APT_PACKAGES=(
 if [ "${ARDS_PROFILE:-host}" = "pi" ]; then
   APT_PACKAGES=(build-essential cmake ninja-build python3 python3-venv python3-dev libglib2.0-0 iproute2 i2c-tools)
 fi
+# Opt-in parts: ARDS_SETUP_EXTRAS=ros (comma-separated) adds ROS 1 for `ards arm-bridge`'s
+# SmartArmStack backend and its simulated robot (Debian's rospy, the master, the two message sets).
+case ",${ARDS_SETUP_EXTRAS:-}," in
+  *,ros,*) APT_PACKAGES+=(python3-rospy python3-rosmaster python3-sensor-msgs python3-std-msgs) ;;
+esac
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
