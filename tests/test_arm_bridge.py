@@ -280,3 +280,28 @@ def test_a_tracking_error_beyond_the_bound_is_a_drive_fault(model) -> None:
     rig.command(MOVE_TO, target=(5.0, 0.0, 5.0), max_speed=5.0)
     rig.step(60)
     assert rig.state.fault == FAULT_DRIVE and "tracking error" in rig.state.fault_message
+
+
+def test_rig_toml_with_the_ros_backend_starts_ards_arm_bridge(tmp_path) -> None:
+    from ards.cli.up import rig_specs
+
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text('[arm]\nbackend = "ros"\nprefix = "/denso"\nconfig = "bridge.toml"\n')
+    specs, _, _ = rig_specs(str(cfg), tmp_path)
+    bridge = next(s for s in specs if s.name == "arm-bridge")
+    argv = bridge.argv
+    assert argv[argv.index("-m") + 2] == "arm-bridge" and bridge.critical
+    assert argv[argv.index("--prefix") + 1] == "/denso"
+    assert argv[argv.index("--config") + 1] == "bridge.toml"
+    cfg.write_text('[arm]\nbackend = "ros2"\n')
+    with pytest.raises(ConfigError, match="arm.backend = 'ros2'"):
+        rig_specs(str(cfg), tmp_path)
+
+
+def test_arm_bridge_cli_refuses_a_bad_model_in_one_line(tmp_path) -> None:
+    from ards.cli import run
+
+    bad = tmp_path / "robot.toml"
+    bad.write_text("[[joints]]\nname = 'j1'\nlower = 1.0\nupper = -1.0\n")
+    assert run(["arm-bridge", "--robot", str(bad)]) == 2
+    assert run(["arm-bridge", "--robot", str(tmp_path / "missing.toml")]) == 2

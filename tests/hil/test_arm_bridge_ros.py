@@ -138,8 +138,11 @@ def test_the_bridge_drives_the_simulated_robot_over_ros(
 def test_a_detachable_trial_over_ros_ends_done(udpm_url: str, suffix: str, tmp_path: Path) -> None:
     from ards.realtime import wake_latency
 
+    # The watchdogs of streams other than the arm's (FORCE, DEFLECTION) are not what this test is
+    # about: widened to at least 3 s, so the cameras' rendering on a loaded host (which starved
+    # DEFLECTION for 1 s during a press here at a load of 16 on 2 cores) does not end the trial.
     slack = max(max(late) for late in wake_latency(procs=3, seconds=3.0, priority=10))
-    workflow = _widened(tmp_path / "workflow.toml", max(slack, 0.25))["config"]
+    workflow = _widened(tmp_path / "workflow.toml", max(slack, 0.75))["config"]
     run = RigRun(
         udpm_url, suffix, tmp_path / "run", workflow,
         "--scenario", "detachable", "--arm", "ros", "--arm-config", str(BRIDGE_CONFIG),
