@@ -229,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         if "from_reference_um" in r:
             g = r["from_reference_um"]
             line += f"; from the reference p50 {g['p50']:5.1f} p99 {g['p99']:5.1f} um"
-            line += f"; axis tilt <= {r['axis_tilt_deg_max']:.4f} deg"
+            line += f"; axis tilt <= {r['axis_tilt_deg_max']:.1e} deg"
         print(f"drilling pass ({r['pass_s']:.0f} s at {r['feed_mm_s']} mm/s):\n{line}")
     return 0
 

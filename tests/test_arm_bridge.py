@@ -165,6 +165,26 @@ def test_near_a_singularity_it_slows_down_instead_of_diverging(model) -> None:
     assert rig.state.fault == FAULT_NONE and tilt_deg(rig) < AXIS_DEG
 
 
+def test_a_step_deeper_below_the_manipulability_bound_is_a_singular_fault(model) -> None:
+    m = arm_only(model)
+    m.control.fault_below = 0.2  # reached within seconds from here (the creep is slow)
+    rig = BridgeRig(m, start_mm=(120.0, 0.0, 5.0))
+    rig.command(VELOCITY, velocity=(10.0, 0.0, 0.0), max_speed=10.0)
+    for _ in range(2000):
+        rig.step()
+        if rig.state.fault:
+            break
+    s = rig.state
+    assert s.fault == FAULT_WORKSPACE and "singular configuration" in s.fault_message
+    assert 0.15 < rig.ctrl.w_rel < 0.2
+    rig.step(20)
+    assert not rig.state.moving
+    back = rig.tip() - [20.0, 0.0, 0.0]
+    rig.command(MOVE_TO, target=tuple(back), max_speed=5.0)  # away from it: allowed
+    rig.step(600)
+    assert rig.state.fault == FAULT_NONE and np.linalg.norm(rig.tip() - back) < 0.005
+
+
 def test_a_target_past_the_reach_is_refused(model) -> None:
     rig = BridgeRig(arm_only(model))
     rig.command(MOVE_TO, target=(0.0, 480.0, 5.0))

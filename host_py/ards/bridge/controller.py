@@ -150,7 +150,9 @@ class TaskController:
         moving = any(abs(v) > 1e-9 for v in ref.vel)
         dq, _, self.w_rel = self._dls(self.q_cmd, p_ref, moving)
         scale = self._velocity_scale(dq, dt)
-        slow = min(1.0, self.w_rel / self.cfg.slow_below) if self.cfg.slow_below > 0 else 1.0
+        slow = 1.0
+        if self.cfg.slow_below > 0 and self.w_rel < self._w_prev:  # only on the way in
+            slow = min(1.0, self.w_rel / self.cfg.slow_below)
         self.speed_scale = min(scale, max(slow, 0.05))
         if self.speed_scale < 1.0:  # the reference slows with the joints: no run-away lag
             ref.pos = list(p_before + (p_ref - p_before) * self.speed_scale)
