@@ -314,7 +314,7 @@ def test_rig_toml_with_the_ros_backend_starts_ards_arm_bridge(tmp_path) -> None:
     assert argv[argv.index("--prefix") + 1] == "/denso"
     assert argv[argv.index("--config") + 1] == "bridge.toml"
     cfg.write_text('[arm]\nbackend = "ros2"\n')
-    with pytest.raises(ConfigError, match="arm.backend = 'ros2'"):
+    with pytest.raises(ConfigError, match=r"arm\.backend = 'ros2'"):
         rig_specs(str(cfg), tmp_path)
 
 
