@@ -3,9 +3,9 @@
 DQ Robotics (the library of the seed paper) holds the chain: a ``DQ_SerialManipulatorDH`` with
 the model's DH rows and joint types, its base frame set to the inverse of the task frame's
 registration (so ``fkm`` gives the flange-to-tip pose in the task frame directly) and the tool
-offset as its effector. Positions come out in mm, the tool axis (the effector's z, the burr's
-axis, pointing from the tip to the flange) as a unit vector; the translation and line Jacobians
-are DQ Robotics' own.
+offset as its effector. Positions come out in mm, the tool axis (the effector's z: the burr's
+axis, pointing from the flange to the tip, so (0, 0, -1) when the burr points down) as a unit
+vector; the translation and line Jacobians are DQ Robotics' own.
 """
 
 from __future__ import annotations

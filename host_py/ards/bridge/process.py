@@ -10,6 +10,7 @@ when joint states come back the commanded joints are re-taken from them and the 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections import deque
 from collections.abc import Callable
@@ -56,16 +57,25 @@ class ArmBridge:
         self._state_cls = channels.message_class("arm_state_t")
 
     # --- start ----------------------------------------------------------------------------
-    def start(self, timeout_s: float = 30.0, poll: Callable[[], None] | None = None) -> None:
-        """Wait for the driver's joint states (and its limits, which tighten the model's)."""
+    def start(
+        self,
+        timeout_s: float = 30.0,
+        poll: Callable[[], None] | None = None,
+        limits_timeout_s: float = 2.0,
+    ) -> None:
+        """Wait for the driver's joint states, then briefly for its limits (they tighten the
+        model's; SmartArmStack publishes them, another driver may not)."""
         deadline = self.clock() + timeout_s
         sample = None
+        limits_deadline = math.inf
         while sample is None or self.transport.limits() is None:
-            got = self.transport.poll()
-            sample = got or sample
-            if self.clock() > deadline:
-                if sample is None:
-                    raise BridgeStartError(f"no joint states from the driver in {timeout_s:.0f} s")
+            sample = self.transport.poll() or sample
+            now = self.clock()
+            if sample is not None and limits_deadline == math.inf:
+                limits_deadline = now + limits_timeout_s
+            if sample is None and now > deadline:
+                raise BridgeStartError(f"no joint states from the driver in {timeout_s:.0f} s")
+            if now > limits_deadline:
                 log.warning("the driver sent no joint limits: using the model's")
                 break
             if poll is not None:
