@@ -6,7 +6,10 @@ tip strays from the path during a drilling pass.
   100 Hz, ARM_COMMAND at 100 Hz over LCM udpm (a unique channel suffix) from a third thread.
   Figures: LCM transit (publish -> the bridge's handler), the bridge's own latency (its handler ->
   the first joint target computed after it: at most one driver period by design), and the sum.
-  The driver boundary is the in-memory transport: ROS adds its own transit (not measured here).
+  With ``--ros`` the driver is the simulated robot in a process of its own behind SmartArmStack's
+  ROS 1 topics (a ROS master of the bench's own) and the figures add the joint target's ROS
+  transit (the bridge's publish -> a subscriber in this process); without it, the in-memory
+  transport and the robot in a thread.
 * Tracking (lockstep, simulated time): the supervisor's drilling pass as it sends it (MOVE_TO the
   next waypoint of a 4 mm circle once within the lookahead, at the workflow's feed, spindle on),
   through the bridge and the joint servos (8 ms + U(0, 4) ms latency). Figures: the measured
@@ -16,6 +19,7 @@ tip strays from the path during a drilling pass.
 
     .venv/bin/python bench/bridge.py            # a table
     .venv/bin/python bench/bridge.py --json
+    .venv/bin/python bench/bridge.py --ros --json   # through ROS 1 (ARDS_SETUP_EXTRAS=ros)
 """
 
 from __future__ import annotations
@@ -23,7 +27,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import shutil
+import socket
+import subprocess
 import sys
+import tempfile
 import threading
 import time
 import uuid
@@ -58,13 +67,75 @@ def pct(values: list[float] | np.ndarray, scale: float = 1.0) -> dict[str, float
     return {"n": int(a.size), "p50": float(p50), "p99": float(p99), "max": float(a.max())}
 
 
-def latency(seconds: float) -> dict[str, Any]:
+def _ros_driver(prefix: str, out: Path) -> tuple[list[subprocess.Popen], dict[str, str]]:
+    """A ROS master of our own and the simulated robot behind SmartArmStack's topics."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {
+        "ROS_MASTER_URI": f"http://127.0.0.1:{port}",
+        "ROS_HOSTNAME": "127.0.0.1",
+        "ROS_LOG_DIR": str(out),
+    }
+    os.environ.update(env)
+    master = shutil.which("rosmaster")
+    if master is None:
+        raise SystemExit("bench/bridge.py --ros: no rosmaster (ARDS_SETUP_EXTRAS=ros setup.sh)")
+    logs = (out / "rosmaster.log").open("wb"), (out / "robot.log").open("wb")
+    procs = [subprocess.Popen([master, "--core", "-p", str(port)], stdout=logs[0], stderr=logs[0])]
+    time.sleep(1.0)
+    world = [sys.executable, "-m", "ards", "sim", "arm", "--arm", "ros", "--ros-prefix", prefix]
+    world += ["--lcm-url", URL, "--channel-suffix", f"_benchworld{uuid.uuid4().hex[:6]}"]
+    procs.append(subprocess.Popen(world, stdout=logs[1], stderr=logs[1]))
+    return procs, env
+
+
+def latency(seconds: float, ros: bool = False) -> dict[str, Any]:
     model = load_model(default_model_path())
-    bridge_side, driver_side = loopback_pair(time.monotonic)
-    robot = JointServoArm(Kinematics(model), driver_side, time.monotonic, (0.0, 0.0, 5.0))
     suffix = f"_benchbridge{uuid.uuid4().hex[:6]}"
     bus = Bus(URL, suffix, clock=time.monotonic)
-    bridge = ArmBridge(Kinematics(model), bridge_side, bus)
+    stop = threading.Event()
+    period = 1.0 / model.control.rate_hz
+    threads: list[threading.Thread] = []
+    procs: list[subprocess.Popen] = []
+    ros_transit: list[float] = []
+    if ros:
+        from ards.bridge.ros1 import Ros1Bridge, import_rospy, topics
+
+        out = Path(tempfile.mkdtemp(prefix="bench_bridge_ros_"))
+        procs, _ = _ros_driver("/arm1", out)
+        transport: Any = Ros1Bridge("/arm1", "/ards/spindle")
+        sent: dict[tuple[float, ...], float] = {}
+        send = transport.send_target
+
+        def send_timed(q: np.ndarray) -> None:
+            sent[tuple(float(v) for v in q)] = time.monotonic()
+            send(q)
+
+        transport.send_target = send_timed
+        from std_msgs.msg import Float64MultiArray
+
+        def arrived(m: Any) -> None:
+            t = sent.pop(tuple(m.data), None)
+            if t is not None:
+                ros_transit.append(time.monotonic() - t)
+
+        rospy = import_rospy()
+        rospy.Subscriber(topics("/arm1")["target"], Float64MultiArray, arrived, tcp_nodelay=True)
+    else:
+        transport, driver_side = loopback_pair(time.monotonic)
+        robot = JointServoArm(Kinematics(model), driver_side, time.monotonic, (0.0, 0.0, 5.0))
+
+        def drive() -> None:
+            nxt = time.monotonic()
+            while not stop.is_set():
+                nxt += period
+                robot.advance(period)
+                time.sleep(max(0.0, nxt - time.monotonic()))
+
+        threads.append(threading.Thread(target=drive, daemon=True))
+        threads[0].start()
+    bridge = ArmBridge(Kinematics(model), transport, bus)
     transit: list[float] = []
     handle = bridge.on_command
 
@@ -73,15 +144,6 @@ def latency(seconds: float) -> dict[str, Any]:
         handle(msg)
 
     bridge.on_command = timed  # type: ignore[method-assign]
-    stop = threading.Event()
-    period = 1.0 / model.control.rate_hz
-
-    def drive() -> None:
-        nxt = time.monotonic()
-        while not stop.is_set():
-            nxt += period
-            robot.advance(period)
-            time.sleep(max(0.0, nxt - time.monotonic()))
 
     def commander() -> None:
         out = Bus(URL, suffix, clock=time.monotonic)
@@ -97,11 +159,14 @@ def latency(seconds: float) -> dict[str, Any]:
             nxt += 0.01
             time.sleep(max(0.0, nxt - time.monotonic()))
 
-    threads = [threading.Thread(target=drive, daemon=True)]
-    threads[0].start()
-    bridge.start(5.0)
+    try:
+        bridge.start(60.0)
+    except Exception:
+        for p in procs:
+            p.terminate()
+        raise
     threads.append(threading.Thread(target=commander, daemon=True))
-    threads[1].start()
+    threads[-1].start()
     end, next_line = time.monotonic() + seconds, time.monotonic() + 1.0
     while time.monotonic() < end:
         bus.handle(0.001)
@@ -114,6 +179,9 @@ def latency(seconds: float) -> dict[str, Any]:
     stop.set()
     for t in threads:
         t.join(timeout=2.0)
+    for p in reversed(procs):
+        p.terminate()
+        p.wait(timeout=10)
     own = list(bridge.latencies_s)
     n = min(len(own), len(transit))
     total = np.asarray(own[-n:]) + np.asarray(transit[-n:])
@@ -125,6 +193,8 @@ def latency(seconds: float) -> dict[str, Any]:
         "lcm_transit_ms": pct(transit, 1e3),
         "bridge_ms": pct(own, 1e3),
         "command_to_target_ms": pct(total, 1e3),
+        **({"ros_target_transit_ms": pct(ros_transit, 1e3)} if ros else {}),
+        "driver": "ROS 1 (rospy, TCPROS on loopback)" if ros else "in-memory",
     }
 
 
@@ -201,6 +271,12 @@ def drilling_pass(arm: str) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=10.0, help="latency run (default 10 s)")
+    p.add_argument(
+        "--ros",
+        action="store_true",
+        help="the latency through ROS 1: a ROS master and the simulated robot behind "
+        "SmartArmStack's topics (`ards sim arm --arm ros`) instead of the in-memory driver",
+    )
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = p.parse_args(argv)
     if args.seconds <= 0:
@@ -212,14 +288,18 @@ def main(argv: list[str] | None = None) -> int:
             "bridge": drilling_pass("bridge"),
             "task_space_arm": drilling_pass("task"),
         },
-        "latency": latency(args.seconds),
+        "latency": latency(args.seconds, ros=args.ros),
     }
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
     lat = result["latency"]
-    print(f"latency ({lat['commands']} commands, {lat['targets']} targets, {args.seconds:g} s):")
-    for key in ("lcm_transit_ms", "bridge_ms", "command_to_target_ms"):
+    print(
+        f"latency ({lat['driver']} driver; {lat['commands']} commands, {lat['targets']} targets, "
+        f"{args.seconds:g} s):"
+    )
+    keys = ("lcm_transit_ms", "bridge_ms", "command_to_target_ms", "ros_target_transit_ms")
+    for key in (k for k in keys if k in lat):
         f = lat[key]
         print(f"  {key:22s} p50 {f['p50']:7.2f}  p99 {f['p99']:7.2f}  max {f['max']:7.2f} ms")
     for arm, r in result["drilling_pass"].items():
