@@ -28,8 +28,6 @@ import argparse
 import json
 import math
 import os
-import shutil
-import socket
 import subprocess
 import sys
 import tempfile
@@ -69,20 +67,12 @@ def pct(values: list[float] | np.ndarray, scale: float = 1.0) -> dict[str, float
 
 def _ros_driver(prefix: str, out: Path) -> tuple[list[subprocess.Popen], dict[str, str]]:
     """A ROS master of our own and the simulated robot behind SmartArmStack's topics."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    env = {
-        "ROS_MASTER_URI": f"http://127.0.0.1:{port}",
-        "ROS_HOSTNAME": "127.0.0.1",
-        "ROS_LOG_DIR": str(out),
-    }
+    from ards.bridge.ros1 import local_master
+
+    master, env = local_master(out)
     os.environ.update(env)
-    master = shutil.which("rosmaster")
-    if master is None:
-        raise SystemExit("bench/bridge.py --ros: no rosmaster (ARDS_SETUP_EXTRAS=ros setup.sh)")
     logs = (out / "rosmaster.log").open("wb"), (out / "robot.log").open("wb")
-    procs = [subprocess.Popen([master, "--core", "-p", str(port)], stdout=logs[0], stderr=logs[0])]
+    procs = [subprocess.Popen(master, stdout=logs[0], stderr=logs[0])]
     time.sleep(1.0)
     world = [sys.executable, "-m", "ards", "sim", "arm", "--arm", "ros", "--ros-prefix", prefix]
     world += ["--lcm-url", URL, "--channel-suffix", f"_benchworld{uuid.uuid4().hex[:6]}"]

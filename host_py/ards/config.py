@@ -103,17 +103,23 @@ def from_mapping(cls: type[T], data: dict[str, Any], where: str = "") -> T:
     return obj
 
 
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file; a missing or malformed file is a ConfigError."""
+    p = Path(path)
+    try:
+        return tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {p} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+
+
 def load_toml(cls: type[T], path: str | Path | None, section: str | None = None) -> T:
     """Load ``cls`` from a TOML file (or its defaults when ``path`` is None)."""
     if path is None:
         return cls()
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"config file {p} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    data = read_toml(p)
     if section is not None:
         data = data.get(section, {})
     try:

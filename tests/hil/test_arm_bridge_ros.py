@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 from ards import channels
+from ards.bridge.ros1 import local_master
 from ards.lcm_bus import Bus
 from test_rig_hil import RigRun, _widened  # the rig HIL's harness, same directory
 
@@ -36,28 +36,18 @@ Force = channels.message_class("force_sample_t")
 BRIDGE_CONFIG = Path(__file__).parents[2] / "deploy" / "rig" / "arm-bridge-slow-host.toml"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class RosRig:
     """rosmaster + the simulated robot + the bridge, and an LCM listener/commander."""
 
     def __init__(self, url: str, suffix: str, out: Path) -> None:
         out.mkdir(parents=True, exist_ok=True)
-        port = _free_port()
-        env = os.environ | {
-            "ROS_MASTER_URI": f"http://127.0.0.1:{port}",
-            "ROS_HOSTNAME": "127.0.0.1",
-            "ROS_LOG_DIR": str(out / "ros"),
-        }
+        master, ros_env = local_master(out / "ros")
+        env = os.environ | ros_env
         lcm = ["--lcm-url", url, "--channel-suffix", suffix]
         ards = [sys.executable, "-m", "ards"]
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs = out
-        self._start("rosmaster", [shutil.which("rosmaster") or "", "--core", "-p", str(port)], env)
+        self._start("rosmaster", master, env)
         time.sleep(1.0)
         self._start("world", [*ards, "sim", "arm", "--arm", "ros", *lcm], env)
         self._start("bridge", [*ards, "arm-bridge", *lcm, "--config", str(BRIDGE_CONFIG)], env)

@@ -10,12 +10,11 @@ workspace box and the controller's bounds.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ards.config import ConfigError, from_mapping
+from ards.config import ConfigError, from_mapping, read_toml
 
 POSITIVE = {"min": 1e-9}
 
@@ -116,17 +115,11 @@ def model_from_mapping(data: dict[str, Any], where: str = "") -> RobotModel:
 
 
 def load_model(path: str | Path) -> RobotModel:
-    p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"robot model {p} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    data = read_toml(path)
     try:
         return model_from_mapping(data)
     except ConfigError as exc:
-        raise ConfigError(f"{p}: {exc}") from None
+        raise ConfigError(f"{path}: {exc}") from None
 
 
 def default_model_path() -> Path:

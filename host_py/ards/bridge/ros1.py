@@ -15,8 +15,11 @@ no other ARDS process sees ROS at all (see docs/arm_bridge.md).
 from __future__ import annotations
 
 import os
+import shutil
+import socket
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -51,6 +54,25 @@ def init_node(name: str) -> Any:
     # disable_signals: the ARDS process keeps its own SIGTERM/SIGINT handling.
     rospy.init_node(name, anonymous=True, disable_signals=True)
     return rospy
+
+
+def local_master(log_dir: Path) -> tuple[list[str], dict[str, str]]:
+    """The command line of a ROS master of one run's own (a free port on loopback, so parallel
+    runs never meet) and the environment its nodes need to find it."""
+    master = shutil.which("rosmaster")
+    if master is None:
+        raise RosUnavailable(
+            "no rosmaster: install ROS 1 with `ARDS_SETUP_EXTRAS=ros bash scripts/setup.sh`"
+        )
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {
+        "ROS_MASTER_URI": f"http://127.0.0.1:{port}",
+        "ROS_HOSTNAME": "127.0.0.1",
+        "ROS_LOG_DIR": str(log_dir),
+    }
+    return [master, "--core", "-p", str(port)], env
 
 
 def topics(prefix: str) -> dict[str, str]:

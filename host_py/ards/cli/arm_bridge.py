@@ -10,12 +10,10 @@ import dataclasses
 import signal
 import sys
 import time
-import tomllib
-from pathlib import Path
 from typing import Any
 
 from ards.cli import CliError
-from ards.config import ConfigError, from_mapping, load_toml
+from ards.config import ConfigError, from_mapping, load_toml, read_toml
 from ards.lcm_bus import Bus, add_lcm_arguments
 from ards.realtime import set_realtime
 
@@ -28,7 +26,7 @@ def load_bridge_config(path: str | None, model: Any) -> Any:
     if not path:
         return ArmGuardConfig()
     guard = load_toml(ArmGuardConfig, path, section="guard")
-    data = tomllib.loads(Path(path).read_text()).get("control", {})
+    data = read_toml(path).get("control", {})
     base = dataclasses.asdict(model.control) | data
     try:
         model.control = from_mapping(type(model.control), base, "control")

@@ -76,29 +76,19 @@ def ros_arm_specs(
 ) -> tuple[list[str], list]:
     """A ROS master of this run's own (a free port: parallel runs do not meet), the world with
     the joint-space robot, and the arm bridge between ROS and LCM."""
-    import shutil
-    import socket
-
+    from ards.bridge.ros1 import RosUnavailable, local_master
     from ards.rig.launcher import ProcSpec, ards_argv
 
-    master = shutil.which("rosmaster")
-    if master is None:
-        raise CliError("--arm ros needs rosmaster: `ARDS_SETUP_EXTRAS=ros bash scripts/setup.sh`")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    env = {
-        "ROS_MASTER_URI": f"http://127.0.0.1:{port}",
-        "ROS_HOSTNAME": "127.0.0.1",
-        "ROS_LOG_DIR": str(run_dir / "ros"),
-    }
+    try:
+        rosmaster, env = local_master(run_dir / "ros")
+    except RosUnavailable as exc:
+        raise CliError(f"--arm ros: {exc}") from None
     prefix = "/arm1"
     world = [*world, "--arm", "ros", "--ros-prefix", prefix]
     bridge = ards_argv("arm-bridge", *lcm, "--prefix", prefix)
     bridge += ["--realtime-priority", str(args.realtime_priority + 5)]
     if args.arm_config:
         bridge += ["--config", args.arm_config]
-    rosmaster = [master, "--core", "-p", str(port)]
     return world, [
         ProcSpec("rosmaster", rosmaster, critical=True, start_delay_s=1.0, env=env),
         ProcSpec("arm-bridge", bridge, critical=True, env=env),
