@@ -54,11 +54,13 @@ test-rig: build
 	bash scripts/setup.sh >/dev/null
 	ARDS_RIG_HIL=1 $(VENV)/bin/pytest tests/hil/test_rig_hil.py -v -s $(PYTEST_ARGS)
 
-# The arm bridge over ROS 1 (roscore, the joint-space simulated robot, `ards arm-bridge`) in a
-# whole `ards up --sim --arm ros` trial: minutes; installs the ROS 1 packages first.
+# The arm bridge's long tests: a lockstep trial through it, and over ROS 1 (roscore, the
+# joint-space simulated robot, `ards arm-bridge`, a whole `ards up --sim --arm ros` trial).
+# Minutes; installs the ROS 1 packages first.
 test-ros: build
 	ARDS_SETUP_EXTRAS=ros bash scripts/setup.sh >/dev/null
-	ARDS_ROS_HIL=1 $(VENV)/bin/pytest tests/hil/test_arm_bridge_ros.py -v -s $(PYTEST_ARGS)
+	ARDS_ARM_BRIDGE_LONG=1 $(VENV)/bin/pytest tests/test_arm_bridge_trial.py \
+	  tests/hil/test_arm_bridge_ros.py -v -s $(PYTEST_ARGS)
 
 clean:
 	rm -rf build out $(VENV)

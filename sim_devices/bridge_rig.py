@@ -1,5 +1,8 @@
 """The arm bridge and the joint-space robot in one process, in lockstep (tests and bench).
 
+``BridgedArm`` is the pair as a world's arm: the world steps the robot and then the bridge
+(which answers the robot's joint state with a target and publishes ARM_STATE), on whatever bus
+the world is attached to, so the lockstep runtime runs a whole trial through the bridge.
 ``BridgeRig`` joins ``ards.bridge.process.ArmBridge`` to ``JointServoArm`` through the in-memory
 transport and an LCM memq:// bus on a simulated clock: each ``step()`` is one driver period
 (the robot moves and publishes its joints, the bridge answers with a target, ARM_STATE goes
@@ -8,6 +11,7 @@ out). FORCE is fed at the sampler's rate unless ``force_n`` is None (a silent sa
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -25,6 +29,67 @@ from sim_devices.joint_arm import JointServoArm
 ForceSample = channels.message_class("force_sample_t")
 
 
+class BridgedArm:
+    """The bridge and the joint-space robot behind the world-facing surface of an arm."""
+
+    def __init__(
+        self,
+        model: RobotModel,
+        clock: Callable[[], float],
+        start_mm: tuple[float, float, float] = (0.0, 0.0, 5.0),
+        *,
+        guard: ArmGuardConfig | None = None,
+        latency_s: float = 0.008,
+        latency_jitter_s: float = 0.004,
+        seed: int = 0,
+    ) -> None:
+        self.model, self._clock, self.guard = model, clock, guard
+        self.transport, driver_side = loopback_pair(clock)
+        self.robot = JointServoArm(
+            Kinematics(model),
+            driver_side,
+            clock,
+            start_mm,
+            latency_s=latency_s,
+            latency_jitter_s=latency_jitter_s,
+            seed=seed,
+        )
+        self.bridge: ArmBridge | None = None
+
+    def attach(self, bus: Any) -> None:
+        self.bridge = ArmBridge(
+            Kinematics(self.model), self.transport, bus, guard=self.guard, clock=self._clock
+        )
+        self.robot.advance(1.0 / self.model.control.rate_hz)  # its first joint state
+        self.bridge.start(1.0)
+
+    def advance(self, dt: float) -> None:
+        self.robot.advance(dt)
+        if self.bridge is not None:
+            self.bridge.tick()
+
+    def tip(self) -> tuple[float, float, float]:
+        return self.robot.tip()
+
+    @property
+    def vel(self) -> list[float]:
+        return self.robot.vel
+
+    @property
+    def spindle(self) -> float:
+        return self.robot.spindle
+
+    @property
+    def published(self) -> int:
+        return self.robot.published
+
+    def set_fault(self, code: int = 2, message: str = "drive fault (injected)") -> None:
+        self.robot.set_fault(code, message)
+
+    def clear_fault(self) -> None:
+        self.robot.clear_fault()
+
+
 class BridgeRig:
     def __init__(
         self,
@@ -37,24 +102,20 @@ class BridgeRig:
     ) -> None:
         self.t = 1000.0
         self.dt = 1.0 / model.control.rate_hz
-        bridge_side, driver_side = loopback_pair(self.clock)
-        self.robot = JointServoArm(
-            Kinematics(model),
-            driver_side,
+        self.arm = BridgedArm(
+            model,
             self.clock,
             start_mm,
+            guard=guard,
             latency_s=latency_s,
             latency_jitter_s=latency_jitter_s,
         )
-        self.transport = bridge_side
+        self.robot = self.arm.robot
         self.bus = Bus("memq://", "", clock=self.clock)
         self.states: list[Any] = []
         self.bus.subscribe(channels.ARM_STATE, self.states.append)
-        self.bridge = ArmBridge(
-            Kinematics(model), bridge_side, self.bus, guard=guard, clock=self.clock
-        )
-        self.robot.advance(self.dt)
-        self.bridge.start(1.0)
+        self.arm.attach(self.bus)
+        self.bridge = self.arm.bridge
         self.seq = 0
         self.force_n: float | None = 0.0
         self._next_force = self.t
@@ -91,9 +152,8 @@ class BridgeRig:
                 self._next_force = self.t
             if keepalive_s and round(self.t / self.dt) % round(keepalive_s / self.dt) == 0:
                 self.resend()
-            self.robot.advance(self.dt)
             self.bus.drain()
-            self.bridge.tick()
+            self.arm.advance(self.dt)
 
     @property
     def state(self) -> Any:

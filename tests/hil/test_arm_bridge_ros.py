@@ -3,7 +3,7 @@ simulated robot behind SmartArmStack's topics (`ards sim arm --arm ros`), `ards 
 between ROS and LCM, each its own process; and a whole `ards up --sim --arm ros` trial.
 
 They need Debian's ROS 1 packages (`ARDS_SETUP_EXTRAS=ros bash scripts/setup.sh`) and minutes of
-real time: `make test-ros` runs them (ARDS_ROS_HIL=1)."""
+real time: `make test-ros` runs them (ARDS_ARM_BRIDGE_LONG=1)."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ pytestmark = [
     pytest.mark.hil,
     pytest.mark.ros,
     pytest.mark.skipif(
-        os.environ.get("ARDS_ROS_HIL") != "1" or shutil.which("rosmaster") is None,
+        os.environ.get("ARDS_ARM_BRIDGE_LONG") != "1" or shutil.which("rosmaster") is None,
         reason="needs ROS 1 and minutes of real time: `make test-ros`",
     ),
 ]
@@ -129,10 +129,13 @@ def test_a_detachable_trial_over_ros_ends_done(udpm_url: str, suffix: str, tmp_p
     from ards.realtime import wake_latency
 
     # The watchdogs of streams other than the arm's (FORCE, DEFLECTION) are not what this test is
-    # about: widened to at least 3 s, so the cameras' rendering on a loaded host (which starved
-    # DEFLECTION for 1 s during a press here at a load of 16 on 2 cores) does not end the trial.
+    # about: widened to at least 10 s, so the cameras' rendering on a loaded host (which starved
+    # DEFLECTION for 1 s, then 3 s, during presses here at loads of 16-30 on 2 cores) does not
+    # end the trial. The arm's own faults and the bridge's guard still end it.
     slack = max(max(late) for late in wake_latency(procs=3, seconds=3.0, priority=10))
-    workflow = _widened(tmp_path / "workflow.toml", max(slack, 0.75))["config"]
+    workflow = _widened(tmp_path / "workflow.toml", max(slack, 2.5))["config"]
+    with workflow.open("a") as f:  # still [safety]: the vision baseline's first frame, too
+        f.write("startup_timeout_s = 30.0\n")
     run = RigRun(
         udpm_url, suffix, tmp_path / "run", workflow,
         "--scenario", "detachable", "--arm", "ros", "--arm-config", str(BRIDGE_CONFIG),

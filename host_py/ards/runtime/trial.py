@@ -51,8 +51,10 @@ def run_trial(
     runtime: LockstepConfig | None = None,
     progress: Callable[[LockstepTrial], None] | None = None,
     plots: bool = True,
+    world: Any = None,
 ) -> dict[str, Any]:
-    """Run one trial and write its report; returns the ``--json`` object (see JSON_KEYS)."""
+    """Run one trial and write its report; returns the ``--json`` object (see JSON_KEYS).
+    ``world``: a prepared ``sim_devices.world.World`` (e.g. with another arm) instead of a new one."""
     cfg = config if isinstance(config, WorkflowConfig) else load_config(config)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -64,6 +66,7 @@ def run_trial(
         runtime=runtime,
         log_path=out / "trial.lcmlog",
         progress=progress,
+        world=world,
     )
     try:
         result = trial.run()
