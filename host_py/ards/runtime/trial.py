@@ -54,7 +54,7 @@ def run_trial(
     world: Any = None,
 ) -> dict[str, Any]:
     """Run one trial and write its report; returns the ``--json`` object (see JSON_KEYS).
-    ``world``: a prepared ``sim_devices.world.World`` (e.g. with another arm) instead of a new one."""
+    ``world``: a prepared ``sim_devices.world.World`` (e.g. another arm) instead of a new one."""
     cfg = config if isinstance(config, WorkflowConfig) else load_config(config)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
