@@ -16,7 +16,7 @@ comma := ,
 pip_install = $(PY) -m pip install -q --no-build-isolation -e ".[$(1)]" \
   -Cbuild-dir=$(BUILD_DIR) -Ceditable.mode=redirect -Ccmake.define.ARDS_BUILD_TESTS=ON
 
-.PHONY: setup build demo test test-cpp test-py test-rig test-browser lint format clean
+.PHONY: setup build demo test test-cpp test-py test-rig test-browser test-ros lint format clean
 
 setup: $(VENV)/.ards-setup
 $(VENV)/.ards-setup: scripts/setup.sh pyproject.toml
@@ -66,6 +66,14 @@ $(VENV)/.ards-browser: $(VENV)/.ards-built
 	ARDS_SETUP_EXTRAS=browser bash scripts/setup.sh >/dev/null
 	$(call pip_install,$(PIP_EXTRAS)$(comma)browser)
 	touch $@
+
+# The arm bridge's long tests: a lockstep trial through it, and over ROS 1 (roscore, the
+# joint-space simulated robot, `ards arm-bridge`, a whole `ards up --sim --arm ros` trial).
+# Minutes; installs the ROS 1 packages first.
+test-ros: build
+	ARDS_SETUP_EXTRAS=ros bash scripts/setup.sh >/dev/null
+	ARDS_ARM_BRIDGE_LONG=1 $(VENV)/bin/pytest tests/test_arm_bridge_trial.py \
+	  tests/hil/test_arm_bridge_ros.py -v -s $(PYTEST_ARGS)
 
 clean:
 	rm -rf build out $(VENV)

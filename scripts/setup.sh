@@ -19,12 +19,14 @@ APT_PACKAGES=(
 if [ "${ARDS_PROFILE:-host}" = "pi" ]; then
   APT_PACKAGES=(build-essential cmake ninja-build python3 python3-venv python3-dev libglib2.0-0 iproute2 i2c-tools)
 fi
-# Opt-in parts: ARDS_SETUP_EXTRAS="browser java" (space-separated).
-for extra in ${ARDS_SETUP_EXTRAS:-}; do
+# Opt-in parts: ARDS_SETUP_EXTRAS="browser java ros" (space- or comma-separated).
+for extra in ${ARDS_SETUP_EXTRAS//,/ }; do
   case "$extra" in
     browser) APT_PACKAGES+=(chromium) ;;           # the operator page's test (make test-browser)
     java) APT_PACKAGES+=(default-jdk-headless) ;;  # ards_msgs.jar for lcm-spy (ards spy)
-    *) log "unknown word in ARDS_SETUP_EXTRAS: $extra (known: browser java)"; exit 1 ;;
+    # ROS 1 for `ards arm-bridge`'s SmartArmStack backend and its simulated robot (make test-ros)
+    ros) APT_PACKAGES+=(python3-rospy python3-rosmaster python3-sensor-msgs python3-std-msgs) ;;
+    *) log "unknown word in ARDS_SETUP_EXTRAS: $extra (known: browser java ros)"; exit 1 ;;
   esac
 done
 missing=()
