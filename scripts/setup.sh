@@ -20,7 +20,8 @@ if [ "${ARDS_PROFILE:-host}" = "pi" ]; then
   APT_PACKAGES=(build-essential cmake ninja-build python3 python3-venv python3-dev libglib2.0-0 iproute2 i2c-tools)
 fi
 # Opt-in parts: ARDS_SETUP_EXTRAS="browser java ros" (space- or comma-separated).
-for extra in ${ARDS_SETUP_EXTRAS//,/ }; do
+extras=${ARDS_SETUP_EXTRAS:-}
+for extra in ${extras//,/ }; do
   case "$extra" in
     browser) APT_PACKAGES+=(chromium) ;;           # the operator page's test (make test-browser)
     java) APT_PACKAGES+=(default-jdk-headless) ;;  # ards_msgs.jar for lcm-spy (ards spy)
