@@ -1,5 +1,7 @@
-"""``ards campaign``: simulated trials on a random egg population, in parallel processes,
-summarised as the paper's Table 1 with the four cases, side by side with the paper's figures."""
+"""``ards campaign``: simulated trials on a random egg population (or a sweep of parameter sets
+over populations), on a local process pool or Dask, recorded in a SQLite store as each finishes,
+summarised as the paper's Table 1 side by side with the paper's figures. ``--resume DIR`` runs
+what a killed campaign had not finished. Design: docs/campaigns.md."""
 
 from __future__ import annotations
 
@@ -7,124 +9,168 @@ import argparse
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Any
 
 from ards.cli import CliError
 
+# Arguments that define the plan; a resumed campaign takes its plan from the store instead.
+PLAN_ARGS = ("trials", "seed", "config", "sweep", "monitor_hz", "max_sim_time", "no_plots", "out")
 
-def _one(job: dict[str, Any]) -> dict[str, Any]:
-    """One trial in a worker process (module-level so it pickles)."""
-    from ards.runtime.lockstep import LockstepConfig
-    from ards.runtime.trial import run_trial, stderr_progress
 
-    rt = LockstepConfig(vision_monitor_hz=job["monitor_hz"], progress_every_s=200.0)
-    prefix = f"[trial {job['index'] + 1}] "
-    try:
-        obj = run_trial(
-            "population",
-            job["seed"],
-            job["out"],
-            config=job["config"],
-            runtime=rt,
-            progress=stderr_progress(prefix) if job["progress"] else None,
-            plots=job["plots"],
+def _plan(args: argparse.Namespace):  # -> Plan
+    from ards.campaign.plan import (
+        DEFAULT_MAX_SIM_TIME_S,
+        DEFAULT_MONITOR_HZ,
+        plan_from_sweep,
+        single_plan,
+    )
+
+    if args.sweep:
+        if args.trials is not None or args.seed is not None:
+            raise CliError("--sweep: the populations give the seeds; drop --trials / --seed")
+        out = args.out or f"out/campaign-{Path(args.sweep).stem}"
+        return plan_from_sweep(
+            args.sweep,
+            config=args.config,
+            out=out,
+            monitor_hz=args.monitor_hz,
+            max_sim_time_s=args.max_sim_time,
+            plots=not args.no_plots,
         )
-    except Exception as exc:  # one broken trial must not lose the campaign
-        obj = {
-            "scenario": "population",
-            "seed": job["seed"],
-            "outcome": "error",
-            "error": repr(exc),
-        }
-    obj["index"] = job["index"] + 1
-    return obj
+    trials = 12 if args.trials is None else args.trials
+    seed = 0 if args.seed is None else args.seed
+    if trials < 1:
+        raise CliError(f"--trials {trials}: must be >= 1")
+    if seed < 0:
+        raise CliError(f"--seed {seed}: must be >= 0")
+    return single_plan(
+        seed=seed,
+        trials=trials,
+        config=args.config,
+        out=args.out or f"out/campaign-{seed}",
+        monitor_hz=DEFAULT_MONITOR_HZ if args.monitor_hz is None else args.monitor_hz,
+        max_sim_time_s=DEFAULT_MAX_SIM_TIME_S if args.max_sim_time is None else args.max_sim_time,
+        plots=not args.no_plots,
+    )
+
+
+def _executor(args: argparse.Namespace):  # -> Executor
+    from ards.campaign.executors import make_executor
+
+    try:
+        return make_executor(args.executor, jobs=args.jobs, scheduler=args.scheduler)
+    except ImportError as exc:
+        raise CliError(f"--executor {args.executor}: {exc} (pip install 'ards[host]')") from None
+    except OSError as exc:  # no scheduler at that address
+        raise CliError(f"--scheduler {args.scheduler}: {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:
-    from ards.report import campaign_figures, comparison_table, summary_from_dict, trial_table
-    from ards.report.table import CASE_NAMES, PAPER
-    from ards.workflow import load_config
-    from sim_devices.scenarios import population
+    from ards.campaign.engine import run_campaign
+    from ards.campaign.progress import CampaignProgress
+    from ards.campaign.report import campaign_document, campaign_markdown
+    from ards.campaign.results import StoreReader
+    from ards.campaign.store import STORE_NAME, StoreWriter
 
-    if args.trials < 1:
-        raise CliError(f"--trials {args.trials}: must be >= 1")
     if args.jobs < 1:
         raise CliError(f"--jobs {args.jobs}: must be >= 1")
-    load_config(args.config)  # refuse a bad config before starting any worker
-    out = Path(args.out or f"out/campaign-{args.seed}")
-    out.mkdir(parents=True, exist_ok=True)
-    seeds = [s.seed for s in population(args.seed, args.trials)]
-    jobs = [
-        {
-            "index": i,
-            "seed": s,
-            "out": str(out / f"trial-{i + 1:02d}-seed{s}"),
-            "config": args.config,
-            "monitor_hz": args.monitor_hz,
-            "plots": not args.no_plots,
-            "progress": not args.quiet,
-        }
-        for i, s in enumerate(seeds)
-    ]
-    t0 = time.perf_counter()
-    results: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=min(args.jobs, len(jobs))) as pool:
-        futures = [pool.submit(_one, j) for j in jobs]
-        for fut in as_completed(futures):
-            r = fut.result()
-            results.append(r)
-            print(
-                f"[{len(results)}/{len(jobs)}] trial {r['index']} seed {r['seed']}: "
-                f"{r.get('outcome')} successful {r.get('successful')} detachable "
-                f"{r.get('detachable')} {r.get('total_time_s', 0):.0f} s sim "
-                f"{r.get('wall_time_s', 0):.0f} s wall",
-                file=sys.stderr,
-                flush=True,
+    if args.scheduler and args.executor == "pool":
+        raise CliError(f"--scheduler {args.scheduler}: needs --executor dask (or no --executor)")
+    if args.monitor_hz is not None and args.monitor_hz < 0:
+        raise CliError(f"--monitor-hz {args.monitor_hz}: must be >= 0")
+    if args.max_sim_time is not None and args.max_sim_time < 1:
+        raise CliError(f"--max-sim-time {args.max_sim_time}: must be >= 1")
+    if args.resume:
+        given = [a for a in PLAN_ARGS if getattr(args, a) not in (None, False)]
+        if given:
+            flag = "--" + given[0].replace("_", "-")
+            raise CliError(f"{flag}: --resume {args.resume} runs the plan stored there")
+        with StoreReader(args.resume) as reader:
+            plan = reader.plan()
+            done_keys = reader.finished_keys()
+    else:
+        plan = _plan(args)  # ConfigError names the field before any worker starts
+        done_keys = set()
+        if (Path(plan.out) / STORE_NAME).exists():
+            raise CliError(
+                f"{plan.out} already holds a campaign: --resume {plan.out}, or another --out"
             )
-    results.sort(key=lambda r: r["index"])
-    summaries = [summary_from_dict(r) for r in results if r.get("outcome") != "error"]
-    figures = campaign_figures(summaries)
-    figures["wall_time_s"] = round(time.perf_counter() - t0, 1)
-    figures["errors"] = sum(r.get("outcome") == "error" for r in results)
-    md = [
-        f"# ARDS campaign: {args.trials} simulated trials (population seed {args.seed})",
-        "",
-        trial_table(summaries),
-        "",
-        "## Against the paper",
-        "",
-        comparison_table(figures),
-        "",
-        "Cases: " + "; ".join(f"{k}: {v}" for k, v in CASE_NAMES.items()),
-        "",
-    ]
-    (out / "campaign.md").write_text("\n".join(md))
-    doc = {"trials": results, "figures": figures, "paper": PAPER}
+    executor = _executor(args)
+    store = StoreWriter.open(plan.out) if args.resume else StoreWriter.create(plan)
+    total = sum(len(c.seeds) for c in plan.cells)
+    progress = CampaignProgress(total, len(done_keys), quiet=args.quiet)
+    t0 = time.perf_counter()
+    try:
+        tally = run_campaign(plan, store, executor, done_keys=done_keys, on_update=progress)
+    except KeyboardInterrupt:
+        progress.close()
+        print(f"ards campaign: interrupted; resume with --resume {plan.out}", file=sys.stderr)
+        raise
+    finally:
+        progress.close()
+        executor.close()
+        store.close()
+    wall = round(time.perf_counter() - t0, 1)
+
+    with StoreReader(plan.out) as reader:
+        cells = reader.by_cell()
+    out = Path(plan.out)
+    md = campaign_markdown(plan, cells)
+    (out / "campaign.md").write_text(md)
+    doc = campaign_document(plan, cells)
+    doc["wall_time_s"] = wall
+    doc["executor"] = executor.name
     (out / "campaign.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
     if args.json:
         print(json.dumps(doc, default=str))
     else:
-        print(trial_table(summaries))
-        print()
-        print(comparison_table(figures))
-        print(f"\nreport: {out / 'campaign.md'} ({figures['wall_time_s']:.0f} s wall)")
-    return 0 if not figures["errors"] else 1
+        print(md)
+        print(f"report: {out / 'campaign.md'}, store: {out / STORE_NAME} ({wall:.0f} s wall)")
+    return 0 if not tally.failed and not any(c.errors for c in cells) else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "campaign",
         help="simulated trials on a random egg population, summarised as the paper's Table 1",
+        description="Run simulated trials on a local process pool or on Dask, record each in "
+        "DIR/campaign.sqlite as it finishes, and report them in the paper's Table-1 layout "
+        "side by side with the paper's figures (95 %% Wilson intervals on the ratios). "
+        "A killed campaign goes on with --resume DIR.",
     )
-    p.add_argument("--trials", type=int, default=12, help="number of trials (default 12)")
-    p.add_argument("--seed", type=int, default=0, help="population seed (default 0)")
-    p.add_argument("--jobs", type=int, default=2, help="parallel worker processes (default 2)")
+    p.add_argument("--trials", type=int, help="number of trials (default 12)")
+    p.add_argument("--seed", type=int, help="population seed (default 0)")
+    p.add_argument(
+        "--sweep",
+        metavar="TOML",
+        help="named parameter sets x populations (docs/examples/sweep.toml)",
+    )
+    p.add_argument("--resume", metavar="DIR", help="run what the campaign in DIR has not finished")
+    p.add_argument(
+        "--executor",
+        choices=("pool", "dask"),
+        default="pool",
+        help="pool: worker processes here (default); dask: Dask distributed",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="a Dask scheduler (tcp://HOST:8786); without it --executor dask starts a LocalCluster",
+    )
+    p.add_argument(
+        "--jobs", type=int, default=2, help="workers of the pool or LocalCluster (default 2)"
+    )
     p.add_argument("--config", help="workflow TOML (default: the paper's values)")
-    p.add_argument("--out", help="output directory (default out/campaign-SEED)")
+    p.add_argument("--out", help="campaign directory (default out/campaign-SEED)")
     p.add_argument("--json", action="store_true", help="print every trial and the figures as JSON")
-    p.add_argument("--monitor-hz", type=float, default=1.0, help="detector rate outside palpation")
-    p.add_argument("--no-plots", action="store_true", help="skip each trial's PNG plots")
-    p.add_argument("--quiet", action="store_true", help="only one line per finished trial")
+    p.add_argument("--monitor-hz", type=float, help="detector rate outside palpation (default 1)")
+    p.add_argument(
+        "--max-sim-time", type=float, help="simulated seconds before a trial gives up (8000)"
+    )
+    p.add_argument(
+        "--no-plots", action="store_true", default=None, help="skip each trial's PNG plots"
+    )
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress bar, only one line per finished trial"
+    )
     p.set_defaults(func=run)

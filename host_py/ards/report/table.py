@@ -1,4 +1,6 @@
-"""The paper's Table 1 layout, for one trial or a campaign, and the campaign's four cases."""
+"""The paper's Table 1 layout, for one trial or a campaign, and the campaign's four cases; the
+campaign (or a sweep's cells) side by side with the paper, with 95 % Wilson intervals on the
+ratios."""
 
 from __future__ import annotations
 
@@ -15,6 +17,10 @@ PAPER = {
     "mean_palpation_time_s": 577.0,
     "palpation_share": 0.281,
     "cases": {"1": 0.667, "2": 0.083, "3": 0.25, "4": 0.0},
+    # The counts behind the ratios (11 of 12 successful, 9 detachable), for their intervals.
+    "successful_count": 11,
+    "detachable_count": 9,
+    "case_counts": {"1": 8, "2": 1, "3": 3, "4": 0},
 }
 CASE_NAMES = {
     1: "successful and detachable",
@@ -40,6 +46,22 @@ def case_of(s: TrialSummary) -> int | None:
 
 def _pct(x: float) -> str:
     return f"{100 * x:.1f} %"
+
+
+def ratio_ci(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of k successes in n trials (good at small n and at 0 or n)."""
+    from scipy.stats import binomtest
+
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def _pct_ci(k: int, n: int) -> str:
+    """``91.7 % [64.6, 98.5]``: the ratio and its 95 % interval."""
+    if n == 0:
+        return "–"
+    lo, hi = ratio_ci(k, n)
+    return f"{100 * k / n:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
 def trial_table(summaries: list[TrialSummary]) -> str:
@@ -80,6 +102,10 @@ def campaign_figures(summaries: list[TrialSummary]) -> dict[str, Any]:
         outcomes[s.outcome] = outcomes.get(s.outcome, 0) + 1
     return {
         "trials": n,
+        "successful_count": sum(known_s),
+        "successful_known": len(known_s),
+        "detachable_count": sum(known_d),
+        "detachable_known": len(known_d),
         "successful_ratio": sum(known_s) / len(known_s) if known_s else 0.0,
         "detachable_ratio": sum(known_d) / len(known_d) if known_d else 0.0,
         "mean_total_time_s": round(total, 1),
@@ -93,27 +119,45 @@ def campaign_figures(summaries: list[TrialSummary]) -> dict[str, Any]:
 
 def comparison_table(figures: dict[str, Any]) -> str:
     """The campaign side by side with the paper's figures."""
+    return sweep_table([("this campaign", figures)])
+
+
+def sweep_table(columns: list[tuple[str, dict[str, Any]]]) -> str:
+    """Campaigns (a sweep's cells: name and ``campaign_figures``) side by side, the paper last;
+    ratios with their 95 % Wilson intervals."""
+    paper = {
+        **PAPER,
+        "successful_known": PAPER["trials"],
+        "detachable_known": PAPER["trials"],
+    }
+    cols = [*columns, ("paper", paper)]
+
+    def ratios(f: dict[str, Any], what: str) -> str:
+        return _pct_ci(f[f"{what}_count"], f[f"{what}_known"])
+
+    def case(f: dict[str, Any], k: str) -> str:
+        return _pct_ci(f["case_counts"][k], f["trials"])
+
+    def times(f: dict[str, Any]) -> tuple[str, str]:
+        if not f["trials"]:
+            return "–", "–"
+        return (
+            f"{f['mean_total_time_s']:.0f} s",
+            f"{f['mean_palpation_time_s']:.0f} s ({_pct(f['palpation_share'])})",
+        )
+
     rows = [
-        ("successful", _pct(figures["successful_ratio"]), _pct(PAPER["successful_ratio"])),
-        ("detachable", _pct(figures["detachable_ratio"]), _pct(PAPER["detachable_ratio"])),
-        (
-            "mean total time",
-            f"{figures['mean_total_time_s']:.0f} s",
-            f"{PAPER['mean_total_time_s']:.0f} s",
-        ),
-        (
-            "mean palpation time (share)",
-            f"{figures['mean_palpation_time_s']:.0f} s ({_pct(figures['palpation_share'])})",
-            f"{PAPER['mean_palpation_time_s']:.0f} s ({_pct(PAPER['palpation_share'])})",
-        ),
+        ["successful", *(ratios(f, "successful") for _, f in cols)],
+        ["detachable", *(ratios(f, "detachable") for _, f in cols)],
+        ["mean total time", *(times(f)[0] for _, f in cols)],
+        ["mean palpation time (share)", *(times(f)[1] for _, f in cols)],
     ]
     for k, name in CASE_NAMES.items():
-        rows.append(
-            (f"case {k}: {name}", _pct(figures["cases"][str(k)]), _pct(PAPER["cases"][str(k)]))
-        )
-    lines = [
-        f"| | this campaign ({figures['trials']} trials) | paper (12 trials) |",
-        "|---|---:|---:|",
-    ]
-    lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+        rows.append([f"case {k}: {name}", *(case(f, str(k)) for _, f in cols)])
+    if any(f.get("errors") for _, f in columns):
+        rows.append(["errors (not in the ratios)", *(str(f.get("errors", 0)) for _, f in cols)])
+        rows[-1][-1] = ""
+    head = [f"{name} ({f['trials']} trials)" for name, f in cols]
+    lines = ["| | " + " | ".join(head) + " |", "|---|" + "---:|" * len(cols)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines)

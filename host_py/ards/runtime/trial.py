@@ -51,12 +51,19 @@ def run_trial(
     runtime: LockstepConfig | None = None,
     progress: Callable[[LockstepTrial], None] | None = None,
     plots: bool = True,
+    world_config: Any = None,
 ) -> dict[str, Any]:
-    """Run one trial and write its report; returns the ``--json`` object (see JSON_KEYS)."""
+    """Run one trial and write its report; returns the ``--json`` object (see JSON_KEYS).
+    ``world_config``: a ``sim_devices.params.WorldConfig`` (default: the simulator's defaults)."""
     cfg = config if isinstance(config, WorkflowConfig) else load_config(config)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    world = None
+    if world_config is not None:
+        from sim_devices.world import World  # the runtime builds the sim; the workflow never does
+
+        world = World(scenario, seed, config=world_config)
     trial = LockstepTrial(
         scenario,
         seed,
@@ -64,6 +71,7 @@ def run_trial(
         runtime=runtime,
         log_path=out / "trial.lcmlog",
         progress=progress,
+        world=world,
     )
     try:
         result = trial.run()

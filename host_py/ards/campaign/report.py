@@ -1,0 +1,90 @@
+"""A campaign's report from what the store holds: each cell's trials in the Table-1 layout, the
+cells side by side with the paper's figures (``campaign.md``), and the same as data
+(``campaign.json``, ``--json``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ards.campaign.plan import Plan
+from ards.campaign.results import CellResults
+from ards.report import campaign_figures, summary_from_dict, sweep_table, trial_table
+from ards.report.table import CASE_NAMES, PAPER
+
+
+def cell_figures(cell: CellResults) -> dict[str, Any]:
+    figures = campaign_figures([summary_from_dict(r.result) for r in cell.ok])
+    figures["errors"] = len(cell.errors)
+    figures["planned"] = len(cell.cell.seeds)
+    return figures
+
+
+def campaign_markdown(plan: Plan, cells: list[CellResults]) -> str:
+    md = [f"# ARDS campaign: {plan.title}", ""]
+    for c in cells:
+        if len(cells) > 1:
+            md += [f"## {c.cell.name}", ""]
+        md += [trial_table([summary_from_dict(r.result) for r in c.ok]), ""]
+        for r in c.errors:
+            md.append(
+                f"- trial {r.index} (seed {r.seed}): error after {r.attempts} attempts: {r.error}"
+            )
+        missing = len(c.cell.seeds) - len(c.rows)
+        if missing:
+            md.append(f"- {missing} of {len(c.cell.seeds)} trials not run yet (`--resume`)")
+        if c.errors or missing:
+            md.append("")
+    md += [
+        "## Against the paper",
+        "",
+        sweep_table([(c.cell.name, cell_figures(c)) for c in cells]),
+        "",
+        "Ratios with their 95 % Wilson score intervals. Cases: "
+        + "; ".join(f"{k}: {v}" for k, v in CASE_NAMES.items()),
+        "",
+    ]
+    return "\n".join(md)
+
+
+def campaign_document(plan: Plan, cells: list[CellResults]) -> dict[str, Any]:
+    trials = []
+    for c in cells:
+        for r in c.rows:
+            trials.append(
+                {
+                    **r.result,
+                    "key": r.key,
+                    "cell": r.cell,
+                    "param_set": r.param_set,
+                    "population": r.population,
+                    "specimen": r.specimen,
+                    "strategy": r.strategy,
+                    "status": r.status,
+                    "attempts": r.attempts,
+                    "config_hash": r.config_hash,
+                    "code_version": r.code_version,
+                    "worker": r.worker,
+                    "report_dir": r.report_dir,
+                }
+            )
+    cell_docs = [
+        {
+            "name": c.cell.name,
+            "param_set": c.cell.param_set,
+            "population": c.cell.population,
+            "scenario": c.cell.scenario,
+            "config_hash": plan.config_hash(c.cell),
+            "figures": cell_figures(c),
+        }
+        for c in cells
+    ]
+    doc: dict[str, Any] = {
+        "title": plan.title,
+        "plan_id": plan.id,
+        "trials": trials,
+        "cells": cell_docs,
+        "paper": PAPER,
+    }
+    if len(cell_docs) == 1:
+        doc["figures"] = cell_docs[0]["figures"]
+    return doc

@@ -1,0 +1,94 @@
+"""What runs on a worker: one trial from its job, with only the installed package at hand.
+
+The report directory is the one the client asked for when this worker can write it (a shared
+file system, or the client's own machine); otherwise it goes under ``$ARDS_CAMPAIGN_WORKDIR``
+(default: the system's temporary directory) on the worker, and the summary says which host and
+path. The summary, the ``ards trial --json`` object, comes back to the client.
+"""
+
+from __future__ import annotations
+
+import functools
+import multiprocessing
+import os
+import socket
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from ards.campaign.plan import TrialJob
+
+
+@functools.cache
+def code_version() -> str:
+    """The package's version, and ``git describe`` of its source tree when it is a checkout."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        v = version("ards")
+    except PackageNotFoundError:
+        from ards import __version__ as v
+    try:
+        desc = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--tags"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        desc = ""
+    return f"{v}+{desc}" if desc else v
+
+
+def report_dir(job: TrialJob) -> Path:
+    wanted = Path(job.out)
+    try:
+        wanted.mkdir(parents=True, exist_ok=True)
+        if os.access(wanted, os.W_OK):
+            return wanted
+    except OSError:
+        pass
+    base = Path(os.environ.get("ARDS_CAMPAIGN_WORKDIR") or tempfile.gettempdir())
+    local = base / "ards-campaign" / job.plan_id / job.key.replace("/", "--")
+    local.mkdir(parents=True, exist_ok=True)
+    return local
+
+
+def run_job(job: TrialJob) -> dict[str, Any]:
+    """Run the trial; exceptions propagate (the engine retries once, then records the error)."""
+    from ards.config import from_mapping
+    from ards.runtime.lockstep import LockstepConfig
+    from ards.runtime.trial import run_trial
+    from ards.workflow import WorkflowConfig
+    from sim_devices.params import WorldConfig
+
+    if multiprocessing.current_process().daemon:
+        # Dask's nanny starts daemonic workers by default; the trial's vision stage is a process.
+        raise RuntimeError(
+            "this worker is a daemonic process and cannot start the trial's vision process: "
+            "start Dask workers with DASK_DISTRIBUTED__WORKER__DAEMON=False (or --no-nanny)"
+        )
+    out = report_dir(job)
+    rt = LockstepConfig(
+        vision_monitor_hz=job.monitor_hz,
+        max_sim_time_s=job.max_sim_time_s,
+        progress_every_s=1e9,  # the client's bar shows progress, not the trials
+    )
+    obj = run_trial(
+        job.scenario,
+        job.seed,
+        out,
+        config=from_mapping(WorkflowConfig, job.workflow, "workflow"),
+        runtime=rt,
+        plots=job.plots,
+        world_config=from_mapping(WorldConfig, job.world, "world"),
+    )
+    obj["index"] = job.index
+    return {
+        "result": obj,
+        "code_version": code_version(),
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+        "report_dir": str(out),
+    }
