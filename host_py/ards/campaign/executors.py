@@ -105,31 +105,37 @@ class LocalPool:
 class DaskExecutor:
     name = "dask"
 
-    def __init__(self, scheduler: str | None = None, jobs: int = 2) -> None:
+    def __init__(self, scheduler: str | None = None, jobs: int | None = None) -> None:
+        """On ``scheduler``, ``jobs`` caps the trials in flight (None: the cluster's threads);
+        without one, a LocalCluster of ``jobs`` (default 2) workers."""
         import dask
         from distributed import Client, LocalCluster
 
         # The trial's vision stage is a child process: a daemonic worker could not start it.
         # The nanny reads this each time it (re)starts a worker, so it is set for good here.
         dask.config.set({"distributed.worker.daemon": False})
+        logging.getLogger("distributed").setLevel(logging.WARNING)  # not every connection
         self._cluster = None
+        self.max_inflight = jobs if scheduler else None
         if scheduler:
             self.client = Client(scheduler, timeout="30s")
             self.where = scheduler
         else:
+            jobs = jobs or 2
             self._cluster = LocalCluster(
                 n_workers=jobs,
                 threads_per_worker=1,
                 processes=True,
                 dashboard_address=None,
-                silence_logs=logging.ERROR,
-                scheduler_kwargs={"allowed_failures": 0},
+                silence_logs=logging.WARNING,
+                scheduler_kwargs={"allowed_failures": 0, "dashboard": False},
             )
             self.client = Client(self._cluster)
             self.where = f"LocalCluster of {jobs} workers"
 
     def slots(self) -> int:
-        return max(1, sum(self.client.nthreads().values()))
+        threads = max(1, sum(self.client.nthreads().values()))  # workers may come and go
+        return min(threads, self.max_inflight) if self.max_inflight else threads
 
     def submit(self, fn: TrialFn, job: TrialJob) -> Any:
         key = f"ards-trial-{job.key}-{uuid.uuid4().hex[:8]}"
@@ -161,7 +167,7 @@ class DaskExecutor:
             self._cluster.close(timeout=30)
 
 
-def make_executor(name: str, *, jobs: int, scheduler: str | None = None) -> Executor:
+def make_executor(name: str, *, jobs: int | None, scheduler: str | None = None) -> Executor:
     if name == "dask" or scheduler:
         return DaskExecutor(scheduler, jobs)
-    return LocalPool(jobs)
+    return LocalPool(jobs or 2)

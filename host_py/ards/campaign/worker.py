@@ -11,9 +11,11 @@ from __future__ import annotations
 import functools
 import multiprocessing
 import os
+import shutil
 import socket
 import subprocess
 import tempfile
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -43,17 +45,41 @@ def code_version() -> str:
 
 
 def report_dir(job: TrialJob) -> Path:
+    """Where this trial's report goes: the directory the client asked for if this worker can
+    write there, else one of its own."""
     wanted = Path(job.out)
     try:
-        wanted.mkdir(parents=True, exist_ok=True)
-        if os.access(wanted, os.W_OK):
+        wanted.parent.mkdir(parents=True, exist_ok=True)
+        if os.access(wanted.parent, os.W_OK):
             return wanted
     except OSError:
         pass
     base = Path(os.environ.get("ARDS_CAMPAIGN_WORKDIR") or tempfile.gettempdir())
     local = base / "ards-campaign" / job.plan_id / job.key.replace("/", "--")
-    local.mkdir(parents=True, exist_ok=True)
+    local.parent.mkdir(parents=True, exist_ok=True)
     return local
+
+
+def _publish(work: Path, final: Path) -> None:
+    """The finished report replaces any older one whole. A trial abandoned by a killed client
+    may still be running on its worker and finish later: each attempt writes a directory of its
+    own, so two never write into one (results are deterministic: either report is the trial's).
+    """
+    if final.exists():
+        shutil.rmtree(final, ignore_errors=True)
+    try:
+        work.rename(final)
+    except OSError:  # another attempt published in between: it is the same trial's report
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def remove_partials(out: str | Path) -> int:
+    """The directories of attempts that never finished (their worker died, or their client was
+    killed), once the campaign has finished; returns how many."""
+    found = [p for p in Path(out).rglob("*.partial-*") if p.is_dir()]
+    for p in found:
+        shutil.rmtree(p, ignore_errors=True)
+    return len(found)
 
 
 def run_job(job: TrialJob) -> dict[str, Any]:
@@ -70,7 +96,8 @@ def run_job(job: TrialJob) -> dict[str, Any]:
             "this worker is a daemonic process and cannot start the trial's vision process: "
             "start Dask workers with DASK_DISTRIBUTED__WORKER__DAEMON=False (or --no-nanny)"
         )
-    out = report_dir(job)
+    final = report_dir(job)
+    work = final.with_name(f"{final.name}.partial-{uuid.uuid4().hex[:8]}")
     rt = LockstepConfig(
         vision_monitor_hz=job.monitor_hz,
         max_sim_time_s=job.max_sim_time_s,
@@ -79,16 +106,19 @@ def run_job(job: TrialJob) -> dict[str, Any]:
     obj = run_trial(
         job.scenario,
         job.seed,
-        out,
+        work,
         config=from_mapping(WorkflowConfig, job.workflow, "workflow"),
         runtime=rt,
         plots=job.plots,
         world_config=from_mapping(WorldConfig, job.world, "world"),
     )
+    _publish(work, final)
+    for k in ("report", "log"):
+        obj[k] = str(final / Path(obj[k]).name)
     obj["index"] = job.index
     return {
         "result": obj,
         "code_version": code_version(),
         "worker": f"{socket.gethostname()}:{os.getpid()}",
-        "report_dir": str(out),
+        "report_dir": str(final),
     }

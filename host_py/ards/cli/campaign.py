@@ -58,7 +58,7 @@ def _executor(args: argparse.Namespace):  # -> Executor
     from ards.campaign.executors import make_executor
 
     try:
-        return make_executor(args.executor, jobs=args.jobs, scheduler=args.scheduler)
+        return make_executor(args.executor or "pool", jobs=args.jobs, scheduler=args.scheduler)
     except ImportError as exc:
         raise CliError(f"--executor {args.executor}: {exc} (pip install 'ards[host]')") from None
     except OSError as exc:  # no scheduler at that address
@@ -71,8 +71,9 @@ def run(args: argparse.Namespace) -> int:
     from ards.campaign.report import campaign_document, campaign_markdown
     from ards.campaign.results import StoreReader
     from ards.campaign.store import STORE_NAME, StoreWriter
+    from ards.campaign.worker import remove_partials
 
-    if args.jobs < 1:
+    if args.jobs is not None and args.jobs < 1:
         raise CliError(f"--jobs {args.jobs}: must be >= 1")
     if args.scheduler and args.executor == "pool":
         raise CliError(f"--scheduler {args.scheduler}: needs --executor dask (or no --executor)")
@@ -111,6 +112,8 @@ def run(args: argparse.Namespace) -> int:
         executor.close()
         store.close()
     wall = round(time.perf_counter() - t0, 1)
+    if tally.done == tally.total:
+        remove_partials(plan.out)
 
     with StoreReader(plan.out) as reader:
         cells = reader.by_cell()
@@ -149,8 +152,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--executor",
         choices=("pool", "dask"),
-        default="pool",
-        help="pool: worker processes here (default); dask: Dask distributed",
+        help="pool: worker processes here (the default); dask: Dask distributed (the default "
+        "with --scheduler)",
     )
     p.add_argument(
         "--scheduler",
@@ -158,7 +161,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="a Dask scheduler (tcp://HOST:8786); without it --executor dask starts a LocalCluster",
     )
     p.add_argument(
-        "--jobs", type=int, default=2, help="workers of the pool or LocalCluster (default 2)"
+        "--jobs",
+        type=int,
+        help="workers of the pool or LocalCluster (default 2); with --scheduler, at most this "
+        "many trials in flight (default: the cluster's threads)",
     )
     p.add_argument("--config", help="workflow TOML (default: the paper's values)")
     p.add_argument("--out", help="campaign directory (default out/campaign-SEED)")
