@@ -113,7 +113,12 @@ class DaskExecutor:
 
         # The trial's vision stage is a child process: a daemonic worker could not start it.
         # The nanny reads this each time it (re)starts a worker, so it is set for good here.
-        dask.config.set({"distributed.worker.daemon": False})
+        # A LocalCluster closes a dead worker's nanny for good if its restart has not registered
+        # within lost-worker-timeout (15 s): a loaded 2-core host takes longer to import a
+        # worker, and the retried trial would die with it. So the nanny gets its time.
+        dask.config.set(
+            {"distributed.worker.daemon": False, "distributed.deploy.lost-worker-timeout": "10m"}
+        )
         logging.getLogger("distributed").setLevel(logging.WARNING)  # not every connection
         self._cluster = None
         self.max_inflight = jobs if scheduler else None
@@ -153,6 +158,8 @@ class DaskExecutor:
         for f in done:
             if f.status == "finished":
                 out.append(Done(f, value=f.result()))
+            elif f.status == "lost":  # finished, but the worker holding the result died
+                out.append(Done(f, error="worker died (result lost)", worker_died=True))
             elif f.status == "cancelled":
                 raise ExecutorLost(f"Dask cancelled {f.key} (scheduler lost?)")
             else:

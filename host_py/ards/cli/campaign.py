@@ -67,6 +67,7 @@ def _executor(args: argparse.Namespace):  # -> Executor
 
 def run(args: argparse.Namespace) -> int:
     from ards.campaign.engine import run_campaign
+    from ards.campaign.executors import ExecutorLost
     from ards.campaign.progress import CampaignProgress
     from ards.campaign.report import campaign_document, campaign_markdown
     from ards.campaign.results import StoreReader
@@ -89,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
         with StoreReader(args.resume) as reader:
             plan = reader.plan()
             done_keys = reader.finished_keys()
+        plan.out = str(Path(args.resume).resolve())  # the directory may have moved since
     else:
         plan = _plan(args)  # ConfigError names the field before any worker starts
         done_keys = set()
@@ -107,6 +109,8 @@ def run(args: argparse.Namespace) -> int:
         progress.close()
         print(f"ards campaign: interrupted; resume with --resume {plan.out}", file=sys.stderr)
         raise
+    except ExecutorLost as exc:
+        raise CliError(f"{exc}; resume with --resume {plan.out}") from None
     finally:
         progress.close()
         executor.close()
