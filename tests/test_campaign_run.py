@@ -20,6 +20,7 @@ import threading
 import time
 from pathlib import Path
 
+import ards
 import pytest
 from ards.campaign.executors import DaskExecutor
 from ards.campaign.results import StoreReader
@@ -29,8 +30,10 @@ from ards.cli import run
 pytestmark = pytest.mark.slow
 
 PLAN_ARGS = ["--trials", "2", "--seed", "5", "--max-sim-time", "6", "--no-plots"]
-# What differs between two runs of the same trial: wall time, paths, which worker, attempts.
+# What differs between two runs of the same trial: wall time, paths, which worker, attempts,
+# and the code's version (`git describe --dirty` flips if the checkout is edited meanwhile).
 VOLATILE = {"wall_time_s", "phase_wall_s", "report", "log", "worker", "report_dir", "attempts"}
+VOLATILE |= {"code_version"}
 
 
 def stable(trial: dict) -> dict:
@@ -84,6 +87,7 @@ def test_dask_gives_the_pools_results_also_when_a_worker_dies_mid_trial(
     assert [t["attempts"] for t in got["trials"]] == [2, 1]  # trial 1 ran again, once
     assert str(killed[0]) not in got["trials"][0]["worker"]
     assert [stable(t) for t in got["trials"]] == [stable(t) for t in ref["trials"]]
+    assert all(t["code_version"].startswith(ards.__version__) for t in got["trials"])
     # the trials did run and differ from egg to egg
     assert ref["trials"][0]["seed"] != ref["trials"][1]["seed"]
     assert all(t["sim_time_s"] >= 6.0 and t["vision_frames"]["other"] > 0 for t in ref["trials"])
