@@ -12,7 +12,7 @@ PIP_EXTRAS ?= host,dev
 PYTEST_ARGS ?=
 DEMO_ARGS ?= --scenario near-complete-attached --seed 1 --out out/demo
 
-.PHONY: setup build demo test test-cpp test-py test-rig lint format clean
+.PHONY: setup build demo test test-cpp test-py test-rig test-campaign lint format clean
 
 setup: $(VENV)/.ards-setup
 $(VENV)/.ards-setup: scripts/setup.sh pyproject.toml
@@ -53,6 +53,11 @@ test-py: build
 test-rig: build
 	bash scripts/setup.sh >/dev/null
 	ARDS_RIG_HIL=1 $(VENV)/bin/pytest tests/hil/test_rig_hil.py -v -s $(PYTEST_ARGS)
+
+# Whole campaigns of real (short) trials on the process pool and a Dask LocalCluster: a killed
+# worker retried, a SIGKILLed client resumed. Minutes on a loaded 2-core host.
+test-campaign: build
+	ARDS_CAMPAIGN_RUN=1 $(VENV)/bin/pytest tests/test_campaign_run.py -v $(PYTEST_ARGS)
 
 clean:
 	rm -rf build out $(VENV)

@@ -6,6 +6,10 @@ Trials stop at a few simulated seconds (the baseline, touch-off begun): the whol
 (world, sampler, vision process, supervisor, scorer, report) and the results still differ from
 egg to egg, at a few seconds of wall time each. One LocalCluster serves the module (its start
 costs more than a trial on this machine); the CLI reaches it with ``--scheduler``.
+
+They take 1-2 minutes on a quiet 2-core host and about 5 under the load of several engineers, so
+they run when ``ARDS_CAMPAIGN_RUN=1`` is set (`make test-campaign`); the engine's retries, error
+rows and resume are also tested in the default suite, with instant trials (test_campaign.py).
 """
 
 from __future__ import annotations
@@ -27,7 +31,14 @@ from ards.campaign.results import StoreReader
 from ards.campaign.store import STORE_NAME
 from ards.cli import run
 
-pytestmark = pytest.mark.slow
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.campaign,
+    pytest.mark.skipif(
+        os.environ.get("ARDS_CAMPAIGN_RUN") != "1",
+        reason="whole campaigns on both executors take minutes: ARDS_CAMPAIGN_RUN=1 runs them",
+    ),
+]
 
 PLAN_ARGS = ["--trials", "2", "--seed", "5", "--max-sim-time", "6", "--no-plots"]
 # What differs between two runs of the same trial: wall time, paths, which worker, attempts,

@@ -143,7 +143,7 @@ def test_campaign_figures_and_the_four_cases() -> None:
     # 2 of 3 and the paper's 11 of 12, with their 95 % Wilson intervals
     assert "| successful | 66.7 % [20.8, 93.9] | 91.7 % [64.6, 98.5] |" in text
     assert "case 3: successful but not detachable | 33.3 % [6.1, 79.2] | 25.0 % [8.9, 53.2]" in text
-    assert "| | this campaign (3 trials) | paper (12 trials) |" in text
+    assert "| | this campaign (3 trials) | the paper (12 trials) |" in text
     assert "| Avg. | | | | 66.7 % | 66.7 % | 2000 | 600 (30.0 %) |" in trial_table(ts)
 
 

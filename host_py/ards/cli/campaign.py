@@ -142,7 +142,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="simulated trials on a random egg population, summarised as the paper's Table 1",
         description="Run simulated trials on a local process pool or on Dask, record each in "
         "DIR/campaign.sqlite as it finishes, and report them in the paper's Table-1 layout "
-        "side by side with the paper's figures (95 %% Wilson intervals on the ratios). "
+        "side by side with the paper's figures (95 % Wilson intervals on the ratios). "
         "A killed campaign goes on with --resume DIR.",
     )
     p.add_argument("--trials", type=int, help="number of trials (default 12)")

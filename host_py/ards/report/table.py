@@ -130,7 +130,7 @@ def sweep_table(columns: list[tuple[str, dict[str, Any]]]) -> str:
         "successful_known": PAPER["trials"],
         "detachable_known": PAPER["trials"],
     }
-    cols = [*columns, ("paper", paper)]
+    cols = [*columns, ("the paper", paper)]
 
     def ratios(f: dict[str, Any], what: str) -> str:
         return _pct_ci(f[f"{what}_count"], f[f"{what}_known"])
@@ -157,7 +157,7 @@ def sweep_table(columns: list[tuple[str, dict[str, Any]]]) -> str:
     if any(f.get("errors") for _, f in columns):
         rows.append(["errors (not in the ratios)", *(str(f.get("errors", 0)) for _, f in cols)])
         rows[-1][-1] = ""
-    head = [f"{name} ({f['trials']} trials)" for name, f in cols]
+    head = [f"{name} ({f['trials']} trial{'' if f['trials'] == 1 else 's'})" for name, f in cols]
     lines = ["| | " + " | ".join(head) + " |", "|---|" + "---:|" * len(cols)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines)
