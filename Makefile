@@ -16,7 +16,7 @@ comma := ,
 pip_install = $(PY) -m pip install -q --no-build-isolation -e ".[$(1)]" \
   -Cbuild-dir=$(BUILD_DIR) -Ceditable.mode=redirect -Ccmake.define.ARDS_BUILD_TESTS=ON
 
-.PHONY: setup build demo test test-cpp test-py test-rig test-browser test-ros lint format clean
+.PHONY: setup build demo test test-cpp test-py test-rig test-browser test-ros test-campaign lint format clean
 
 setup: $(VENV)/.ards-setup
 $(VENV)/.ards-setup: scripts/setup.sh pyproject.toml
@@ -74,6 +74,11 @@ test-ros: build
 	ARDS_SETUP_EXTRAS=ros bash scripts/setup.sh >/dev/null
 	ARDS_ARM_BRIDGE_LONG=1 $(VENV)/bin/pytest tests/test_arm_bridge_trial.py \
 	  tests/hil/test_arm_bridge_ros.py -v -s $(PYTEST_ARGS)
+
+# Whole campaigns of real (short) trials on the process pool and a Dask LocalCluster: a killed
+# worker retried, a SIGKILLed client resumed. Minutes on a loaded 2-core host.
+test-campaign: build
+	ARDS_CAMPAIGN_RUN=1 $(VENV)/bin/pytest tests/test_campaign_run.py -v $(PYTEST_ARGS)
 
 clean:
 	rm -rf build out $(VENV)

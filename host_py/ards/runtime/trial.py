@@ -52,13 +52,20 @@ def run_trial(
     progress: Callable[[LockstepTrial], None] | None = None,
     plots: bool = True,
     world: Any = None,
+    world_config: Any = None,
 ) -> dict[str, Any]:
     """Run one trial and write its report; returns the ``--json`` object (see JSON_KEYS).
-    ``world``: a prepared ``sim_devices.world.World`` (e.g. another arm) instead of a new one."""
+    ``world``: a prepared ``sim_devices.world.World`` (e.g. another arm) instead of a new one;
+    ``world_config``: a ``sim_devices.params.WorldConfig`` for a new one (default: the
+    simulator's defaults)."""
     cfg = config if isinstance(config, WorkflowConfig) else load_config(config)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    if world is None and world_config is not None:
+        from sim_devices.world import World  # the runtime builds the sim; the workflow never does
+
+        world = World(scenario, seed, config=world_config)
     trial = LockstepTrial(
         scenario,
         seed,
