@@ -59,7 +59,8 @@ DETECTABLE: dict[str, str] = {
     "gain_error": "not from the rig's measurements (a wrong gain looks like a softer specimen): "
     "bounded by the press's travel limit and the arm-side hard limit",
     "force_spike": "not a hazard: the reading rises, the true force does not",
-    "second_sampler": "the first FORCE sample of another identity",
+    "second_sampler": "the first FORCE sample of another identity (signed with this rig's key: "
+    "another rig's key is refused by authentication before this check)",
     "camera_freeze": "not by FORCE: the DEFLECTION watchdog (0.5 s in palpation); the force "
     "limit bounds the press meanwhile",
     "stereo_repeat": "as camera_freeze (a repeated image is not a new frame)",
