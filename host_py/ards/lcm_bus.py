@@ -109,11 +109,19 @@ class Bus:
         *,
         lc: lcm.LCM | None = None,
         clock: Callable[[], float] = time.time,
+        on_handler_error: Callable[[Subscription, Exception], None] | None = None,
     ) -> None:
         self.url = url
         self.suffix = suffix
         self.lc = lc if lc is not None else open_lcm(url)
         self.stats = BusStats()
+        # A handler's exception is logged with its traceback, counted per channel and passed to
+        # these hooks, never raised into the process's loop; each owner of handlers on this bus
+        # appends its own and acts on its own subscriptions (``sub.handler``): the supervisor
+        # stops the arm.
+        self.handler_error_hooks: list[Callable[[Subscription, Exception], None]] = (
+            [on_handler_error] if on_handler_error is not None else []
+        )
         self._subs: list[Subscription] = []
         self._routes: dict[str, tuple[str, str]] = {}  # channel -> (full name, message type)
         self._clock = clock
@@ -166,9 +174,16 @@ class Bus:
         self.stats.received[sub.channel] += 1
         try:
             sub.handler(msg)
-        except Exception:
+        except Exception as exc:  # a handler's bug must not kill the loop with the arm moving
             self.stats.handler_errors[sub.channel] += 1
-            raise
+            n = self.stats.handler_errors[sub.channel]
+            if n == 1 or n % 100 == 0:
+                log.error("%s: the handler raised (%d so far)", sub.full_name, n, exc_info=exc)
+            for hook in self.handler_error_hooks:
+                try:
+                    hook(sub, exc)
+                except Exception:
+                    log.exception("%s: the handler-error hook %r failed", sub.full_name, hook)
 
     def handle(self, timeout_s: float = 0.0) -> bool:
         """Dispatch at most one message; wait up to ``timeout_s``. True if one was handled."""

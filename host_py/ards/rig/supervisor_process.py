@@ -16,12 +16,13 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ards import channels
 from ards.lcm_bus import Bus
+from ards.validate import clipped
 
 log = logging.getLogger(__name__)
 SupervisorCommand = channels.message_class("supervisor_command_t")
@@ -86,6 +87,21 @@ class SupervisorRunResult:
     wall_time_s: float
     trip_reason: str
     decode_errors: dict[str, int]
+    handler_errors: dict[str, int] = field(default_factory=dict)
+    refused: dict[str, int] = field(default_factory=dict)  # messages refused by validate
+    step_errors: int = 0
+
+
+def guarded_step(supervisor: Any, errors: list[int]) -> None:
+    """``supervisor.step()``; an exception in it is logged and becomes a safety stop, never the
+    end of the loop (the arm may be moving). ``errors[0]`` counts them."""
+    try:
+        supervisor.step()
+    except Exception as exc:
+        errors[0] += 1
+        if errors[0] == 1 or errors[0] % 100 == 0:
+            log.exception("supervisor: step() raised (%d so far)", errors[0])
+        supervisor.fault(clipped(f"supervisor step failed: {type(exc).__name__}: {exc}"))
 
 
 def run_supervisor(
@@ -111,6 +127,7 @@ def run_supervisor(
     next_step = t0
     next_status = t0 + 1.0
     end_at: float | None = None
+    step_errors = [0]
     try:
         if auto_start:
             supervisor.start()
@@ -133,7 +150,7 @@ def run_supervisor(
             bus.drain()
             now = clock()
             if now >= next_step:
-                supervisor.step()
+                guarded_step(supervisor, step_errors)
                 bus.drain()
                 next_step = max(next_step + period, now - period)
             if status is not None and now >= next_status:
@@ -147,6 +164,9 @@ def run_supervisor(
         wall_time_s=clock() - t0,
         trip_reason=getattr(supervisor, "trip_reason", ""),
         decode_errors=dict(bus.stats.decode_errors),
+        handler_errors=dict(bus.stats.handler_errors),
+        refused=dict(supervisor.refusals.counts),
+        step_errors=step_errors[0],
     )
 
 
@@ -162,5 +182,8 @@ def write_summary(path: str | Path, result: SupervisorRunResult, supervisor: Any
         "repeat_drilling_rounds": s.repeat_round,
         "trip_reason": result.trip_reason,
         "decode_errors": result.decode_errors,
+        "handler_errors": result.handler_errors,
+        "refused": result.refused,
+        "step_errors": result.step_errors,
     }
     Path(path).write_text(json.dumps(data, indent=2))

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from ards import channels
+from ards import channels, validate
 from ards.lcm_bus import Bus
 from ards.sampler.config import SamplerConfig
 from ards.sampler.source import Reading, Source
@@ -81,6 +81,7 @@ class Sampler:
         self._force_cls = channels.channel(channels.FORCE).msg_class
         self._status_cls = channels.channel(channels.SAMPLER_STATUS).msg_class
         self._command_cls = channels.channel(channels.SAMPLER_COMMAND).msg_class
+        self.refusals = validate.Refusals("sampler")
         self._cmd_sub = bus.subscribe(channels.SAMPLER_COMMAND, self._on_command)
 
     # ---- lifecycle -------------------------------------------------------------------------
@@ -281,7 +282,10 @@ class Sampler:
         self.counters.commands += 1
         self.message = ""
         commands = self._command_cls
-        if msg.command == commands.COMMAND_TARE:
+        reason = validate.sampler_command(msg)
+        if self.refusals.refused(channels.SAMPLER_COMMAND, reason):
+            self.message = f"command refused: {reason}"
+        elif msg.command == commands.COMMAND_TARE:
             if not self._recent:
                 self.message = "tare refused: no samples in the tare window"
             else:
@@ -301,8 +305,6 @@ class Sampler:
             else:
                 self._window.clear()
                 self.message = f"rate set to {msg.arg:g} /s"
-        else:
-            self.message = f"unknown command {msg.command}"
         self.publish_status()
 
     def summary(self) -> dict[str, Any]:
@@ -318,6 +320,8 @@ class Sampler:
             "tare_n": self.tare_n,
             "state": state,
             "message": why,
+            "commands_refused": sum(self.refusals.counts.values()),
+            "handler_errors": sum(self.bus.stats.handler_errors.values()),
             "loop_stalls": self.stalls.events,
             "loop_stall_max_ms": self.stalls.max_s * 1e3,
             "loop_stall_budget": self.stalls.budget,

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from ards import channels
+from ards import channels, validate
 from ards.lcm_bus import Bus
 
 log = logging.getLogger(__name__)
@@ -85,6 +85,7 @@ class VisionService:
         self._want_baseline = False
         self._last_processed_t = -1e18
         self._last_new_frame_t: float | None = None
+        self.refusals = validate.Refusals("vision")
         bus.subscribe(channels.VISION_COMMAND, self._on_command)
 
     def set_rate(self, rate_hz: float) -> None:
@@ -92,6 +93,8 @@ class VisionService:
         self.rate_hz = rate_hz
 
     def _on_command(self, msg: Any) -> None:
+        if self.refusals.refused(channels.VISION_COMMAND, validate.vision_command(msg)):
+            return
         if msg.command == vision_command_t.COMMAND_CAPTURE_BASELINE:
             self._want_baseline = True
 

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from ards import channels
+from ards import channels, validate
 from ards.channels import message_class
 from ards.lcm_bus import Bus
 from ards.planner import Path, TrajectoryPlanner, sample_points
@@ -153,6 +153,8 @@ class Supervisor:
         bus.subscribe(channels.DEFLECTION, self._on_deflection)
         bus.subscribe(channels.ARM_STATE, self._on_arm_state)
         bus.subscribe(channels.SUPERVISOR_COMMAND, self._on_command)
+        self.refusals = validate.Refusals("supervisor")
+        bus.handler_error_hooks.append(self._on_handler_error)
 
     # --- public -----------------------------------------------------------------------------
     @property
@@ -199,6 +201,8 @@ class Supervisor:
 
     # --- message handlers -------------------------------------------------------------------
     def _on_force(self, msg: Any) -> None:
+        if self._refuse(channels.FORCE, validate.force_sample(msg)):
+            return
         now = self.now
         self.force_n = float(msg.force_n)
         self._force_hist.append((msg.utime_sample * 1e-6, self.force_n))
@@ -216,6 +220,8 @@ class Supervisor:
             self._advance()
 
     def _on_arm_state(self, msg: Any) -> None:
+        if self._refuse(channels.ARM_STATE, validate.arm_state(msg)):
+            return
         self.arm.on_state(msg)
         reason = self.safety.on_arm_state(msg, self.now)
         if reason and self.state.phase not in STOPPED:
@@ -225,6 +231,8 @@ class Supervisor:
             self._advance()
 
     def _on_deflection(self, msg: Any) -> None:
+        if self._refuse(channels.DEFLECTION, validate.deflection(msg)):
+            return
         self.deflection = msg
         self._deflection_count += 1
         valid = msg.state != Deflection.STATE_INVALID
@@ -252,6 +260,8 @@ class Supervisor:
         self._advance()
 
     def _on_command(self, msg: Any) -> None:
+        if self._refuse(channels.SUPERVISOR_COMMAND, validate.supervisor_command(msg)):
+            return
         kinds = {
             SupervisorCommand.COMMAND_START: EventKind.START,
             SupervisorCommand.COMMAND_PAUSE: EventKind.PAUSE,
@@ -264,6 +274,36 @@ class Supervisor:
             log.warning("SUPERVISOR_COMMAND %d ignored: unknown command", msg.command)
             return
         self._dispatch(Event(kind, reason=msg.arg))
+
+    # --- refused messages and handler errors -------------------------------------------------
+    def _refuse(self, channel: str, reason: str | None) -> bool:
+        """True if the message is refused (``reason``: validate's answer). It is dropped, so the
+        watchdogs see only accepted ones; a refused FORCE or ARM_STATE once the watchdogs are
+        armed also stops the arm: a device that sends absurd values cannot be vouched for."""
+        if not self.refusals.refused(channel, reason):
+            return False
+        if (
+            channel in (channels.FORCE, channels.ARM_STATE)
+            and self.safety.armed
+            and self.state.phase not in STOPPED
+        ):
+            self._trip(f"{channel} refused: {reason}")
+        return True
+
+    def fault(self, reason: str) -> None:
+        """A safety stop for an error outside the workflow's own checks (a handler or the loop
+        raised): stop and retract, the trial aborts with ``reason``. Before the start and once
+        stopped the arm is not the workflow's to move: the error is only logged."""
+        if self.state.phase is Phase.IDLE or self.state.phase in STOPPED:
+            log.error("supervisor error in %s (no stop needed): %s", self.state.phase.name, reason)
+            return
+        self._trip(reason)
+
+    def _on_handler_error(self, sub: Any, exc: Exception) -> None:
+        """The bus's last resort: one of this supervisor's handlers raised (logged by the bus)."""
+        if getattr(sub.handler, "__self__", None) is self:
+            text = validate.clipped(f"{type(exc).__name__}: {exc}")
+            self.fault(f"{sub.channel} handler failed: {text}")
 
     # --- the machine and the activities -----------------------------------------------------
     def _dispatch(self, event: Event) -> None:
