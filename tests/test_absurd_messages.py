@@ -31,9 +31,9 @@ from ards.sampler.factory import SimOptions, build_source
 from ards.services.vision import VisionService
 from ards.workflow import Phase
 from ards.workflow.machine import STOPPED
-from hypothesis import HealthCheck, given, note, settings
+from hypothesis import HealthCheck, example, given, note, settings
 from hypothesis import strategies as st
-from workflow_fakes import ArmCommand, FakeEgg, FakeRig, fast_config
+from workflow_fakes import ArmCommand, FakeEgg, FakeRig
 
 SupervisorCommand = message_class("supervisor_command_t")
 SamplerCommand = message_class("sampler_command_t")
@@ -204,9 +204,8 @@ class Recorder:
 def rig_at(state: str) -> tuple[FakeRig, Recorder]:
     """A fake rig whose supervisor is idle (streams flowing), moving the arm at the start of the
     baseline (watchdogs armed), or in the middle of a palpation press (descending)."""
-    # One ring of touches, 4 ms ticks (FORCE still at 128 Hz): the press comes soon.
-    cfg = fast_config(touch_off={"ring_offsets_mm": [0.8]})
-    rig = FakeRig(cfg=cfg, egg=FakeEgg(initial_fraction=1.0), dt=0.004)
+    # 4 ms ticks (FORCE still at 128 Hz): the press comes in half the time.
+    rig = FakeRig(egg=FakeEgg(initial_fraction=1.0), dt=0.004)
     rec = Recorder(rig.bus)
     if state == "idle":
         rig.run(0.05)
@@ -228,7 +227,9 @@ def rig_at(state: str) -> tuple[FakeRig, Recorder]:
             )
 
         rig.run(120.0, until=pressing)
-        rig.run(0.1)  # well into the descent, DEFLECTION frames taken during it
+        # In contact and pressing, the flap deflecting (not yet by the 0.12 mm that ends it)
+        rig.run(10.0, until=lambda: rig.force_n > 0.06)
+        assert pressing() and rig.sup.deflection.state == 0, "not in the middle of a press"
     assert rig.arm.moving, f"{state}: the arm should be moving"
     assert not rig.bus.stats.handler_errors
     return rig, rec
@@ -346,7 +347,7 @@ def test_absurd_supervisor_commands_neither_crash_nor_move_the_arm(state: str) -
 
 
 def test_a_refused_force_sample_while_armed_stops_the_arm_and_names_the_field() -> None:
-    def example(rig: FakeRig, rec: Recorder) -> None:
+    def case(rig: FakeRig, rec: Recorder) -> None:
         msg = copy.deepcopy(rec.latest[channels.FORCE])
         msg.force_n = math.nan
         deliver_to_supervisor(rig, channels.FORCE, msg)
@@ -354,14 +355,14 @@ def test_a_refused_force_sample_while_armed_stops_the_arm_and_names_the_field() 
         assert "FORCE refused: force_n nan is not finite" in rig.sup.trip_reason
         assert rig.sup.refusals.counts[channels.FORCE] == 1
 
-    forked("press", example)
+    forked("press", case)
 
 
 def test_refused_deflection_frames_are_dropped_and_the_watchdog_sees_the_silence() -> None:
     """During a press only accepted frames feed the DEFLECTION watchdog: absurd ones in place
     of the real ones end the press on that watchdog (no valid DEFLECTION for 0.5 s)."""
 
-    def example(rig: FakeRig, _rec: Recorder) -> None:
+    def case(rig: FakeRig, _rec: Recorder) -> None:
         rig.vision_on = False
         frame = message_class("deflection_t")()
         frame.state = 7  # not a state
@@ -375,11 +376,11 @@ def test_refused_deflection_frames_are_dropped_and_the_watchdog_sees_the_silence
         assert rig.sup.refusals.counts[channels.DEFLECTION] >= 2
         assert not rig.bus.stats.handler_errors
 
-    forked("press", example)
+    forked("press", case)
 
 
 def test_a_long_note_is_clipped_not_refused_so_a_stop_still_stops() -> None:
-    def example(rig: FakeRig, _rec: Recorder) -> None:
+    def case(rig: FakeRig, _rec: Recorder) -> None:
         cmd = SupervisorCommand()
         cmd.command = SupervisorCommand.COMMAND_STOP
         cmd.arg = "n" * 100_000
@@ -389,7 +390,44 @@ def test_a_long_note_is_clipped_not_refused_so_a_stop_still_stops() -> None:
         rig.sup.step()
         assert len(rig.published[channels.WORKFLOW][-1].message) < 2 * validate.MAX_TEXT
 
-    forked("moving", example)
+    forked("moving", case)
+
+
+def test_a_long_fault_message_trips_but_is_not_republished_whole() -> None:
+    """The trip reason goes into every WORKFLOW (10 Hz) and the log: it is clipped."""
+
+    def case(rig: FakeRig, rec: Recorder) -> None:
+        state = copy.deepcopy(rec.latest[channels.ARM_STATE])
+        state.fault, state.fault_message = 2, "f" * 100_000
+        deliver_to_supervisor(rig, channels.ARM_STATE, state)
+        assert rig.sup.phase is Phase.ABORTED and rig.sup.trip_reason.startswith("arm fault 2")
+        assert len(rig.published[channels.WORKFLOW][-1].message) < 2 * validate.MAX_TEXT
+
+    forked("press", case)
+
+
+def test_an_impossible_deflection_is_not_taken_as_detachable() -> None:
+    """Two frames with |dD| = 1e300 mm (the press needs two detachable frames in a row) were
+    judged a detachable point; refused, they decide nothing and the press goes on."""
+
+    def case(rig: FakeRig, rec: Recorder) -> None:
+        n0 = len(rig.arm.commands)
+        for _ in range(3):  # in a row, no real frame between them
+            frame = copy.deepcopy(rec.latest[channels.DEFLECTION])
+            frame.utime_frame = int(rig.clock() * 1e6)
+            frame.state, frame.d_mean_mm = 1, 1e300
+            rig.bus.publish(channels.DEFLECTION, frame)
+        rig.bus.drain()
+        rig.sup.step()
+        rig.bus.drain()
+        assert [c.mode for c in rig.arm.commands[n0:]] == [ArmCommand.MODE_MOVE_TO] * (
+            len(rig.arm.commands) - n0
+        ), "the press was stopped by the absurd frames"
+        assert rig.sup.refusals.counts[channels.DEFLECTION] == 3
+        rig.run(0.2)
+        assert rig.sup.phase is Phase.PALPATION and rig.arm.moving  # still descending
+
+    forked("press", case)
 
 
 # --- the last resort: a handler that raises anyway ---------------------------------------------
@@ -566,8 +604,16 @@ def sampler_commands(draw: st.DrawFn) -> Any:
     return draw(absurd(base))
 
 
+def set_rate(rate: float) -> Any:
+    cmd = SamplerCommand()
+    cmd.command, cmd.arg = SamplerCommand.COMMAND_SET_RATE, rate
+    return cmd
+
+
 @SOME
 @given(sampler_commands())
+@example(set_rate(math.inf))  # int(inf) raised OverflowError in the handler, not ValueError
+@example(set_rate(-math.inf))
 def test_absurd_sampler_commands_never_stop_the_force_stream(msg: Any) -> None:
     rig = SamplerRig()
     n_status = len(rig.status)
@@ -587,9 +633,7 @@ def test_absurd_sampler_commands_never_stop_the_force_stream(msg: Any) -> None:
 def test_an_infinite_rate_is_refused_with_a_reason() -> None:
     """``int(inf)`` raised OverflowError inside the handler (not the ValueError it catches)."""
     rig = SamplerRig()
-    cmd = SamplerCommand()
-    cmd.command, cmd.arg = SamplerCommand.COMMAND_SET_RATE, math.inf
-    rig.bus.publish(channels.SAMPLER_COMMAND, cmd)
+    rig.bus.publish(channels.SAMPLER_COMMAND, set_rate(math.inf))
     rig.bus.drain()
     assert "refused" in rig.status[-1].message and "inf" in rig.status[-1].message
     assert rig.sampler.summary()["commands_refused"] == 1
