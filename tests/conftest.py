@@ -36,3 +36,24 @@ def venv_bin() -> Path:
     import sys
 
     return Path(sys.executable).parent
+
+
+@pytest.fixture(autouse=True)
+def _handler_errors_fail_the_test(request: pytest.FixtureRequest, monkeypatch) -> object:
+    """A ``Bus`` logs a handler's exception and goes on (a process must not die of it); in a
+    test it is a failure, as it was when the bus raised it, unless the test is marked
+    ``handler_errors`` (it provokes them)."""
+    from ards.lcm_bus import Bus
+
+    errors: list[tuple[str, Exception]] = []
+    init = Bus.__init__
+
+    def init_recording(self: Bus, *args: object, **kwargs: object) -> None:
+        init(self, *args, **kwargs)
+        self.handler_error_hooks.append(lambda sub, exc: errors.append((sub.channel, exc)))
+
+    monkeypatch.setattr(Bus, "__init__", init_recording)
+    yield
+    if errors and request.node.get_closest_marker("handler_errors") is None:
+        channel, exc = errors[0]
+        pytest.fail(f"{len(errors)} handler error(s); the first on {channel}: {exc!r}")

@@ -431,6 +431,7 @@ def test_an_impossible_deflection_is_not_taken_as_detachable() -> None:
 
 
 # --- the last resort: a handler that raises anyway ---------------------------------------------
+@pytest.mark.handler_errors
 def test_a_handler_error_is_logged_counted_and_passed_to_the_hooks(caplog) -> None:
     seen: list[tuple[str, str]] = []
     bus = Bus("memq://", on_handler_error=lambda sub, exc: seen.append((sub.channel, str(exc))))
@@ -451,6 +452,7 @@ def test_a_handler_error_is_logged_counted_and_passed_to_the_hooks(caplog) -> No
     assert any(r.exc_info and r.exc_info[0] is ZeroDivisionError for r in caplog.records)
 
 
+@pytest.mark.handler_errors
 def test_a_supervisor_handler_that_raises_stops_and_retracts_the_arm() -> None:
     forked("press", _raising_force_checks)
 
@@ -469,6 +471,7 @@ def _raising_force_checks(rig: FakeRig, _rec: Recorder) -> None:
     assert rig.bus.stats.handler_errors[channels.FORCE] > 1  # and the rig went on
 
 
+@pytest.mark.handler_errors
 def test_another_owners_handler_error_does_not_trip_the_supervisor() -> None:
     forked("moving", _another_owners_error)
 
@@ -510,6 +513,7 @@ def run_loop(rig: FakeRig) -> Any:
     )
 
 
+@pytest.mark.handler_errors
 def test_the_supervisor_loop_goes_on_after_a_handler_error_and_the_arm_is_stopped() -> None:
     rig = FakeRig(egg=FakeEgg(initial_fraction=1.0))
     t_boom = rig.clock() + 0.3  # the baseline is under way, the arm moving
@@ -639,6 +643,7 @@ def test_an_infinite_rate_is_refused_with_a_reason() -> None:
     assert rig.sampler.summary()["commands_refused"] == 1
 
 
+@pytest.mark.handler_errors
 def test_the_sampler_loop_keeps_publishing_force_after_a_handler_error() -> None:
     """The real-time loop (``Sampler.run``) on the emulated chip, in real time: a command whose
     handler raises is logged and counted; FORCE goes on."""
@@ -741,6 +746,7 @@ def test_absurd_vision_commands_never_stop_the_detector(msg: Any) -> None:
     assert got, "no DEFLECTION after the command"
 
 
+@pytest.mark.handler_errors
 def test_the_vision_loop_goes_on_after_a_handler_error(monkeypatch) -> None:
     import ards.services.vision as vision_module
 
