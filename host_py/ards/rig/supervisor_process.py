@@ -92,16 +92,21 @@ class SupervisorRunResult:
     step_errors: int = 0
 
 
-def guarded_step(supervisor: Any, errors: list[int]) -> None:
-    """``supervisor.step()``; an exception in it is logged and becomes a safety stop, never the
-    end of the loop (the arm may be moving). ``errors[0]`` counts them."""
-    try:
-        supervisor.step()
-    except Exception as exc:
-        errors[0] += 1
-        if errors[0] == 1 or errors[0] % 100 == 0:
-            log.exception("supervisor: step() raised (%d so far)", errors[0])
-        supervisor.fault(clipped(f"supervisor step failed: {type(exc).__name__}: {exc}"))
+@dataclass
+class GuardedStep:
+    """``supervisor.step()``; an exception in it is logged (the first and every 100th), counted
+    and becomes a safety stop, never the end of the loop: the arm may be moving."""
+
+    errors: int = 0
+
+    def __call__(self, supervisor: Any) -> None:
+        try:
+            supervisor.step()
+        except Exception as exc:
+            self.errors += 1
+            if self.errors == 1 or self.errors % 100 == 0:
+                log.exception("supervisor: step() raised (%d so far)", self.errors)
+            supervisor.fault(clipped(f"supervisor step failed: {type(exc).__name__}: {exc}"))
 
 
 def run_supervisor(
@@ -127,7 +132,7 @@ def run_supervisor(
     next_step = t0
     next_status = t0 + 1.0
     end_at: float | None = None
-    step_errors = [0]
+    step = GuardedStep()
     try:
         if auto_start:
             supervisor.start()
@@ -150,7 +155,7 @@ def run_supervisor(
             bus.drain()
             now = clock()
             if now >= next_step:
-                guarded_step(supervisor, step_errors)
+                step(supervisor)
                 bus.drain()
                 next_step = max(next_step + period, now - period)
             if status is not None and now >= next_status:
@@ -166,7 +171,7 @@ def run_supervisor(
         decode_errors=dict(bus.stats.decode_errors),
         handler_errors=dict(bus.stats.handler_errors),
         refused=dict(supervisor.refusals.counts),
-        step_errors=step_errors[0],
+        step_errors=step.errors,
     )
 
 

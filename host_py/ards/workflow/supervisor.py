@@ -293,9 +293,9 @@ class Supervisor:
     def fault(self, reason: str) -> None:
         """A safety stop for an error outside the workflow's own checks (a handler or the loop
         raised): stop and retract, the trial aborts with ``reason``. Before the start and once
-        stopped the arm is not the workflow's to move: the error is only logged."""
+        stopped the arm is not the workflow's to move: nothing to do (the catcher logged it)."""
         if self.state.phase is Phase.IDLE or self.state.phase in STOPPED:
-            log.error("supervisor error in %s (no stop needed): %s", self.state.phase.name, reason)
+            log.debug("supervisor error in %s, no stop needed: %s", self.state.phase.name, reason)
             return
         self._trip(reason)
 
