@@ -128,7 +128,7 @@ ACCEPTED_MEANS = {
         lambda m: (
             finite_within([m.force_n], validate.MAX_ABS_FORCE_N)
             and min(m.seq, m.utime, m.utime_sample) >= 0
-            and m.status & ~0b111 == 0
+            and m.status & ~sum(validate.constants("force_sample_t", "STATUS_")) == 0
         ),
     ),
     validate.arm_state: (
@@ -683,8 +683,8 @@ class Frames:
 
     def read(self) -> Any:
         self.seq += 1
-        utime = int(self.clock() * 1e6)
-        return type("Frame", (), {"utime": utime, "seq": self.seq, "left": 0, "right": 0})()
+        utime, img = int(self.clock() * 1e6), [[self.seq % 256]]  # new pixels in every frame
+        return type("Frame", (), {"utime": utime, "seq": self.seq, "left": img, "right": img})()
 
 
 class Detector:
