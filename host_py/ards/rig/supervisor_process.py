@@ -16,12 +16,13 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ards import channels
 from ards.lcm_bus import Bus
+from ards.validate import clipped
 
 log = logging.getLogger(__name__)
 SupervisorCommand = channels.message_class("supervisor_command_t")
@@ -87,6 +88,26 @@ class SupervisorRunResult:
     trip_reason: str
     decode_errors: dict[str, int]
     auth: dict[str, Any]  # refused / accepted messages per channel and sender (Bus.auth_summary)
+    handler_errors: dict[str, int] = field(default_factory=dict)
+    refused: dict[str, int] = field(default_factory=dict)  # messages refused by validate
+    step_errors: int = 0
+
+
+@dataclass
+class GuardedStep:
+    """``supervisor.step()``; an exception in it is logged (the first and every 100th), counted
+    and becomes a safety stop, never the end of the loop: the arm may be moving."""
+
+    errors: int = 0
+
+    def __call__(self, supervisor: Any) -> None:
+        try:
+            supervisor.step()
+        except Exception as exc:
+            self.errors += 1
+            if self.errors == 1 or self.errors % 100 == 0:
+                log.exception("supervisor: step() raised (%d so far)", self.errors)
+            supervisor.fault(clipped(f"supervisor step failed: {type(exc).__name__}: {exc}"))
 
 
 def run_supervisor(
@@ -112,6 +133,7 @@ def run_supervisor(
     next_step = t0
     next_status = t0 + 1.0
     end_at: float | None = None
+    step = GuardedStep()
     try:
         if auto_start:
             supervisor.start()
@@ -134,7 +156,7 @@ def run_supervisor(
             bus.drain()
             now = clock()
             if now >= next_step:
-                supervisor.step()
+                step(supervisor)
                 bus.drain()
                 next_step = max(next_step + period, now - period)
             if status is not None and now >= next_status:
@@ -149,6 +171,9 @@ def run_supervisor(
         trip_reason=getattr(supervisor, "trip_reason", ""),
         decode_errors=dict(bus.stats.decode_errors),
         auth=bus.auth_summary(),
+        handler_errors=dict(bus.stats.handler_errors),
+        refused=dict(supervisor.refusals.counts),
+        step_errors=step.errors,
     )
 
 
@@ -165,5 +190,8 @@ def write_summary(path: str | Path, result: SupervisorRunResult, supervisor: Any
         "trip_reason": result.trip_reason,
         "decode_errors": result.decode_errors,
         "auth": result.auth,
+        "handler_errors": result.handler_errors,
+        "refused": result.refused,
+        "step_errors": result.step_errors,
     }
     Path(path).write_text(json.dumps(data, indent=2))

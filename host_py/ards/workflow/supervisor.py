@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from ards import channels
+from ards import channels, validate
 from ards.channels import message_class
 from ards.lcm_bus import Bus
 from ards.planner import Path, TrajectoryPlanner, sample_points
@@ -159,6 +159,8 @@ class Supervisor:
         bus.subscribe(channels.DEFLECTION, self._on_deflection)
         bus.subscribe(channels.ARM_STATE, self._on_arm_state)
         bus.subscribe(channels.SUPERVISOR_COMMAND, self._on_command)
+        self.refusals = validate.Refusals("supervisor")
+        bus.handler_error_hooks.append(self._on_handler_error)
 
     # --- public -----------------------------------------------------------------------------
     @property
@@ -227,6 +229,8 @@ class Supervisor:
 
     # --- message handlers -------------------------------------------------------------------
     def _on_force(self, msg: Any) -> None:
+        if self._refuse(channels.FORCE, validate.force_sample(msg)):
+            return
         now = self.now
         reason = self.safety.on_force(msg, now)
         if msg.source_id != self.safety.sources.source_id:
@@ -274,6 +278,8 @@ class Supervisor:
         return None
 
     def _on_arm_state(self, msg: Any) -> None:
+        if self._refuse(channels.ARM_STATE, validate.arm_state(msg)):
+            return
         self.arm.on_state(msg)
         reason = self.safety.on_arm_state(msg, self.now)
         if reason and self.state.phase not in STOPPED:
@@ -283,6 +289,8 @@ class Supervisor:
             self._advance()
 
     def _on_deflection(self, msg: Any) -> None:
+        if self._refuse(channels.DEFLECTION, validate.deflection(msg)):
+            return
         self.deflection = msg
         self._deflection_count += 1
         valid = msg.state != Deflection.STATE_INVALID
@@ -310,6 +318,8 @@ class Supervisor:
         self._advance()
 
     def _on_command(self, msg: Any) -> None:
+        if self._refuse(channels.SUPERVISOR_COMMAND, validate.supervisor_command(msg)):
+            return
         kinds = {
             SupervisorCommand.COMMAND_START: EventKind.START,
             SupervisorCommand.COMMAND_PAUSE: EventKind.PAUSE,
@@ -322,6 +332,36 @@ class Supervisor:
             log.warning("SUPERVISOR_COMMAND %d ignored: unknown command", msg.command)
             return
         self._dispatch(Event(kind, reason=msg.arg))
+
+    # --- refused messages and handler errors -------------------------------------------------
+    def _refuse(self, channel: str, reason: str | None) -> bool:
+        """True if the message is refused (``reason``: validate's answer). It is dropped, so the
+        watchdogs see only accepted ones; a refused FORCE or ARM_STATE once the watchdogs are
+        armed also stops the arm: a device that sends absurd values cannot be vouched for."""
+        if not self.refusals.refused(channel, reason):
+            return False
+        if (
+            channel in (channels.FORCE, channels.ARM_STATE)
+            and self.safety.armed
+            and self.state.phase not in STOPPED
+        ):
+            self._trip(f"{channel} refused: {reason}")
+        return True
+
+    def fault(self, reason: str) -> None:
+        """A safety stop for an error outside the workflow's own checks (a handler or the loop
+        raised): stop and retract, the trial aborts with ``reason``. Before the start and once
+        stopped the arm is not the workflow's to move: nothing to do (the catcher logged it)."""
+        if self.state.phase is Phase.IDLE or self.state.phase in STOPPED:
+            log.debug("supervisor error in %s, no stop needed: %s", self.state.phase.name, reason)
+            return
+        self._trip(reason)
+
+    def _on_handler_error(self, sub: Any, exc: Exception) -> None:
+        """The bus's last resort: one of this supervisor's handlers raised (logged by the bus)."""
+        if getattr(sub.handler, "__self__", None) is self:
+            text = validate.clipped(f"{type(exc).__name__}: {exc}")
+            self.fault(f"{sub.channel} handler failed: {text}")
 
     # --- the machine and the activities -----------------------------------------------------
     def _dispatch(self, event: Event) -> None:
