@@ -570,11 +570,14 @@ def test_a_real_rigs_processes_all_get_the_rig_key(tmp_path: Path) -> None:
     key = write_key_file(tmp_path / "rig.key")
     toml = tmp_path / "rig.toml"
     toml.write_text(f'key_file = "{key}"\n[sampler]\ncommand = ["my-sampler"]\n')
-    args = argparse.Namespace(key_file=None, insecure=False)
+    args = argparse.Namespace(
+        key_file=None, insecure=False, no_operator=False, operator_port=None, operator_bind=None
+    )
+    args.workflow_config = None
     specs, _url, _suffix, key_file = rig_specs(str(toml), tmp_path, args)
     assert key_file == str(key)
     ards_children = [s for s in specs if "ards" in s.argv]
-    assert {s.name for s in ards_children} == {"vision", "supervisor"}
+    assert {s.name for s in ards_children} == {"operator", "vision", "supervisor"}
     for spec in ards_children:
         i = spec.argv.index("--key-file")
         assert spec.argv[i + 1] == str(key) and "--insecure" not in spec.argv
