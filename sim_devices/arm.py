@@ -15,6 +15,16 @@ A MOVE_TO target outside the workspace box is refused: the arm decelerates, hold
 FAULT_WORKSPACE (cleared by the next valid command); velocity mode stops at the box's wall with
 the same fault. An injected drive fault brakes at once, drops the spindle and ignores commands
 until ``clear_fault()``.
+
+On a bus the arm also enforces the arm-side guard (``ards.arm_guard``, configured by
+``ArmConfig.guard``), as every real arm's bridge must: it subscribes FORCE, feeds the guard every
+FORCE and ARM_COMMAND as they arrive, and checks it at every physics step. A guard stop is a
+controlled stop at the arm's full deceleration (MODE_STOP, drives on and holding), not a drive
+fault's instant brake: the drives keep the tip under position control against the specimen, the
+guard can be released for a retract, and at the speeds used near the specimen (0.05 mm/s press,
+1 mm/s feed) the braking distance is at most 0.01 mm. The spindle is dropped at once, pending
+motion commands are discarded, ARM_STATE reports FAULT_GUARD with the guard's reason, and only
+STOP, HOLD and RETRACT are taken until the guard releases (fresh FORCE and a new command).
 """
 
 from __future__ import annotations
@@ -25,18 +35,26 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from ards.arm_guard import ArmGuard
+from ards_msgs.arm_command_t import arm_command_t
+from ards_msgs.arm_state_t import arm_state_t
 
 from sim_devices.params import ArmConfig
 
-try:  # the generated LCM types; the arm can still run without a bus when they are absent
-    from ards_msgs.arm_command_t import arm_command_t
-    from ards_msgs.arm_state_t import arm_state_t
-except ImportError:  # pragma: no cover - the project always builds them
-    arm_command_t = None  # type: ignore[assignment,misc]
-    arm_state_t = None  # type: ignore[assignment,misc]
-
-MODE_HOLD, MODE_MOVE_TO, MODE_VELOCITY, MODE_STOP, MODE_RETRACT = 0, 1, 2, 3, 4
-FAULT_NONE, FAULT_WORKSPACE, FAULT_DRIVE, FAULT_COMMAND_TIMEOUT = 0, 1, 2, 3
+# The wire's constants (lcm_types/*.lcm, generated at build time), under the names tests use.
+MODE_HOLD, MODE_MOVE_TO, MODE_VELOCITY = (
+    arm_command_t.MODE_HOLD,
+    arm_command_t.MODE_MOVE_TO,
+    arm_command_t.MODE_VELOCITY,
+)
+MODE_STOP, MODE_RETRACT = arm_command_t.MODE_STOP, arm_command_t.MODE_RETRACT
+FAULT_NONE, FAULT_WORKSPACE, FAULT_DRIVE = (
+    arm_state_t.FAULT_NONE,
+    arm_state_t.FAULT_WORKSPACE,
+    arm_state_t.FAULT_DRIVE,
+)
+FAULT_COMMAND_TIMEOUT, FAULT_GUARD = arm_state_t.FAULT_COMMAND_TIMEOUT, arm_state_t.FAULT_GUARD
+SAFE_MODES = (MODE_STOP, MODE_HOLD, MODE_RETRACT)  # what a latched guard still takes
 
 
 class SimArm:
@@ -68,6 +86,7 @@ class SimArm:
         self._bus: Any = None
         self._next_publish = 0.0
         self.published = 0
+        self.guard: ArmGuard | None = None  # on a bus only: without one there is no FORCE
 
     # --- LCM side ---------------------------------------------------------------------------
     def attach(self, bus: Any) -> None:
@@ -76,10 +95,18 @@ class SimArm:
 
         self._bus = bus
         self._state_channel = channels.ARM_STATE
+        self.guard = ArmGuard(self.cfg.guard)
         bus.subscribe(channels.ARM_COMMAND, self.on_command)
+        bus.subscribe(channels.FORCE, self.on_force)
+
+    def on_force(self, msg: Any) -> None:
+        if self.guard is not None:
+            self.guard.on_force(self._clock(), msg.force_n, msg.status)
 
     def on_command(self, msg: Any) -> None:
         t = self._clock()
+        if self.guard is not None:
+            self.guard.on_command(t, seq=int(msg.seq))
         t_apply = t + self.cfg.latency_s + float(self._rng.uniform(0, self.cfg.latency_jitter_s))
         t_apply = max(t_apply, self._last_apply)  # jitter never reorders commands
         self._last_apply = t_apply
@@ -128,12 +155,15 @@ class SimArm:
     def _apply(self, msg: Any) -> None:
         if self._drive_fault:
             return  # a faulted drive takes nothing
+        mode = int(msg.mode)
+        guarded = self.guard is not None and self.guard.tripped is not None
+        if guarded and mode not in SAFE_MODES:
+            return  # a latched guard takes no motion
         self.seq_ack = int(msg.seq)
         self._last_cmd_t = self._clock()
-        self.spindle_cmd = bool(msg.spindle_on)
+        self.spindle_cmd = bool(msg.spindle_on) and not guarded
         lim = float(msg.max_speed_mm_s) or self.cfg.default_speed_mm_s
         self.speed_limit = min(max(lim, 0.0), self.cfg.max_speed_mm_s)
-        mode = int(msg.mode)
         if self.fault in (FAULT_WORKSPACE, FAULT_COMMAND_TIMEOUT):
             self.fault, self.fault_message = FAULT_NONE, ""
         if mode == MODE_MOVE_TO:
@@ -172,6 +202,8 @@ class SimArm:
             self.mode = MODE_STOP
             self.fault = FAULT_COMMAND_TIMEOUT
             self.fault_message = f"no velocity command for {self.cfg.velocity_timeout_s} s"
+        if self.guard is not None and not self._drive_fault:
+            self._check_guard(now)
         self._spin(dt)
         if not self._drive_fault:
             self._move(dt)
@@ -180,6 +212,30 @@ class SimArm:
             self.published += 1
             period = 1.0 / self.cfg.publish_hz
             self._next_publish = max(self._next_publish + period, now + 0.5 * period)
+
+    def _check_guard(self, now: float) -> None:
+        assert self.guard is not None
+        reason = self.guard.check(
+            now, tip_z_mm=self.pos[2], moving_down=self._heading_down(), spindle_on=self.spindle_cmd
+        )
+        if reason is None:
+            if self.fault == FAULT_GUARD:  # released; the next command is taken as usual
+                self.fault, self.fault_message = FAULT_NONE, ""
+            return
+        if self.fault != FAULT_GUARD:  # the stop itself, once; then only safe commands
+            self.fault, self.fault_message = FAULT_GUARD, reason
+            self.mode = MODE_STOP
+            self.target = list(self.pos)
+            self.spindle_cmd = False
+            self._pending = deque(p for p in self._pending if int(p[1].mode) in SAFE_MODES)
+
+    def _heading_down(self) -> bool:
+        """The tip moves down, or the command in force is about to move it down."""
+        if self.vel[2] < -1e-9:
+            return True
+        if self.mode == MODE_MOVE_TO:
+            return self.target[2] < self.pos[2] - self.cfg.position_tolerance_mm
+        return self.mode == MODE_VELOCITY and self.cmd_velocity[2] < 0
 
     def _spin(self, dt: float) -> None:
         goal = 1.0 if self.spindle_cmd else 0.0

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ards.arm_guard import ArmGuardConfig
+from ards.config import ConfigError
+
 # Angular resolution of the groove state: 1024 bins on the r = 4 mm path are 24.5 um apart,
 # twenty per 0.5 mm burr diameter.
 RING_BINS = 1024
@@ -78,8 +81,19 @@ class ArmConfig:
     position_tolerance_mm: float = 0.0005
     workspace_min_mm: tuple[float, float, float] = (-15.0, -15.0, -3.0)
     workspace_max_mm: tuple[float, float, float] = (15.0, 15.0, 30.0)
-    safe_height_mm: float = 5.0
+    safe_height_mm: float = 5.0  # where RETRACT goes
     start_mm: tuple[float, float, float] = (0.0, 0.0, 5.0)
+    # The arm-side guard (ards.arm_guard) it enforces on a bus; widen it in a WorldConfig TOML
+    # ([arm.guard], `ards up --sim --world-config`) for a host that wakes processes late.
+    guard: ArmGuardConfig = field(default_factory=ArmGuardConfig)
+
+    def validate(self) -> None:
+        if self.guard.safe_height_mm > self.safe_height_mm:
+            raise ConfigError(
+                f"arm.guard.safe_height_mm = {self.guard.safe_height_mm!r}: must be <= "
+                f"arm.safe_height_mm ({self.safe_height_mm!r}), or a retracted arm would sit "
+                "below it and stop when nobody commands it"
+            )
 
 
 @dataclass

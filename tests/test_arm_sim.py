@@ -144,7 +144,8 @@ def test_arm_state_at_100_hz_on_the_bus_with_seq_ack() -> None:
     bus = world.make_bus("memq://", "_arm")
     states = []
     bus.subscribe(channels.ARM_STATE, states.append)
-    cmd = make_command(MODE_MOVE_TO, seq=7, target=(1.0, 1.0, 4.0), max_speed=2.0)
+    # Level, not down: there is no FORCE on this bus, and the arm's guard stops a descent then.
+    cmd = make_command(MODE_MOVE_TO, seq=7, target=(1.0, 1.0, 5.0), max_speed=2.0)
     bus.publish(channels.ARM_COMMAND, cmd)
     for _ in range(100):  # 1 s
         bus.drain()
@@ -191,7 +192,8 @@ def test_standalone_sim_arm_process_over_udpm(udpm_url: str, suffix: str) -> Non
         while not states and time.monotonic() < deadline:
             bus.handle(0.1)
         assert states, "no ARM_STATE from the sim arm process"
-        cmd = make_command(MODE_MOVE_TO, seq=42, target=(2.0, 0.0, 4.0), max_speed=5.0)
+        # Level: without --can there is no FORCE, and the arm's guard would stop a descent.
+        cmd = make_command(MODE_MOVE_TO, seq=42, target=(2.0, 0.0, 5.0), max_speed=5.0)
         sent = False
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline:

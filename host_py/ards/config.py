@@ -5,13 +5,16 @@ reads a TOML file over those defaults; unknown keys, wrong types and values outs
 declared range are refused with ``ConfigError("section.field = value: reason")``.
 
 A field may declare bounds in its metadata: ``field(default=0.4, metadata={"min": 0.0})``,
-``{"max": ...}``, ``{"choices": (...)}``, and ``{"format": hex}``: how those errors show the
-value and the bounds (default: as Python writes them).
+``{"max": ...}``, ``{"choices": (...)}``, ``{"finite": True}`` (no NaN or infinity; a bounded
+field never takes NaN), and ``{"format": hex}``: how those errors show the value and the bounds
+(default: as Python writes them). ``check_fields(obj)`` applies the same checks to a config built
+in code.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -81,26 +84,46 @@ def from_mapping(cls: type[T], data: dict[str, Any], where: str = "") -> T:
         if dataclasses.is_dataclass(tp):
             kwargs[name] = from_mapping(tp, value, key)  # type: ignore[arg-type]
             continue
-        ok, converted = _type_ok(value, tp)
-        if not ok:
-            raise ConfigError(f"{key} = {value!r}: expected {getattr(tp, '__name__', tp)}")
-        meta = fields[name].metadata
-        show = meta.get("format", str)
-        shown = show(converted) if "format" in meta else repr(value)
-        if "min" in meta and converted < meta["min"]:
-            raise ConfigError(f"{key} = {shown}: must be >= {show(meta['min'])}")
-        if "max" in meta and converted > meta["max"]:
-            raise ConfigError(f"{key} = {shown}: must be <= {show(meta['max'])}")
-        if "choices" in meta and converted not in meta["choices"]:
-            raise ConfigError(
-                f"{key} = {shown}: must be one of {', '.join(map(show, meta['choices']))}"
-            )
-        kwargs[name] = converted
+        kwargs[name] = _checked(key, value, tp, fields[name].metadata)
     obj = cls(**kwargs)
     check = getattr(obj, "validate", None)
     if callable(check):
         check()
     return obj
+
+
+def _checked(key: str, value: Any, tp: Any, meta: Any) -> Any:
+    """``value`` converted to ``tp``, or ConfigError if of the wrong type or out of range."""
+    ok, converted = _type_ok(value, tp)
+    if not ok:
+        raise ConfigError(f"{key} = {value!r}: expected {getattr(tp, '__name__', tp)}")
+    show = meta.get("format", str)
+    shown = show(converted) if "format" in meta else repr(value)
+    # NaN passes every comparison, so a bounded or finite field refuses it explicitly.
+    bounded = "min" in meta or "max" in meta
+    if isinstance(converted, float) and (
+        (meta.get("finite") and not math.isfinite(converted)) or (bounded and math.isnan(converted))
+    ):
+        raise ConfigError(f"{key} = {shown}: must be a finite number")
+    if "min" in meta and converted < meta["min"]:
+        raise ConfigError(f"{key} = {shown}: must be >= {show(meta['min'])}")
+    if "max" in meta and converted > meta["max"]:
+        raise ConfigError(f"{key} = {shown}: must be <= {show(meta['max'])}")
+    if "choices" in meta and converted not in meta["choices"]:
+        raise ConfigError(
+            f"{key} = {shown}: must be one of {', '.join(map(show, meta['choices']))}"
+        )
+    return converted
+
+
+def check_fields(obj: Any, where: str = "") -> None:
+    """Check a dataclass built in code (not from TOML) as ``from_mapping`` checks TOML: types
+    and declared ranges of its plain fields, with the same errors (for ``__post_init__``)."""
+    hints = typing.get_type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        tp = hints[f.name]
+        if not dataclasses.is_dataclass(tp):
+            _checked(f"{where}.{f.name}" if where else f.name, getattr(obj, f.name), tp, f.metadata)
 
 
 def load_toml(cls: type[T], path: str | Path | None, section: str | None = None) -> T:
