@@ -12,6 +12,7 @@ of real time each; they run when ``ARDS_RIG_HIL=1`` is set (`make test-rig`)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -33,6 +34,7 @@ long_run = pytest.mark.skipif(
 Command = channels.message_class("supervisor_command_t")
 Workflow = channels.message_class("workflow_state_t")
 ArmCommand = channels.message_class("arm_command_t")
+ArmState = channels.message_class("arm_state_t")
 FORCE_PERIOD_S = 1 / 128
 
 
@@ -45,13 +47,21 @@ def host_slack_s() -> float:
 @pytest.fixture(scope="module")
 def watchdogs(host_slack_s: float, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """The workflow config for the run, the watchdog that a lost stream (sampler: FORCE,
-    vision: DEFLECTION) trips, and how long after it the arm's stop may come."""
+    vision: DEFLECTION) trips, and how long after it the arm's stop may come; the world config
+    with the sim arm's own guard (FORCE silence, command timeout) to match."""
     path = tmp_path_factory.mktemp("rig") / "workflow.toml"
     if host_slack_s < 0.010:
         path.write_text("")  # the paper's 3 periods, 0.25 s, 0.5 s
+        path.with_name("world.toml").write_text("")  # the guard's 3 periods and 0.5 s
         force_s = 3 * FORCE_PERIOD_S
         timeouts = {"sampler": force_s, "vision": 0.5}
-        return {"config": path, "timeout_s": timeouts, "margin_s": 0.050 - force_s}
+        return {
+            "config": path,
+            "world_config": path.with_name("world.toml"),
+            "timeout_s": timeouts,
+            "guard_s": {"force": force_s, "command": 0.5},
+            "margin_s": 0.050 - force_s,
+        }
     return _widened(path, host_slack_s)
 
 
@@ -70,17 +80,31 @@ def _widened(path: Path, host_slack_s: float) -> dict[str, Any]:
         f"[safety]\nforce_timeout_periods = {wide_s / FORCE_PERIOD_S:.0f}\n"
         f"arm_state_timeout_s = {wide_s}\npalpation_deflection_timeout_s = {wide_s}\n"
     )
+    world = path.with_name("world.toml")
+    world.write_text(
+        f"[arm.guard]\nforce_silence_periods = {wide_s / FORCE_PERIOD_S:.0f}\n"
+        f"command_timeout_s = {wide_s}\n"
+    )
     timeouts = {"sampler": wide_s, "vision": wide_s}
-    return {"config": path, "timeout_s": timeouts, "margin_s": max(0.05, 2 * host_slack_s)}
+    return {
+        "config": path,
+        "world_config": world,
+        "timeout_s": timeouts,
+        "guard_s": {"force": round(wide_s / FORCE_PERIOD_S) * FORCE_PERIOD_S, "command": wide_s},
+        "margin_s": max(0.05, 2 * host_slack_s),
+    }
 
 
 class RigRun:
     """`ards up --sim` in the background and a listener on its channels."""
 
-    def __init__(self, url: str, suffix: str, out: Path, config: Path, *args: str) -> None:
+    def __init__(
+        self, url: str, suffix: str, out: Path, config: Path, *args: str, world_config: Path
+    ) -> None:
         self.suffix, self.out = suffix, out
         cmd = [sys.executable, "-m", "ards", "up", "--sim", "--lcm-url", url]
         cmd += ["--channel-suffix", suffix, "--out", str(out), "--workflow-config", str(config)]
+        cmd += ["--world-config", str(world_config)]
         cmd += ["--json", "--quiet", *args]
         out.parent.mkdir(parents=True, exist_ok=True)
         self.stderr_path = out.parent / f"{out.name}.stderr"  # a file: a pipe could fill and block
@@ -90,6 +114,7 @@ class RigRun:
         self.force: list[tuple[float, Any]] = []
         self.deflection: list[tuple[float, Any]] = []
         self.arm_commands: list[tuple[float, Any]] = []
+        self.arm_states: list[tuple[float, Any]] = []
         self.workflow: list[Any] = []
         self.workflow_t: list[float] = []
         self.bus.subscribe(channels.FORCE, lambda m: self.force.append((time.monotonic(), m)))
@@ -98,6 +123,9 @@ class RigRun:
         )
         self.bus.subscribe(
             channels.ARM_COMMAND, lambda m: self.arm_commands.append((time.monotonic(), m))
+        )
+        self.bus.subscribe(
+            channels.ARM_STATE, lambda m: self.arm_states.append((time.monotonic(), m))
         )
         self.bus.subscribe(channels.WORKFLOW, self._on_workflow)
 
@@ -163,8 +191,8 @@ class RigRun:
 def test_a_restarted_sampler_is_picked_up_without_restarting_the_supervisor(
     udpm_url: str, suffix: str, tmp_path: Path, wide_watchdogs: dict[str, Any]
 ) -> None:
-    config = wide_watchdogs["config"]
-    run = RigRun(udpm_url, suffix, tmp_path / "run", config, "--wait-for-start")
+    config, world = wide_watchdogs["config"], wide_watchdogs["world_config"]
+    run = RigRun(udpm_url, suffix, tmp_path / "run", config, "--wait-for-start", world_config=world)
     try:
         run.wait("FORCE and WORKFLOW", lambda: len(run.force) > 100 and run.workflow, 90)
         supervisor = run.pid_of("supervisor")
@@ -195,8 +223,9 @@ def test_detachable_run_ends_done_and_replays_to_the_same_decisions(
     udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
 ) -> None:
     run = RigRun(
-        udpm_url, suffix, tmp_path / "run", watchdogs["config"], "--scenario", "detachable"
-    )
+        udpm_url, suffix, tmp_path / "run", watchdogs["config"], "--scenario", "detachable",
+        world_config=watchdogs["world_config"],
+    )  # fmt: skip
     run.wait("the end of the trial", lambda: run.proc.poll() is not None, 600)
     result = run.finish()
     sup = result["supervisor"]
@@ -222,6 +251,7 @@ def test_near_complete_attached_press_stops_at_the_force_limit_then_repeat_drill
     run = RigRun(
         udpm_url, suffix, tmp_path / "run", watchdogs["config"],
         "--scenario", "near-complete-attached", "--seed", "1",
+        world_config=watchdogs["world_config"],
     )  # fmt: skip
     try:
         run.wait("repeat drilling", lambda: run.phase() == Workflow.PHASE_REPEAT_DRILLING, 900)
@@ -242,8 +272,9 @@ def test_losing_a_stream_during_palpation_stops_the_arm(
     victim: str, udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
 ) -> None:
     run = RigRun(
-        udpm_url, suffix, tmp_path / "run", watchdogs["config"], "--scenario", "detachable"
-    )
+        udpm_url, suffix, tmp_path / "run", watchdogs["config"], "--scenario", "detachable",
+        world_config=watchdogs["world_config"],
+    )  # fmt: skip
     try:
         run.wait("palpation", lambda: run.phase() == Workflow.PHASE_PALPATION, 400)
         t_palpation = time.monotonic()
@@ -261,5 +292,149 @@ def test_losing_a_stream_during_palpation_stops_the_arm(
     )
     timeout = watchdogs["timeout_s"][victim]
     assert timeout * 0.5 <= reaction <= timeout + watchdogs["margin_s"], (reaction, watchdogs)
+    sup = result.get("supervisor", {})
+    assert sup.get("outcome") == "aborted" and sup.get("trip_reason"), result
+
+
+# --- the arm's own guard (issue 14): the arm stops by itself when what commands it, or what
+# tells it the force, is gone in the middle of a press.
+
+
+def _guard_run(
+    udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any], *args: str
+) -> RigRun:
+    """A detachable trial with a short touch-off (8 points), whose supervisor watches FORCE for
+    twice as long as the sim arm's guard does: so the guard, not the supervisor, is what stops
+    the arm when FORCE goes."""
+    t, g = watchdogs["timeout_s"], watchdogs["guard_s"]
+    config = tmp_path / "workflow-guard.toml"
+    config.write_text(
+        "[touch_off]\nring_points = 4\n[safety]\n"
+        f"force_timeout_periods = {2 * g['force'] / FORCE_PERIOD_S:.0f}\n"
+        f"arm_state_timeout_s = {max(0.25, t['vision'])}\n"
+        f"palpation_deflection_timeout_s = {t['vision']}\n"
+    )
+    out = tmp_path / "run"
+    return RigRun(
+        udpm_url, suffix, out, config, "--scenario", "detachable", *args,
+        world_config=watchdogs["world_config"],
+    )  # fmt: skip
+
+
+def _press_under_way(run: RigRun) -> float:
+    """Wait until the first press of the palpation round descends; its start time."""
+    run.wait("palpation", lambda: run.phase() == Workflow.PHASE_PALPATION, 400)
+
+    def press_start() -> float | None:  # the press: a move_to at the palpation speed
+        return next(
+            (ts for ts, m in run.arm_commands
+             if m.mode == ArmCommand.MODE_MOVE_TO and 0 < m.max_speed_mm_s <= 0.05 + 1e-9),
+            None,
+        )  # fmt: skip
+
+    run.wait("a press", lambda: press_start() is not None, 120)
+    t_press = press_start()
+    assert t_press is not None
+    run.wait("the press's descent", lambda: time.monotonic() > t_press + 0.5, 5)
+    assert run.arm_states[-1][1].tip_velocity_mm_s[2] < 0, "the press is not descending"
+    return t_press
+
+
+def _guard_stop(run: RigRun, after: float, bound_s: float) -> tuple[float, Any]:
+    def first() -> tuple[float, Any] | None:
+        return next(
+            ((ts, m) for ts, m in run.arm_states if ts > after and m.fault == ArmState.FAULT_GUARD),
+            None,
+        )
+
+    run.wait("the arm guard's stop", lambda: first() is not None, bound_s + 10)
+    stop = first()
+    assert stop is not None
+    run.wait("a while after it", lambda: time.monotonic() > stop[0] + 0.5, 5)
+    return stop
+
+
+def _assert_stopped_a_descent(run: RigRun, t_fault: float, fault: Any) -> None:
+    before = [m for ts, m in run.arm_states if ts < t_fault]
+    assert before and before[-1].tip_velocity_mm_s[2] < 0, "the arm was not descending"
+    after = [m for ts, m in run.arm_states if ts >= t_fault]
+    # A controlled stop from 0.05 mm/s: it never goes lower than where the fault found it.
+    assert min(m.tip_mm[2] for m in after) >= fault.tip_mm[2] - 0.01
+    assert not fault.spindle_on
+
+
+def _bound(watchdogs: dict[str, Any], timeout_s: float) -> float:
+    # The guard's window, the host's slack, one physics step (the check) and one ARM_STATE
+    # period (the report) after it.
+    return timeout_s + watchdogs["margin_s"] + 0.02
+
+
+@long_run
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
+def test_the_arm_stops_by_itself_when_the_supervisor_dies_in_a_press(
+    how: str, udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+) -> None:
+    run = _guard_run(udpm_url, suffix, tmp_path, watchdogs)
+    timeout = watchdogs["guard_s"]["command"]
+    frozen: list[int] = []
+    try:
+        _press_under_way(run)
+        supervisor = run.pid_of("supervisor")
+        if how == "SIGKILL":
+            # `ards up` ends the whole rig when its supervisor exits: freeze the launcher, as if
+            # the rig ran under systemd, so the arm is left alone with nobody commanding it.
+            os.kill(run.proc.pid, signal.SIGSTOP)
+            frozen.append(run.proc.pid)
+        os.kill(supervisor, getattr(signal, how))
+        if how == "SIGSTOP":
+            frozen.append(supervisor)
+        t_kill = time.monotonic()
+        t_fault, fault = _guard_stop(run, t_kill, _bound(watchdogs, timeout))
+    finally:
+        for pid in frozen:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGCONT)
+        result = run.finish()
+    last = max(ts for ts, _ in run.arm_commands if ts < t_fault)
+    reaction = t_fault - last
+    print(f"\nsupervisor {how}: arm guard stop {reaction * 1e3:.0f} ms after the last command")
+    assert 0.5 * timeout <= reaction <= _bound(watchdogs, timeout), (reaction, watchdogs)
+    assert (
+        "no ARM_COMMAND" in fault.fault_message and "below the safe height" in fault.fault_message
+    )
+    _assert_stopped_a_descent(run, t_fault, fault)
+    if how == "SIGSTOP":  # woken, the supervisor sees the arm's fault and ends the trial
+        assert result.get("supervisor", {}).get("outcome") == "aborted", result
+
+
+@long_run
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
+def test_the_arm_stops_by_itself_when_the_sampler_dies_in_a_press(
+    how: str, udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+) -> None:
+    run = _guard_run(udpm_url, suffix, tmp_path, watchdogs)
+    timeout = watchdogs["guard_s"]["force"]
+    frozen: list[int] = []
+    try:
+        _press_under_way(run)
+        sampler = run.pid_of("sampler")
+        os.kill(sampler, getattr(signal, how))
+        if how == "SIGSTOP":
+            frozen.append(sampler)
+        t_kill = time.monotonic()
+        t_fault, fault = _guard_stop(run, t_kill, _bound(watchdogs, timeout))
+    finally:
+        for pid in frozen:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGCONT)
+        result = run.finish()
+    last = max(ts for ts, _ in run.force if ts < t_fault)
+    reaction = t_fault - last
+    print(f"\nsampler {how}: arm guard stop {reaction * 1e3:.0f} ms after the last FORCE")
+    assert 0.5 * timeout <= reaction <= _bound(watchdogs, timeout), (reaction, watchdogs)
+    assert "no FORCE sample" in fault.fault_message and "moved down" in fault.fault_message
+    _assert_stopped_a_descent(run, t_fault, fault)
+    supervisor_stop = _stop_after(run, t_kill)
+    assert supervisor_stop is None or supervisor_stop > t_fault, "the supervisor stopped it"
     sup = result.get("supervisor", {})
     assert sup.get("outcome") == "aborted" and sup.get("trip_reason"), result

@@ -37,6 +37,8 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str) -> list:
     world += ["--score-out", str(run_dir / "score.json"), "--realtime-priority", rt]
     for fault in args.fault or []:
         world += ["--fault", fault]
+    if args.world_config:
+        world += ["--config", args.world_config]
     # The sampler and the supervisor run SCHED_FIFO above the world: the force watchdog is
     # three samples (23 ms) long.
     sampler = ards_argv("sampler", "--source", "can", "--can-interface", "udp_multicast")
@@ -132,6 +134,10 @@ def run(args: argparse.Namespace) -> int:
     run_dir = Path(args.out or f"out/up-{stamp}").resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
     if args.sim:
+        if args.world_config:  # refused here in one line, not in the world process's log
+            from sim_devices.params import WorldConfig
+
+            load_toml(WorldConfig, args.world_config)
         suffix = args.channel_suffix
         specs, url = sim_specs(args, run_dir, suffix), args.lcm_url
     else:
@@ -196,6 +202,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--fault", action="append", help="inject a simulated fault (ards sim arm --help)"
     )
     p.add_argument("--workflow-config", help="workflow TOML for the supervisor")
+    p.add_argument(
+        "--world-config",
+        help="(--sim) TOML over sim_devices.params.WorldConfig for the simulated world; "
+        "[arm.guard] widens the sim arm's guard for a host that wakes processes late",
+    )
     p.add_argument("--max-wall-s", type=float, help="stop the trial after this many seconds")
     p.add_argument(
         "--wait-for-start",
