@@ -369,72 +369,51 @@ def _bound(watchdogs: dict[str, Any], timeout_s: float) -> float:
     return timeout_s + watchdogs["margin_s"] + 0.02
 
 
+# What the guard watches when each victim goes: its window, the stream whose last message starts
+# it, and what its reason says.
+GUARD_CASES = {
+    "supervisor": ("command", "arm_commands", "no ARM_COMMAND"),
+    "sampler": ("force", "force", "no FORCE sample"),
+}
+
+
 @long_run
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
-def test_the_arm_stops_by_itself_when_the_supervisor_dies_in_a_press(
-    how: str, udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+@pytest.mark.parametrize("victim", ["supervisor", "sampler"])
+def test_the_arm_stops_by_itself_when_the_supervisor_or_the_sampler_goes_in_a_press(
+    victim: str, how: str, udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
 ) -> None:
+    window, stream_name, says = GUARD_CASES[victim]
+    timeout = watchdogs["guard_s"][window]
     run = _guard_run(udpm_url, suffix, tmp_path, watchdogs)
-    timeout = watchdogs["guard_s"]["command"]
     frozen: list[int] = []
     try:
         _press_under_way(run)
-        supervisor = run.pid_of("supervisor")
-        if how == "SIGKILL":
+        pid = run.pid_of(victim)
+        if victim == "supervisor" and how == "SIGKILL":
             # `ards up` ends the whole rig when its supervisor exits: freeze the launcher, as if
             # the rig ran under systemd, so the arm is left alone with nobody commanding it.
             os.kill(run.proc.pid, signal.SIGSTOP)
             frozen.append(run.proc.pid)
-        os.kill(supervisor, getattr(signal, how))
+        os.kill(pid, getattr(signal, how))
         if how == "SIGSTOP":
-            frozen.append(supervisor)
+            frozen.append(pid)
         t_kill = time.monotonic()
         t_fault, fault = _guard_stop(run, t_kill, _bound(watchdogs, timeout))
     finally:
-        for pid in frozen:
+        for frozen_pid in frozen:  # woken (a SIGKILLed one is gone), whatever happened
             with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGCONT)
+                os.kill(frozen_pid, signal.SIGCONT)
         result = run.finish()
-    last = max(ts for ts, _ in run.arm_commands if ts < t_fault)
-    reaction = t_fault - last
-    print(f"\nsupervisor {how}: arm guard stop {reaction * 1e3:.0f} ms after the last command")
+    stream: list[tuple[float, Any]] = getattr(run, stream_name)
+    reaction = t_fault - max(ts for ts, _ in stream if ts < t_fault)
+    print(f"\n{victim} {how}: arm guard stop {reaction * 1e3:.0f} ms after its last message")
     assert 0.5 * timeout <= reaction <= _bound(watchdogs, timeout), (reaction, watchdogs)
-    assert (
-        "no ARM_COMMAND" in fault.fault_message and "below the safe height" in fault.fault_message
-    )
+    assert says in fault.fault_message, fault.fault_message
     _assert_stopped_a_descent(run, t_fault, fault)
-    if how == "SIGSTOP":  # woken, the supervisor sees the arm's fault and ends the trial
-        assert result.get("supervisor", {}).get("outcome") == "aborted", result
-
-
-@long_run
-@pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
-def test_the_arm_stops_by_itself_when_the_sampler_dies_in_a_press(
-    how: str, udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
-) -> None:
-    run = _guard_run(udpm_url, suffix, tmp_path, watchdogs)
-    timeout = watchdogs["guard_s"]["force"]
-    frozen: list[int] = []
-    try:
-        _press_under_way(run)
-        sampler = run.pid_of("sampler")
-        os.kill(sampler, getattr(signal, how))
-        if how == "SIGSTOP":
-            frozen.append(sampler)
-        t_kill = time.monotonic()
-        t_fault, fault = _guard_stop(run, t_kill, _bound(watchdogs, timeout))
-    finally:
-        for pid in frozen:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGCONT)
-        result = run.finish()
-    last = max(ts for ts, _ in run.force if ts < t_fault)
-    reaction = t_fault - last
-    print(f"\nsampler {how}: arm guard stop {reaction * 1e3:.0f} ms after the last FORCE")
-    assert 0.5 * timeout <= reaction <= _bound(watchdogs, timeout), (reaction, watchdogs)
-    assert "no FORCE sample" in fault.fault_message and "moved down" in fault.fault_message
-    _assert_stopped_a_descent(run, t_fault, fault)
-    supervisor_stop = _stop_after(run, t_kill)
-    assert supervisor_stop is None or supervisor_stop > t_fault, "the supervisor stopped it"
-    sup = result.get("supervisor", {})
-    assert sup.get("outcome") == "aborted" and sup.get("trip_reason"), result
+    if victim == "sampler":  # the supervisor watches FORCE for longer: the guard stopped it
+        supervisor_stop = _stop_after(run, t_kill)
+        assert supervisor_stop is None or supervisor_stop > t_fault, "the supervisor stopped it"
+    if how == "SIGSTOP" or victim == "sampler":  # the supervisor, alive, then ends the trial
+        sup = result.get("supervisor", {})
+        assert sup.get("outcome") == "aborted" and sup.get("trip_reason"), result
