@@ -87,13 +87,19 @@ class SimArm:
         self._next_publish = 0.0
         self.published = 0
         self.guard: ArmGuard | None = None  # on a bus only: without one there is no FORCE
+        self._arrival_clock = self._clock
 
     # --- LCM side ---------------------------------------------------------------------------
-    def attach(self, bus: Any) -> None:
-        """Subscribe to ARM_COMMAND and publish ARM_STATE on ``bus`` (an ards.lcm_bus.Bus)."""
+    def attach(self, bus: Any, arrival_clock: Callable[[], float] | None = None) -> None:
+        """Subscribe to ARM_COMMAND and FORCE and publish ARM_STATE on ``bus`` (an
+        ards.lcm_bus.Bus). ``arrival_clock`` stamps what arrives for the guard: in real time the
+        host's clock (``time.monotonic``, the world's time base), as the arm's own clock is the
+        physics step's time, up to a step behind, and a world that catches up after a stall
+        would see the messages it had not yet read as a silence; default: the arm's clock."""
         from ards import channels
 
         self._bus = bus
+        self._arrival_clock = arrival_clock or self._clock
         self._state_channel = channels.ARM_STATE
         self.guard = ArmGuard(self.cfg.guard)
         bus.subscribe(channels.ARM_COMMAND, self.on_command)
@@ -101,12 +107,12 @@ class SimArm:
 
     def on_force(self, msg: Any) -> None:
         if self.guard is not None:
-            self.guard.on_force(self._clock(), msg.force_n, msg.status)
+            self.guard.on_force(self._arrival_clock(), msg.force_n, msg.status)
 
     def on_command(self, msg: Any) -> None:
         t = self._clock()
         if self.guard is not None:
-            self.guard.on_command(t, seq=int(msg.seq))
+            self.guard.on_command(self._arrival_clock(), seq=int(msg.seq))
         t_apply = t + self.cfg.latency_s + float(self._rng.uniform(0, self.cfg.latency_jitter_s))
         t_apply = max(t_apply, self._last_apply)  # jitter never reorders commands
         self._last_apply = t_apply

@@ -18,6 +18,7 @@ Ground truth (remaining bone, membrane damage, detachability) is read only throu
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -108,8 +109,8 @@ class World:
     def clock(self) -> float:
         return self.t
 
-    def attach_bus(self, bus: Any) -> None:
-        self.arm.attach(bus)
+    def attach_bus(self, bus: Any, arrival_clock: Callable[[], float] | None = None) -> None:
+        self.arm.attach(bus, arrival_clock)  # (see SimArm.attach)
 
     def make_bus(self, url: str = "memq://", suffix: str = "") -> Any:
         """A Bus on the world's clock (memq:// for lockstep) with the arm attached."""

@@ -206,3 +206,43 @@ def test_the_guard_is_widened_from_the_arm_config(suffix: str) -> None:
     rig.run(0.2)
     s = rig.first_fault()
     assert s is not None and "64 periods" in s.fault_message
+
+
+def test_after_a_stall_of_its_process_the_arm_takes_no_unread_force_for_a_silence(
+    suffix: str,
+) -> None:
+    """In real time (``ards sim arm``) the arm's clock is the physics step's; a process that slept
+    reads what came meanwhile, then catches up in steps. Stamped by the host's clock as read, the
+    FORCE that waited unread is no silence; a FORCE that stopped still is."""
+    host, phys = [0.0], [0.0]
+    arm = SimArm(ArmConfig(start_mm=(0.0, 0.0, 0.5)), clock=lambda: phys[0])
+    bus = Bus("memq://", suffix, clock=lambda: host[0])
+    arm.attach(bus, arrival_clock=lambda: host[0])
+    press = make_command(MODE_MOVE_TO, seq=1, target=(0.0, 0.0, -1.0), max_speed=0.05)
+    next_force, next_command = [0.0], [0.0]
+
+    def live(until: float, force: bool = True) -> None:  # what the sampler and supervisor send
+        while force and next_force[0] <= until:
+            bus.publish(channels.FORCE, ForceSample())
+            next_force[0] += PERIOD
+        while next_command[0] <= until:
+            bus.publish(channels.ARM_COMMAND, press)
+            next_command[0] += 0.2
+
+    def loop(seconds: float, stall_s: float = 0.0, force: bool = True) -> None:
+        for _ in range(round(seconds / 0.01)):
+            host[0] += stall_s or 0.01
+            stall_s = 0.0
+            live(host[0], force)
+            bus.drain()  # as the real-time loop: read first, then the physics catches up
+            while phys[0] < host[0] - 1e-9:
+                phys[0] += 0.01
+                arm.advance(0.01)
+
+    loop(1.0)
+    assert arm.vel[2] < 0 and arm.fault == FAULT_NONE
+    loop(0.5, stall_s=0.2)  # the process slept 200 ms (FORCE was sent all along)
+    assert arm.fault == FAULT_NONE and arm.vel[2] < 0
+    next_force[0] = math.inf  # the sampler is gone
+    loop(0.1, force=False)
+    assert arm.fault == FAULT_GUARD and "no FORCE sample" in arm.fault_message

@@ -381,8 +381,11 @@ GUARD_CASES = {
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
 @pytest.mark.parametrize("victim", ["supervisor", "sampler"])
 def test_the_arm_stops_by_itself_when_the_supervisor_or_the_sampler_goes_in_a_press(
-    victim: str, how: str, udpm_url: str, suffix: str, tmp_path: Path, watchdogs: dict[str, Any]
+    victim: str, how: str, udpm_url: str, suffix: str, tmp_path: Path, wide_watchdogs: dict
 ) -> None:
+    # At least 1 s whatever the 3 s probe saw: a stall it missed would trip the guard at the
+    # paper's 23 ms before the press (the stop must come from the victim's silence).
+    watchdogs = wide_watchdogs
     window, stream_name, says = GUARD_CASES[victim]
     timeout = watchdogs["guard_s"][window]
     run = _guard_run(udpm_url, suffix, tmp_path, watchdogs)

@@ -56,7 +56,7 @@ def run_arm(args: argparse.Namespace) -> int:
     # started below lowers itself back to normal scheduling).
     set_realtime(args.realtime_priority, "ards sim arm")
     bus = Bus(args.lcm_url, args.channel_suffix, clock=world.clock)
-    world.attach_bus(bus)
+    world.attach_bus(bus, arrival_clock=time.monotonic)  # the arm's guard: real arrivals
     node = None
     if args.can:
         from ards.sampler.can_bus import open_can_bus
@@ -91,6 +91,9 @@ def run_arm(args: argparse.Namespace) -> int:
             now = time.monotonic()
             if end is not None and now >= end:
                 break
+            # What came while this process slept first: after a stall the physics catches up
+            # in steps, and the arm's guard must not take unread FORCE for a silence.
+            bus.drain()
             world.run_until(now)
             if node is not None:
                 node.step()
