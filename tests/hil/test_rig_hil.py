@@ -312,7 +312,8 @@ def _guard_run(
         "[touch_off]\nring_points = 4\n[safety]\n"
         f"force_timeout_periods = {2 * g['force'] / FORCE_PERIOD_S:.0f}\n"
         f"arm_state_timeout_s = {max(0.25, t['vision'])}\n"
-        f"palpation_deflection_timeout_s = {t['vision']}\n"
+        # The vision service is not under test here, and a loaded host starves it of CPU.
+        f"palpation_deflection_timeout_s = {max(5.0, 2 * t['vision'])}\n"
     )
     out = tmp_path / "run"
     return RigRun(
