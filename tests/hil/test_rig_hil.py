@@ -409,9 +409,15 @@ def test_the_arm_stops_by_itself_when_the_supervisor_or_the_sampler_goes_in_a_pr
             with contextlib.suppress(ProcessLookupError):
                 os.kill(frozen_pid, signal.SIGCONT)
         result = run.finish()
+    # On the messages' own clocks (one host: every utime is its time.monotonic()), not this
+    # listener's arrival times, which a loaded host delays by more than the margin.
     stream: list[tuple[float, Any]] = getattr(run, stream_name)
-    reaction = t_fault - max(ts for ts, _ in stream if ts < t_fault)
-    print(f"\n{victim} {how}: arm guard stop {reaction * 1e3:.0f} ms after its last message")
+    reaction = (fault.utime - max(m.utime for _, m in stream if m.utime < fault.utime)) * 1e-6
+    heard = t_fault - max(ts for ts, _ in stream if ts < t_fault)
+    print(
+        f"\n{victim} {how}: arm guard stop {reaction * 1e3:.0f} ms after its last message "
+        f"({heard * 1e3:.0f} ms as heard here); {watchdogs}"
+    )
     assert 0.5 * timeout <= reaction <= _bound(watchdogs, timeout), (reaction, watchdogs)
     assert says in fault.fault_message, fault.fault_message
     _assert_stopped_a_descent(run, t_fault, fault)
