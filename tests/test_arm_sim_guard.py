@@ -4,6 +4,7 @@ descending or cutting, no command below the safe height; the stop, its fault, it
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -246,3 +247,17 @@ def test_after_a_stall_of_its_process_the_arm_takes_no_unread_force_for_a_silenc
     next_force[0] = math.inf  # the sampler is gone
     loop(0.1, force=False)
     assert arm.fault == FAULT_GUARD and "no FORCE sample" in arm.fault_message
+
+
+def test_ards_up_refuses_a_bad_world_config_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from ards.cli import run
+
+    bad = tmp_path / "world.toml"
+    bad.write_text("[arm.guard]\ncommand_timeout_s = -1.0\n")
+    out = tmp_path / "run"
+    assert run(["up", "--sim", "--world-config", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"ards up: {bad}: arm.guard.command_timeout_s = -1.0: must be >= 1e-09"]
+    assert not out.exists()  # refused before anything started

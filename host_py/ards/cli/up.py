@@ -130,14 +130,14 @@ def run(args: argparse.Namespace) -> int:
 
     if args.sim == bool(args.config):
         raise CliError("give exactly one of --sim (emulated devices) or --config RIG.toml")
+    if args.sim and args.world_config:  # refused here in one line, not in the world's log
+        from sim_devices.params import WorldConfig
+
+        load_toml(WorldConfig, args.world_config)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.out or f"out/up-{stamp}").resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
     if args.sim:
-        if args.world_config:  # refused here in one line, not in the world process's log
-            from sim_devices.params import WorldConfig
-
-            load_toml(WorldConfig, args.world_config)
         suffix = args.channel_suffix
         specs, url = sim_specs(args, run_dir, suffix), args.lcm_url
     else:
