@@ -8,7 +8,9 @@ widened to what the host can hold, and a reaction bound is the watchdog plus the
 the test still shows that the stop comes from the watchdog, just not the 50 ms figure.
 
 The restarted-sampler test runs in every `make test` (about 30 s). The trial tests take minutes
-of real time each; they run when ``ARDS_RIG_HIL=1`` is set (`make test-rig`)."""
+of real time each; they run when ``ARDS_RIG_HIL=1`` is set (`make test-rig`): among them, the
+supervisor or the sampler killed (SIGKILL) or frozen (SIGSTOP) in the middle of a press, and the
+sim arm's own guard stopping the arm within its window."""
 
 from __future__ import annotations
 
