@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -366,17 +367,23 @@ def _assert_stopped_a_descent(run: RigRun, t_fault: float, fault: Any) -> None:
     assert not fault.spindle_on
 
 
+# How late this shared VM woke a process at worst (deploy/rig/README.md: up to 230 ms), which a
+# 3 s probe misses: the world process may read the victim's last message that late, and the
+# guard's window starts when it reads it.
+HOST_STALL_S = 0.25
+
+
 def _bound(watchdogs: dict[str, Any], timeout_s: float) -> float:
     # The guard's window, the host's slack, one physics step (the check) and one ARM_STATE
     # period (the report) after it.
-    return timeout_s + watchdogs["margin_s"] + 0.02
+    return timeout_s + max(watchdogs["margin_s"], HOST_STALL_S) + 0.02
 
 
 # What the guard watches when each victim goes: its window, the stream whose last message starts
 # it, and what its reason says.
 GUARD_CASES = {
-    "supervisor": ("command", "arm_commands", "no ARM_COMMAND"),
-    "sampler": ("force", "force", "no FORCE sample"),
+    "supervisor": ("command", "arm_commands", r"no ARM_COMMAND for ([0-9.]+) s"),
+    "sampler": ("force", "force", r"no FORCE sample for ([0-9]+) ms"),
 }
 
 
@@ -421,11 +428,15 @@ def test_the_arm_stops_by_itself_when_the_supervisor_or_the_sampler_goes_in_a_pr
         f"({heard * 1e3:.0f} ms as heard here); {watchdogs}"
     )
     assert 0.5 * timeout <= reaction <= _bound(watchdogs, timeout), (reaction, watchdogs)
-    assert says in fault.fault_message, fault.fault_message
+    # The silence the guard itself measured when it stopped the arm: its window, to within its
+    # check at every 10 ms physics step.
+    said = re.search(says, fault.fault_message)
+    assert said, fault.fault_message
+    silence_s = float(said.group(1)) * (1e-3 if window == "force" else 1.0)
+    assert timeout <= silence_s <= timeout + 0.02, (fault.fault_message, timeout)
     _assert_stopped_a_descent(run, t_fault, fault)
-    if victim == "sampler":  # the supervisor watches FORCE for longer: the guard stopped it
-        supervisor_stop = _stop_after(run, t_kill)
-        assert supervisor_stop is None or supervisor_stop > t_fault, "the supervisor stopped it"
+    sup = result.get("supervisor", {})
+    if victim == "sampler":  # it watches FORCE for twice as long: the guard's stop tripped it
+        assert sup.get("trip_reason", "").startswith("arm fault 4: arm guard stop"), result
     if how == "SIGSTOP" or victim == "sampler":  # the supervisor, alive, then ends the trial
-        sup = result.get("supervisor", {})
         assert sup.get("outcome") == "aborted" and sup.get("trip_reason"), result
