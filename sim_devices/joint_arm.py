@@ -63,7 +63,7 @@ class JointServoArm:
         self._next_limits = 0.0
 
     # --- the world's surface ----------------------------------------------------------------
-    def attach(self, bus: Any) -> None:
+    def attach(self, bus: Any, arrival_clock: Any = None) -> None:
         """The joint-space robot does not speak LCM: the bridge does (nothing to attach)."""
 
     def tip(self) -> tuple[float, float, float]:

@@ -19,6 +19,7 @@ Ground truth (remaining bone, membrane damage, detachability) is read only throu
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -117,15 +118,23 @@ class World:
     def clock(self) -> float:
         return self.t
 
-    def attach_bus(self, bus: Any, *, foreign_with_physics: bool = True) -> None:
-        """Put the arm (and the second_sampler fault's publisher) on ``bus``. A runtime that
-        steps its force chain itself after the physics (lockstep) passes
-        ``foreign_with_physics=False`` and steps ``foreign_sampler`` with its own sampler, so a
-        foreign sample is never delivered before the runtime's clock reaches its time."""
+    def attach_bus(
+        self,
+        bus: Any,
+        arrival_clock: Callable[[], float] | None = None,
+        *,
+        foreign_with_physics: bool = True,
+    ) -> None:
+        """Put the arm (and the second_sampler fault's publisher) on ``bus``; ``arrival_clock``:
+        see SimArm.attach. A runtime that steps its force chain itself after the physics
+        (lockstep) passes ``foreign_with_physics=False`` and steps ``foreign_sampler`` with its
+        own sampler, so a foreign sample is never delivered before the runtime's clock reaches
+        its time."""
         from sim_devices.devices import ForeignSampler
 
-        self.arm.attach(bus)
+        self.arm.attach(bus, arrival_clock)  # (see SimArm.attach)
         self.foreign_sampler = ForeignSampler(self, bus)
+        self._foreign_with_physics = foreign_with_physics
         self._foreign_with_physics = foreign_with_physics
 
     def make_bus(self, url: str = "memq://", suffix: str = "", auth: Any = None) -> Any:

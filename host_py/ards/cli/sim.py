@@ -58,7 +58,7 @@ def run_arm(args: argparse.Namespace) -> int:
     bus = Bus.from_args(args, clock=world.clock)
     if args.arm == "ros":
         world.arm = _joint_space_arm(args, world)
-    world.attach_bus(bus)
+    world.attach_bus(bus, arrival_clock=time.monotonic)  # the arm's guard: real arrivals
     node = None
     if args.can:
         from ards.sampler.can_bus import open_can_bus
@@ -93,6 +93,9 @@ def run_arm(args: argparse.Namespace) -> int:
             now = time.monotonic()
             if end is not None and now >= end:
                 break
+            # What came while this process slept first: after a stall the physics catches up
+            # in steps, and the arm's guard must not take unread FORCE for a silence.
+            bus.drain()
             world.run_until(now)
             if node is not None:
                 node.step()

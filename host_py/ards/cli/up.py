@@ -44,6 +44,8 @@ def sim_specs(args: argparse.Namespace, run_dir: Path, suffix: str, key_file: st
     world += ["--score-out", str(run_dir / "score.json"), "--realtime-priority", rt]
     for fault in args.fault or []:
         world += ["--fault", fault]
+    if args.world_config:
+        world += ["--config", args.world_config]
     ros_specs: list = []
     if args.arm == "ros":  # the joint-space robot behind ROS, driven by `ards arm-bridge`
         world, ros_specs = ros_arm_specs(args, run_dir, lcm, world)
@@ -230,6 +232,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.sim == bool(args.config):
         raise CliError("give exactly one of --sim (emulated devices) or --config RIG.toml")
+    if args.sim and args.world_config:  # refused here in one line, not in the world's log
+        from sim_devices.params import WorldConfig
+
+        load_toml(WorldConfig, args.world_config)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.out or f"out/up-{stamp}").resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -338,6 +344,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "simulated robot behind SmartArmStack's ROS topics and `ards arm-bridge`",
     )
     p.add_argument("--arm-config", help="(--arm ros) `ards arm-bridge --config` TOML")
+    p.add_argument(
+        "--world-config",
+        help="(--sim) TOML over sim_devices.params.WorldConfig for the simulated world; "
+        "[arm.guard] widens the sim arm's guard for a host that wakes processes late",
+    )
     p.add_argument("--max-wall-s", type=float, help="stop the trial after this many seconds")
     p.add_argument(
         "--wait-for-start",
