@@ -1,10 +1,12 @@
 """``ards sampler`` (also ``ards-sampler``): the force sampler process.
 
-Reads the load cell through an ADS1115 on I2C, a CAN sensor node, or the built-in emulator
-(``--source sim``: an emulated ADS1115 fed by the staircase of ``sim_devices.force_waveform``,
-for tests and dry runs), publishes FORCE per sample and SAMPLER_STATUS at 1 Hz, and obeys
-SAMPLER_COMMAND. Settings come from ``--config`` (TOML, the same keys with underscores) and are
-overridden by the options given. SIGTERM or SIGINT stop it cleanly.
+Reads the load cell through an ADS1115 on I2C, a sensor node on CAN or on a serial port
+(``--source uart --serial PORT``: Transport 2 of firmware_proto/PROTOCOL.md), or the built-in
+emulator (``--source sim``: an emulated ADS1115 fed by the staircase of
+``sim_devices.force_waveform``, for tests and dry runs), publishes FORCE per sample and
+SAMPLER_STATUS at 1 Hz, and obeys SAMPLER_COMMAND. Settings come from ``--config`` (TOML, the
+same keys with underscores) and are overridden by the options given. SIGTERM or SIGINT stop it
+cleanly.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from ards.sampler.config import (
 )
 from ards.sampler.core import Sampler
 from ards.sampler.factory import SimOptions, build_source, parse_faults
+from ards.sampler.node_source import NodeSource
 
 
 def i2c_address(text: str) -> int:
@@ -61,8 +64,10 @@ CONFIG_OPTIONS: dict[str, dict[str, Any]] = {
     "offset": {"type": float, "help": "ADC input voltage at zero force, V (default 0.2)"},
     "can_interface": {"help": "python-can interface (default socketcan)"},
     "can_channel": {"help": "python-can channel (default can0)"},
-    "can_node": {"type": int, "help": "sensor node id (default 1)"},
+    "can_node": {"type": int, "help": "sensor node id, CAN or UART (default 1)"},
     "can_port": {"type": int, "help": "udp_multicast only: UDP port (default 0: python-can's)"},
+    "serial": {"help": "--source uart: the node's serial port (default /dev/ttyUSB0)"},
+    "serial_baud": {"type": int, "help": "--source uart: baud rate (default 115200)"},
     "stuck_seconds": {"type": float, "help": "report a value unchanged this long (default 2)"},
     "realtime_priority": {
         "type": int,
@@ -74,7 +79,7 @@ CONFIG_OPTIONS: dict[str, dict[str, Any]] = {
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sampler",
-        help="the force sampler: ADS1115 / CAN node / emulator -> FORCE, SAMPLER_STATUS",
+        help="the force sampler: ADS1115 / CAN or UART node / emulator -> FORCE, SAMPLER_STATUS",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -159,6 +164,12 @@ def run(args: argparse.Namespace) -> int:
     progress(sampler)
     summary = sampler.summary()
     summary["cpu_s"] = time.process_time()
+    if isinstance(source, NodeSource):
+        summary["node"] = {
+            "resets": source.node_resets,
+            "decode_errors": source.decode_errors,
+            "ignored_samples": source.ignored_samples,
+        }
     if chip is not None:
         st = chip.stats  # type: ignore[attr-defined]
         summary["emulator"] = {

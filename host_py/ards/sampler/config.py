@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 from ards.config import ConfigError
 
-SOURCES = ("ads1115", "can", "sim")
+SOURCES = ("ads1115", "can", "uart", "sim")
 ADS1115_RATES = (8, 16, 32, 64, 128, 250, 475, 860)
 ADS1115_GAINS = (6.144, 4.096, 2.048, 1.024, 0.512, 0.256)
 ADS1115_INPUTS = (
@@ -33,11 +33,13 @@ class SamplerConfig:
     # Calibration: force_n = (volts - offset) / sensitivity - tare
     sensitivity: float = 0.5  # V/N
     offset: float = 0.2  # V at zero force
-    # CAN sensor node
+    # Sensor node (firmware_proto): on CAN, or on a serial port (UART, Transport 2)
     can_interface: str = "socketcan"
     can_channel: str = "can0"
     can_node: int = field(default=1, metadata={"min": 1, "max": 127})
     can_port: int = field(default=0, metadata={"min": 0, "max": 65535})  # udp_multicast; 0: default
+    serial: str = "/dev/ttyUSB0"  # the UART node's port (a USB serial adapter, or QEMU's pty)
+    serial_baud: int = field(default=115200, metadata={"min": 1200, "max": 4_000_000})
     # Fault handling
     stuck_seconds: float = field(default=2.0, metadata={"min": 0.0})  # 0 disables the check
     tare_seconds: float = field(default=0.5, metadata={"min": 0.0})  # window averaged by tare

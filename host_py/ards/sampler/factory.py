@@ -102,6 +102,8 @@ def build_source(
             sleep=sleep,
             **common,
         ), None
+    if config.source == "uart":
+        return _uart_source(config, clock), None
     import can
 
     from ards.sampler.can_bus import open_can_bus
@@ -119,3 +121,21 @@ def build_source(
     return CanSource(
         open_bus, node_id=config.can_node, rate=config.rate, gain=config.gain, clock=clock
     ), None
+
+
+def _uart_source(config: SamplerConfig, clock: Callable[[], float]) -> Source:
+    from ards.sampler.node_source import LinkError
+    from ards.sampler.uart_source import SerialLink, UartSource
+
+    probe = SerialLink(config.serial, config.serial_baud)
+    try:
+        probe.open()  # fail early with a clear reason
+    except LinkError as exc:
+        raise RuntimeError(f"cannot open serial port {config.serial}: {exc}") from None
+    except ImportError:
+        raise RuntimeError("--source uart needs pyserial: pip install 'ards[uart]'") from None
+    probe.close()
+    return UartSource(
+        config.serial, baudrate=config.serial_baud, node_id=config.can_node, rate=config.rate,
+        gain=config.gain, clock=clock,
+    )  # fmt: skip

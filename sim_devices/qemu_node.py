@@ -1,0 +1,170 @@
+"""The sensor-node firmware image (firmware_proto/board/mps2_an385) running in QEMU.
+
+QEMU's ``mps2-an385`` (a Cortex-M3 at 25 MHz) runs the image with its UART0, the node's link
+in Transport 2 of PROTOCOL.md, on a pseudo-terminal that ``ards sampler --source uart`` opens
+like a USB serial adapter, and its UART1 (the firmware's statistics, ``ardsfw stats k=v ...``
+once per emulated second) in a file. The pty's traffic from the node is also logged by QEMU
+(``-chardev pty,logfile=``), so a test reads the node's own frames next to what the sampler
+published. The QEMU machine protocol (QMP, via ``qemu.qmp``) resets the board.
+
+``-icount shift=5``: the emulated CPU executes one instruction per 32 ns and every timer reads
+the instruction-counted clock, so emulated time inside a run of code is deterministic; while
+the firmware sleeps (WFI) QEMU lets emulated time follow the host's clock (``sleep=on``), so
+the node keeps real time for the sampler on the other end.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ards import proto
+
+REPO = Path(__file__).resolve().parent.parent
+BOARD_DIR = REPO / "firmware_proto" / "board" / "mps2_an385"
+BUILD_DIR = REPO / "build" / "firmware" / "mps2_an385"
+MACHINE = "mps2-an385"
+SYSCLK_HZ = 25_000_000  # the AN385's SYSCLK (QEMU's mps2.c); the image's board_sysclk_hz
+ICOUNT_SHIFT = 5  # 2^5 ns per instruction: 31.25 MIPS, about a Cortex-M3 at 25 MHz
+
+
+def missing_tools() -> str:
+    """Why the image cannot be built and run here ("" when it can)."""
+    need = {"arm-none-eabi-gcc": "gcc-arm-none-eabi", "qemu-system-arm": "qemu-system-arm"}
+    lacking = [pkg for tool, pkg in need.items() if shutil.which(tool) is None]
+    if lacking:
+        return (
+            f"{', '.join(lacking)} not installed "
+            "(ARDS_SETUP_EXTRAS=firmware bash scripts/setup.sh installs them)"
+        )
+    return ""
+
+
+def build_image(build_dir: Path = BUILD_DIR, rate_hz: int = 128) -> Path:
+    """Builds the image with its Makefile (a no-op when up to date); returns the ELF path."""
+    cmd = ["make", "-s", "-C", str(BOARD_DIR), f"BUILD={build_dir}", f"RATE_HZ={rate_hz}"]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"firmware build failed: {done.stderr.strip() or done.stdout.strip()}")
+    return build_dir / "node.elf"
+
+
+def parse_stats(line: str) -> dict[str, int]:
+    """One ``ardsfw stats k=v ...`` line of the debug UART as a dict."""
+    fields = line.split()[2:]
+    return {k: int(v) for k, _, v in (f.partition("=") for f in fields)}
+
+
+@dataclass(frozen=True)
+class NodeFrame:
+    """A frame the node sent, as QEMU logged it, and its position in the stream."""
+
+    index: int  # the packet's number in the log
+    message: proto.Message
+
+
+class QemuNode:
+    """The image running in QEMU; a context manager that stops QEMU at the end."""
+
+    def __init__(
+        self, image: Path, workdir: Path, *, icount_shift: int = ICOUNT_SHIFT, qemu: str = ""
+    ) -> None:
+        self.image = image
+        self.workdir = workdir
+        self.icount_shift = icount_shift
+        self.qemu = qemu or "qemu-system-arm"
+        self.uart_log = workdir / "uart0.log"
+        self.debug_log = workdir / "uart1.log"
+        self.qmp_path = workdir / "qmp.sock"
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.pty = ""
+        self._qmp: Any = None
+
+    def command(self) -> list[str]:
+        return [
+            self.qemu, "-M", MACHINE, "-nodefaults", "-display", "none", "-monitor", "none",
+            "-nic", "none", "-kernel", str(self.image), "-icount", f"shift={self.icount_shift}",
+            "-chardev", f"pty,id=node,logfile={self.uart_log}", "-serial", "chardev:node",
+            "-chardev", f"file,id=dbg,path={self.debug_log}", "-serial", "chardev:dbg",
+            "-qmp", f"unix:{self.qmp_path},server=on,wait=off",
+        ]  # fmt: skip
+
+    def start(self, timeout_s: float = 10.0) -> QemuNode:
+        from qemu.qmp.legacy import QEMUMonitorProtocol
+
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        for p in (self.uart_log, self.debug_log, self.qmp_path):
+            p.unlink(missing_ok=True)
+        self.proc = subprocess.Popen(
+            self.command(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )  # fmt: skip
+        deadline = time.monotonic() + timeout_s
+        while not self.qmp_path.exists():
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                out = self.proc.stdout.read().decode(errors="replace") if self.proc.stdout else ""
+                self.stop()
+                raise RuntimeError(f"QEMU did not start: {out.strip()}")
+            time.sleep(0.02)
+        self._qmp = QEMUMonitorProtocol(str(self.qmp_path))
+        self._qmp.connect()
+        for dev in self._qmp.cmd("query-chardev"):
+            if dev["label"] == "node":
+                self.pty = dev["filename"].removeprefix("pty:")
+        if not self.pty:
+            self.stop()
+            raise RuntimeError("QEMU gave the node UART no pty")
+        return self
+
+    def system_reset(self) -> None:
+        """The board's reset (as the reset button would): the firmware boots again."""
+        self._qmp.cmd("system_reset")
+
+    def stop(self) -> None:
+        if self._qmp is not None:
+            with contextlib.suppress(Exception):
+                self._qmp.cmd("quit")
+            with contextlib.suppress(Exception):
+                self._qmp.close()
+            self._qmp = None
+        if self.proc is not None:
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+            if self.proc.stdout:
+                self.proc.stdout.close()
+            self.proc = None
+
+    def __enter__(self) -> QemuNode:
+        return self.start() if self.proc is None else self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # ---- what the node sent ----------------------------------------------------------------
+
+    def frames(self) -> list[NodeFrame]:
+        """Every frame the node has sent so far (QEMU's log of the pty), decoded; a packet
+        that does not decode raises (the link in QEMU loses nothing)."""
+        data = self.uart_log.read_bytes() if self.uart_log.exists() else b""
+        rx = proto.UartReceiver()
+        out = [NodeFrame(i, proto.decode(*f)) for i, f in enumerate(rx.feed(data))]
+        if rx.errors:
+            raise proto.ProtocolError(rx.errors[0].code, f"node stream: {rx.errors[0]}")
+        return out
+
+    def stats(self) -> list[dict[str, int]]:
+        """The firmware's statistics lines so far (debug UART), oldest first."""
+        text = self.debug_log.read_text(errors="replace") if self.debug_log.exists() else ""
+        return [parse_stats(line) for line in text.splitlines() if line.startswith("ardsfw stats")]
+
+    def boots(self) -> int:
+        text = self.debug_log.read_text(errors="replace") if self.debug_log.exists() else ""
+        return sum(line.startswith("ardsfw boot") for line in text.splitlines())
