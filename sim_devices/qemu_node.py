@@ -16,6 +16,7 @@ the node keeps real time for the sampler on the other end.
 from __future__ import annotations
 
 import contextlib
+import os
 import shutil
 import subprocess
 import time
@@ -72,9 +73,19 @@ class QemuNode:
     """The image running in QEMU; a context manager that stops QEMU at the end."""
 
     def __init__(
-        self, image: Path, workdir: Path, *, icount_shift: int = ICOUNT_SHIFT, qemu: str = ""
+        self,
+        image: Path,
+        workdir: Path,
+        *,
+        icount_shift: int = ICOUNT_SHIFT,
+        realtime_priority: int = 0,
+        qemu: str = "",
     ) -> None:
+        """``realtime_priority``: run QEMU under SCHED_FIFO at this priority (0: normal), so a
+        loaded host wakes the sleeping board on time (the emulated board only sleeps late when
+        QEMU itself is scheduled late)."""
         self.image = image
+        self.realtime_priority = realtime_priority
         self.workdir = workdir
         self.icount_shift = icount_shift
         self.qemu = qemu or "qemu-system-arm"
@@ -102,7 +113,7 @@ class QemuNode:
             p.unlink(missing_ok=True)
         self.proc = subprocess.Popen(
             self.command(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
+            stderr=subprocess.STDOUT, preexec_fn=self._set_priority,
         )  # fmt: skip
         deadline = time.monotonic() + timeout_s
         while not self.qmp_path.exists():
@@ -120,6 +131,13 @@ class QemuNode:
             self.stop()
             raise RuntimeError("QEMU gave the node UART no pty")
         return self
+
+    def _set_priority(self) -> None:
+        if self.realtime_priority:
+            # Not fatal: without it the board wakes late on a loaded host, which a test sees
+            # in the firmware's statistics (irq_max) and in the node's own GAP_BEFORE flags.
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
 
     def system_reset(self) -> None:
         """The board's reset (as the reset button would): the firmware boots again."""
