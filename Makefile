@@ -12,7 +12,7 @@ PIP_EXTRAS ?= host,dev
 PYTEST_ARGS ?=
 DEMO_ARGS ?= --scenario near-complete-attached --seed 1 --out out/demo
 
-.PHONY: setup build demo test test-cpp test-py test-rig lint format clean
+.PHONY: setup build demo test test-cpp test-py test-rig firmware test-firmware lint format clean
 
 setup: $(VENV)/.ards-setup
 $(VENV)/.ards-setup: scripts/setup.sh pyproject.toml
@@ -53,6 +53,16 @@ test-py: build
 test-rig: build
 	bash scripts/setup.sh >/dev/null
 	ARDS_RIG_HIL=1 $(VENV)/bin/pytest tests/hil/test_rig_hil.py -v -s $(PYTEST_ARGS)
+
+# The sensor-node image for QEMU's mps2-an385 (gcc-arm-none-eabi: ARDS_SETUP_EXTRAS=firmware
+# bash scripts/setup.sh) in build/firmware, and its HIL test against the sampler (~20 s; the
+# default `make test` runs it too when the toolchain and QEMU are there, and skips it otherwise).
+firmware:
+	$(MAKE) -C firmware_proto/board/mps2_an385
+
+test-firmware: build
+	bash scripts/setup.sh >/dev/null
+	$(VENV)/bin/pytest -m firmware tests/hil/test_firmware_hil.py -v $(PYTEST_ARGS)
 
 clean:
 	rm -rf build out $(VENV)

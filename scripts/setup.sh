@@ -19,6 +19,14 @@ APT_PACKAGES=(
 if [ "${ARDS_PROFILE:-host}" = "pi" ]; then
   APT_PACKAGES=(build-essential cmake ninja-build python3 python3-venv python3-dev libglib2.0-0 iproute2 i2c-tools)
 fi
+# Opt-in extras, comma-separated in ARDS_SETUP_EXTRAS. firmware: the sensor-node image's ARM
+# toolchain and QEMU (make firmware, make test-firmware); ~50 s of apt-get on a fresh machine.
+for extra in ${ARDS_SETUP_EXTRAS:+${ARDS_SETUP_EXTRAS//,/ }}; do
+  case "$extra" in
+    firmware) APT_PACKAGES+=(gcc-arm-none-eabi qemu-system-arm) ;;
+    *) log "ARDS_SETUP_EXTRAS: unknown extra '$extra' (known: firmware)"; exit 1 ;;
+  esac
+done
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -69,6 +69,41 @@ class NodeFrame:
     message: proto.Message
 
 
+class NodeClient:
+    """The host side of the link by hand (tests, the bench): one command, then its ACK."""
+
+    def __init__(self, pty: str) -> None:
+        from ards.sampler.uart_source import SerialLink
+
+        self.link = SerialLink(pty)
+        self.link.open()
+        self.token = 0
+
+    def command(
+        self, command: proto.Command, arg: int = 0, version: int = proto.PROTO_VERSION
+    ) -> proto.Ack:
+        self.token = (self.token + 1) & 0xFF
+        frame = proto.encode(proto.CommandFrame(1, command, self.token, version, arg))
+        self.link.send(frame)
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline:
+            got = self.link.recv(0.05)
+            if got is None:
+                continue
+            msg = proto.decode(*got)
+            if isinstance(msg, proto.Ack) and msg.token == self.token:
+                return msg
+        raise TimeoutError(f"no ACK to {command.name} (token {self.token})")
+
+    def drain(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.link.recv(0.05)
+
+    def close(self) -> None:
+        self.link.close()
+
+
 class QemuNode:
     """The image running in QEMU; a context manager that stops QEMU at the end."""
 

@@ -30,10 +30,9 @@ from typing import Any
 import pytest
 from ards import channels, proto
 from ards.lcm_bus import Bus
-from ards.sampler.uart_source import SerialLink
 
 from sim_devices import qemu_node
-from sim_devices.qemu_node import NodeFrame, QemuNode
+from sim_devices.qemu_node import NodeClient, NodeFrame, QemuNode
 
 pytestmark = [pytest.mark.firmware, pytest.mark.hil]
 
@@ -60,39 +59,6 @@ def waveform_counts(t_us: int) -> int:
     level = ((t_us // STEP_US) * 37) % 101
     uv = OFFSET_UV + UV_PER_CENTI_N * level
     return (uv * 32768 + 4_096_000 // 2) // 4_096_000
-
-
-class NodeClient:
-    """The host side of the link, by hand: one command, then its ACK."""
-
-    def __init__(self, pty: str) -> None:
-        self.link = SerialLink(pty)
-        self.link.open()
-        self.token = 0
-
-    def command(
-        self, command: proto.Command, arg: int = 0, version: int = proto.PROTO_VERSION
-    ) -> proto.Ack:
-        self.token = (self.token + 1) & 0xFF
-        frame = proto.encode(proto.CommandFrame(1, command, self.token, version, arg))
-        self.link.send(frame)
-        deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline:
-            got = self.link.recv(0.05)
-            if got is None:
-                continue
-            msg = proto.decode(*got)
-            if isinstance(msg, proto.Ack) and msg.token == self.token:
-                return msg
-        raise AssertionError(f"no ACK to {command.name} (token {self.token})")
-
-    def drain(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.link.recv(0.05)
-
-    def close(self) -> None:
-        self.link.close()
 
 
 def samples_of(frames: list[NodeFrame]) -> list[tuple[int, proto.Sample]]:

@@ -33,11 +33,11 @@ typedef struct {
 
 static ards_node_t node;
 static ards_uart_rx_t rx;
-static uint64_t last_us;     /* the last micros() given to the node, unwrapped */
-static uint64_t us_base;     /* node time 0 on the board's microsecond clock */
-static uint32_t cyc_per_us;  /* board_sysclk_hz / 1e6 */
-static uint64_t last_isr;    /* cycle count at the entry of the last wake-up interrupt */
-static uint64_t armed_for;   /* the cycle the wake-up timer was armed for */
+static uint64_t last_us;    /* the last micros() given to the node, unwrapped */
+static uint64_t us_base;    /* node time 0 on the board's microsecond clock */
+static uint32_t cyc_per_us; /* board_sysclk_hz / 1e6 */
+static uint64_t last_isr;   /* cycle count at the entry of the last wake-up interrupt */
+static uint64_t armed_for;  /* the cycle the wake-up timer was armed for */
 static uint32_t uart_rx_errors;
 static uint32_t tx_drops;
 static struct {
@@ -45,8 +45,8 @@ static struct {
   uint64_t slot_cyc; /* the sample's slot on the cycle clock */
   uint64_t isr_cyc;  /* the wake-up interrupt that led to it, or 0 */
 } mark;
-static stat_t st_irq;  /* wake-up due -> interrupt entry */
-static stat_t st_wire; /* slot -> last byte of its SAMPLE off the UART */
+static stat_t st_irq;      /* wake-up due -> interrupt entry */
+static stat_t st_wire;     /* slot -> last byte of its SAMPLE off the UART */
 static stat_t st_isr_wire; /* interrupt entry -> last byte off the UART */
 
 static void stat_add(stat_t* s, uint64_t v64) {
@@ -85,7 +85,8 @@ static int hal_send_frame(void* user, const ards_can_frame_t* frame) {
   }
   if (measure) {
     /* The slot time: the frame's 24-bit t_us extended against the node's clock. */
-    uint32_t t24 = (uint32_t)frame->data[2] | ((uint32_t)frame->data[3] << 8) | ((uint32_t)frame->data[4] << 16);
+    uint32_t t24 =
+        (uint32_t)frame->data[2] | ((uint32_t)frame->data[3] << 8) | ((uint32_t)frame->data[4] << 16);
     uint64_t slot_us = node.now_us - ((node.now_us - t24) & 0xFFFFFFu);
     mark.pending = 1;
     mark.slot_cyc = (us_base + slot_us) * cyc_per_us;

@@ -8,7 +8,7 @@
 #include <stdint.h>
 
 #define WAVEFORM_STEP_US 250000u
-#define WAVEFORM_OFFSET_UV 200000u   /* 0.2 V at 0 N */
+#define WAVEFORM_OFFSET_UV 200000u    /* 0.2 V at 0 N */
 #define WAVEFORM_UV_PER_CENTI_N 5000u /* 0.5 V/N */
 #define WAVEFORM_FULL_SCALE_UV 4096000u
 

@@ -36,7 +36,9 @@ static inline uint32_t irq_save(void) {
   return primask;
 }
 
-static inline void irq_restore(uint32_t primask) { __asm__ volatile("msr primask, %0" ::"r"(primask) : "memory"); }
+static inline void irq_restore(uint32_t primask) {
+  __asm__ volatile("msr primask, %0" ::"r"(primask) : "memory");
+}
 
 static void uart_init(uint32_t base, uint32_t ctrl) {
   UART_BAUDDIV(base) = board_sysclk_hz / BAUD;

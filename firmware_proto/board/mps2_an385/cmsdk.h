@@ -45,7 +45,14 @@
 #define WDOG_UNLOCK_KEY 0x1ACCE551u
 
 /* Interrupt numbers of the AN385 (the NVIC input of each peripheral). */
-enum { IRQ_UART0_RX = 0, IRQ_UART0_TX = 1, IRQ_UART1_RX = 2, IRQ_UART1_TX = 3, IRQ_TIMER0 = 8, IRQ_TIMER1 = 9 };
+enum {
+  IRQ_UART0_RX = 0,
+  IRQ_UART0_TX = 1,
+  IRQ_UART1_RX = 2,
+  IRQ_UART1_TX = 3,
+  IRQ_TIMER0 = 8,
+  IRQ_TIMER1 = 9
+};
 #define NUM_IRQS 32
 
 #define NVIC_ISER REG32(0xE000E100u)

@@ -37,15 +37,46 @@ __attribute__((section(".vectors"), used)) static const vector_t vectors[16 + 32
     spin, /* MemManage */
     spin, /* BusFault */
     spin, /* UsageFault */
-    0, 0, 0, 0,
+    0,
+    0,
+    0,
+    0,
     spin, /* SVCall */
     spin, /* DebugMonitor */
     0,
     spin, /* PendSV */
     spin, /* SysTick */
     /* IRQ 0..31 */
-    uart0_rx_isr, uart0_tx_isr, spin, uart1_tx_isr, spin, spin, spin, spin,
-    timer0_isr, timer1_isr, spin, spin, spin, spin, spin, spin,
-    spin, spin, spin, spin, spin, spin, spin, spin,
-    spin, spin, spin, spin, spin, spin, spin, spin,
+    uart0_rx_isr,
+    uart0_tx_isr,
+    spin,
+    uart1_tx_isr,
+    spin,
+    spin,
+    spin,
+    spin,
+    timer0_isr,
+    timer1_isr,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
+    spin,
 };

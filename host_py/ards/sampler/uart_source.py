@@ -30,6 +30,7 @@ class SerialLink:
         self.port = port
         self.baudrate = baudrate
         self.serial: Any = None
+        self.bytes_sent = 0
         self._rx = proto.UartReceiver()
         self._frames: deque[Frame | proto.ProtocolError] = deque()
 
@@ -55,7 +56,7 @@ class SerialLink:
         import serial
 
         try:
-            self.serial.write(proto.uart_encode(*frame))
+            self.bytes_sent += self.serial.write(proto.uart_encode(*frame)) or 0
         except (serial.SerialException, OSError) as exc:
             raise LinkError(exc) from exc
 
