@@ -46,9 +46,11 @@ def missing_tools() -> str:
     return ""
 
 
-def build_image(build_dir: Path = BUILD_DIR, rate_hz: int = 128) -> Path:
-    """Builds the image with its Makefile (a no-op when up to date); returns the ELF path."""
+def build_image(build_dir: Path = BUILD_DIR, rate_hz: int = 128, extra_cflags: str = "") -> Path:
+    """Builds the image with its Makefile (a no-op when up to date); returns the ELF path.
+    ``extra_cflags`` (test images, e.g. ``-DFW_TEST_HANG_AFTER_S=1``) wants its own build_dir."""
     cmd = ["make", "-s", "-C", str(BOARD_DIR), f"BUILD={build_dir}", f"RATE_HZ={rate_hz}"]
+    cmd.append(f"EXTRA_CFLAGS={extra_cflags}")
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"firmware build failed: {done.stderr.strip() or done.stdout.strip()}")

@@ -142,13 +142,15 @@ def test_commands_rate_and_waveform(node: QemuNode) -> None:
     assert node_rate(at_250) == pytest.approx(250, rel=RATE_TOL)
     check_gaps_explained(at_128, 1e6 / 128, node)
     check_gaps_explained(at_250, 1e6 / 250, node)
-    # The node's microsecond clock is the board's 25 MHz SYSCLK (the emulated clock) / 25.
+    # The node's microsecond clock is the board's 25 MHz SYSCLK (the emulated clock) / 25 (the
+    # node's time is that of its last poll, a few cycles before the line's cycle count).
     stats = node.stats()
+    assert stats[-1]["cycles"] - stats[0]["cycles"] > 3 * qemu_node.SYSCLK_HZ
     d_cycles, d_us = (
         stats[-1]["cycles"] - stats[0]["cycles"],
         stats[-1]["node_us"] - stats[0]["node_us"],
     )
-    assert d_us == pytest.approx(d_cycles / qemu_node.SYSCLK_HZ * 1e6, abs=2)
+    assert d_us == pytest.approx(d_cycles / qemu_node.SYSCLK_HZ * 1e6, abs=200)
 
     # TARE: the mean of the last 8 readings before it, rounded half away from zero.
     last8 = [s.raw for i, s in samples if i < i_tare][-8:]
@@ -218,3 +220,19 @@ def test_sampler_streams_force_across_a_board_reset(
     kinds = [a.command for a in acks]
     assert kinds.count(proto.Command.START) >= 2 and proto.Command.STOP in kinds
     assert proto.Command.PING in kinds
+
+
+def test_watchdog_resets_a_hung_board(image: Path, tmp_path: Path) -> None:
+    """A test image whose main loop hangs 1 s after boot (FW_TEST_HANG_AFTER_S; interrupts
+    still run): the watchdog's first time-out (the NMI) is not answered, its second resets the
+    board, which boots again and says so (a BOOTED heartbeat), as after a power cycle."""
+    hang = qemu_node.build_image(tmp_path / "hang-image", extra_cflags="-DFW_TEST_HANG_AFTER_S=1")
+    with QemuNode(hang, tmp_path / "qemu") as q:
+        deadline = time.monotonic() + 30
+        while q.boots() < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(0.2)
+        assert q.boots() >= 2, "the watchdog did not reset the hung board"
+        booted = [f for f in q.frames() if isinstance(f.message, proto.Heartbeat)
+                  and f.message.flags & proto.HB_BOOTED]  # fmt: skip
+        assert len(booted) >= 2

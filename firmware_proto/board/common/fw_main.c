@@ -187,6 +187,12 @@ int main(void) {
     uint64_t cyc;
     uint64_t next;
     board_watchdog_feed();
+#ifdef FW_TEST_HANG_AFTER_S
+    /* Test images only: the loop hangs (interrupts still run), so the watchdog must reset. */
+    if (board_cycles() >= (uint64_t)FW_TEST_HANG_AFTER_S * board_sysclk_hz) {
+      for (;;) __asm__ volatile("" ::: "memory");
+    }
+#endif
     while (board_node_uart_read(&byte)) {
       int rc = ards_uart_rx_feed(&rx, byte, &frame);
       if (rc == 1) {

@@ -14,13 +14,14 @@ SIZE     := $(CROSS)size
 OBJCOPY  := $(CROSS)objcopy
 RATE_HZ  ?= 128
 NODE_ID  ?= 1
+EXTRA_CFLAGS ?=   # e.g. -DFW_TEST_HANG_AFTER_S=1: a test image whose loop hangs (watchdog test)
 
 ARCH     := -mcpu=cortex-m3 -mthumb
 CFLAGS   := $(ARCH) -std=c99 -Os -g -ffreestanding -fno-builtin -fno-common \
             -ffunction-sections -fdata-sections -fno-tree-loop-distribute-patterns \
             -Wall -Wextra -Werror -Wno-unused-parameter \
             -I$(FW)/include -I$(COMMON)/include -I$(COMMON) \
-            -DFW_RATE_HZ=$(RATE_HZ)u -DFW_NODE_ID=$(NODE_ID)u
+            -DFW_RATE_HZ=$(RATE_HZ)u -DFW_NODE_ID=$(NODE_ID)u $(EXTRA_CFLAGS)
 LDFLAGS  := $(ARCH) -nostdlib -T mps2_an385.ld -Wl,--gc-sections -Wl,-Map=$(BUILD)/node.map \
             -Wl,--print-memory-usage
 SOURCES  := $(FW)/src/proto.c $(FW)/src/node.c $(COMMON)/fw_main.c $(COMMON)/waveform.c \

@@ -12,7 +12,9 @@ const uint32_t board_sysclk_hz = 25000000u;
 const char board_name[] = "mps2-an385";
 
 #define BAUD 115200u
-#define WATCHDOG_S 2u /* NMI after 2 s without a feed, reset after 4 s; the loop runs >= 1 Hz */
+#ifndef FW_WATCHDOG_MS
+#define FW_WATCHDOG_MS 2000u /* NMI after 2 s without a feed, reset after 4 s; the loop runs >= 1 Hz */
+#endif
 
 static uint8_t tx_store[256];
 static uint8_t rx_store[64];
@@ -48,7 +50,7 @@ static void uart_init(uint32_t base, uint32_t ctrl) {
 void board_init(void) {
   /* Watchdog first: a hang during the rest of the start is caught too. */
   WDOG_LOCK = WDOG_UNLOCK_KEY;
-  WDOG_LOAD = WATCHDOG_S * board_sysclk_hz;
+  WDOG_LOAD = FW_WATCHDOG_MS * (board_sysclk_hz / 1000u);
   WDOG_CTRL = WDOG_CTRL_INTEN | WDOG_CTRL_RESEN;
   WDOG_LOCK = 0;
 
