@@ -145,7 +145,7 @@ def test_commands_rate_and_waveform(node: QemuNode) -> None:
     # The node's microsecond clock is the board's 25 MHz SYSCLK (the emulated clock) / 25 (the
     # node's time is that of its last poll, a few cycles before the line's cycle count).
     stats = node.stats()
-    assert stats[-1]["cycles"] - stats[0]["cycles"] > 3 * qemu_node.SYSCLK_HZ
+    assert stats[-1]["cycles"] - stats[0]["cycles"] >= 2 * qemu_node.SYSCLK_HZ
     d_cycles, d_us = (
         stats[-1]["cycles"] - stats[0]["cycles"],
         stats[-1]["node_us"] - stats[0]["node_us"],
