@@ -5,7 +5,7 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 BUILD_DIR := build/py
 # Rebuild the compiled parts when any of their sources change; Python is installed editable.
-CPP_SOURCES := $(shell find CMakeLists.txt pyproject.toml lcm_types firmware_proto host_cpp tests/cpp \
+CPP_SOURCES := $(shell find CMakeLists.txt pyproject.toml lcm_types firmware_proto host_cpp tests/cpp -not -path 'firmware_proto/board/*' \
                  -type f \( -name '*.txt' -o -name '*.toml' -o -name '*.lcm' -o -name '*.csv' \
                  -o -name '*.in' -o -name '*.c' -o -name '*.h' -o -name '*.cpp' -o -name '*.hpp' -o -name '*.json' \) 2>/dev/null)
 PIP_EXTRAS ?= host,dev
