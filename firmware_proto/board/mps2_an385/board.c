@@ -127,12 +127,12 @@ static void kick(uint32_t base, ring_t* ring, volatile int* busy) {
 int board_node_uart_write(const uint8_t* data, size_t len, int mark) {
   size_t i;
   uint32_t primask = irq_save();
-  if (ring_free(&tx_ring) < len || (mark && mark_armed)) {
+  if (ring_free(&tx_ring) < len) {
     irq_restore(primask);
     return -1;
   }
   for (i = 0; i < len; ++i) ring_put(&tx_ring, data[i]);
-  if (mark) {
+  if (mark && !mark_armed) { /* one measurement at a time; the bytes go out either way */
     mark_end = tx_ring.head;
     mark_armed = 1;
   }
