@@ -19,6 +19,7 @@ import contextlib
 import os
 import shutil
 import subprocess
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -129,6 +130,8 @@ class QemuNode:
         self.uart_log = workdir / "uart0.log"
         self.debug_log = workdir / "uart1.log"
         self.qmp_path = workdir / "qmp.sock"
+        if len(str(self.qmp_path)) > 100:  # a Unix socket's path has room for 107 bytes
+            self.qmp_path = Path(tempfile.mkdtemp(prefix="ards-qmp-")) / "qmp.sock"
         self.proc: subprocess.Popen[bytes] | None = None
         self.pty = ""
         self._qmp: Any = None
