@@ -132,6 +132,7 @@ class QemuNode:
         self.qmp_path = workdir / "qmp.sock"
         if len(str(self.qmp_path)) > 100:  # a Unix socket's path has room for 107 bytes
             self.qmp_path = Path(tempfile.mkdtemp(prefix="ards-qmp-")) / "qmp.sock"
+        self.qemu_log = workdir / "qemu.log"
         self.proc: subprocess.Popen[bytes] | None = None
         self.pty = ""
         self._qmp: Any = None
@@ -151,16 +152,17 @@ class QemuNode:
         self.workdir.mkdir(parents=True, exist_ok=True)
         for p in (self.uart_log, self.debug_log, self.qmp_path):
             p.unlink(missing_ok=True)
-        self.proc = subprocess.Popen(
-            self.command(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT, preexec_fn=self._set_priority,
-        )  # fmt: skip
+        with self.qemu_log.open("wb") as log:  # a file, not a pipe that nobody drains
+            self.proc = subprocess.Popen(
+                self.command(), stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                preexec_fn=self._set_priority,
+            )  # fmt: skip
         deadline = time.monotonic() + timeout_s
         while not self.qmp_path.exists():
             if self.proc.poll() is not None or time.monotonic() > deadline:
-                out = self.proc.stdout.read().decode(errors="replace") if self.proc.stdout else ""
                 self.stop()
-                raise RuntimeError(f"QEMU did not start: {out.strip()}")
+                out = self.qemu_log.read_text(errors="replace").strip()
+                raise RuntimeError(f"QEMU did not start: {out}")
             time.sleep(0.02)
         self._qmp = QEMUMonitorProtocol(str(self.qmp_path))
         self._qmp.connect()
@@ -196,8 +198,6 @@ class QemuNode:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
-            if self.proc.stdout:
-                self.proc.stdout.close()
             self.proc = None
 
     def __enter__(self) -> QemuNode:
