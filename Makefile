@@ -5,7 +5,7 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 BUILD_DIR := build/py
 # Rebuild the compiled parts when any of their sources change; Python is installed editable.
-CPP_SOURCES := $(shell find CMakeLists.txt pyproject.toml lcm_types firmware_proto host_cpp tests/cpp \
+CPP_SOURCES := $(shell find CMakeLists.txt pyproject.toml lcm_types firmware_proto host_cpp tests/cpp -not -path 'firmware_proto/board/*' \
                  -type f \( -name '*.txt' -o -name '*.toml' -o -name '*.lcm' -o -name '*.csv' \
                  -o -name '*.in' -o -name '*.c' -o -name '*.h' -o -name '*.cpp' -o -name '*.hpp' -o -name '*.json' \) 2>/dev/null)
 PIP_EXTRAS ?= host,dev
@@ -16,7 +16,7 @@ comma := ,
 pip_install = $(PY) -m pip install -q --no-build-isolation -e ".[$(1)]" \
   -Cbuild-dir=$(BUILD_DIR) -Ceditable.mode=redirect -Ccmake.define.ARDS_BUILD_TESTS=ON
 
-.PHONY: setup build demo test test-cpp test-py test-rig test-browser test-ros test-campaign lint format clean
+.PHONY: setup build demo test test-cpp test-py test-rig test-browser test-ros test-campaign firmware test-firmware lint format clean
 
 setup: $(VENV)/.ards-setup
 $(VENV)/.ards-setup: scripts/setup.sh pyproject.toml
@@ -79,6 +79,16 @@ test-ros: build
 # worker retried, a SIGKILLed client resumed. Minutes on a loaded 2-core host.
 test-campaign: build
 	ARDS_CAMPAIGN_RUN=1 $(VENV)/bin/pytest tests/test_campaign_run.py -v $(PYTEST_ARGS)
+
+# The sensor-node image for QEMU's mps2-an385 (gcc-arm-none-eabi: ARDS_SETUP_EXTRAS=firmware
+# bash scripts/setup.sh) in build/firmware, and its HIL test against the sampler (~20 s; the
+# default `make test` runs it too when the toolchain and QEMU are there, and skips it otherwise).
+firmware:
+	$(MAKE) -C firmware_proto/board/mps2_an385
+
+test-firmware: build
+	bash scripts/setup.sh >/dev/null
+	$(VENV)/bin/pytest -m firmware tests/hil/test_firmware_hil.py -v $(PYTEST_ARGS)
 
 clean:
 	rm -rf build out $(VENV)

@@ -19,7 +19,7 @@ APT_PACKAGES=(
 if [ "${ARDS_PROFILE:-host}" = "pi" ]; then
   APT_PACKAGES=(build-essential cmake ninja-build python3 python3-venv python3-dev libglib2.0-0 iproute2 i2c-tools)
 fi
-# Opt-in parts: ARDS_SETUP_EXTRAS="browser java ros" (space- or comma-separated).
+# Opt-in parts: ARDS_SETUP_EXTRAS="browser java ros firmware" (space- or comma-separated).
 extras=${ARDS_SETUP_EXTRAS:-}
 for extra in ${extras//,/ }; do
   case "$extra" in
@@ -27,7 +27,9 @@ for extra in ${extras//,/ }; do
     java) APT_PACKAGES+=(default-jdk-headless) ;;  # ards_msgs.jar for lcm-spy (ards spy)
     # ROS 1 for `ards arm-bridge`'s SmartArmStack backend and its simulated robot (make test-ros)
     ros) APT_PACKAGES+=(python3-rospy python3-rosmaster python3-sensor-msgs python3-std-msgs) ;;
-    *) log "unknown word in ARDS_SETUP_EXTRAS: $extra (known: browser java ros)"; exit 1 ;;
+    # the sensor-node image's ARM toolchain and QEMU (make firmware, make test-firmware); ~50 s
+    firmware) APT_PACKAGES+=(gcc-arm-none-eabi qemu-system-arm) ;;
+    *) log "unknown word in ARDS_SETUP_EXTRAS: $extra (known: browser java ros firmware)"; exit 1 ;;
   esac
 done
 missing=()
