@@ -303,11 +303,13 @@ def test_a_tracking_error_beyond_the_bound_is_a_drive_fault(model) -> None:
 
 
 def test_rig_toml_with_the_ros_backend_starts_ards_arm_bridge(tmp_path) -> None:
+    from ards.cli import build_parser
     from ards.cli.up import rig_specs
 
     cfg = tmp_path / "rig.toml"
     cfg.write_text('[arm]\nbackend = "ros"\nprefix = "/denso"\nconfig = "bridge.toml"\n')
-    specs, _, _ = rig_specs(str(cfg), tmp_path)
+    args = build_parser().parse_args(["up", "--config", str(cfg), "--no-operator"])
+    specs, _, _, _ = rig_specs(str(cfg), tmp_path, args)
     bridge = next(s for s in specs if s.name == "arm-bridge")
     argv = bridge.argv
     assert argv[argv.index("-m") + 2] == "arm-bridge" and bridge.critical
@@ -315,7 +317,7 @@ def test_rig_toml_with_the_ros_backend_starts_ards_arm_bridge(tmp_path) -> None:
     assert argv[argv.index("--config") + 1] == "bridge.toml"
     cfg.write_text('[arm]\nbackend = "ros2"\n')
     with pytest.raises(ConfigError, match=r"arm\.backend = 'ros2'"):
-        rig_specs(str(cfg), tmp_path)
+        rig_specs(str(cfg), tmp_path, args)
 
 
 def test_arm_bridge_cli_refuses_a_bad_model_in_one_line(tmp_path) -> None:

@@ -328,7 +328,8 @@ def test_the_sim_arm_does_not_move_on_a_refused_command() -> None:
         make_command(MODE_MOVE_TO, seq=1, target=(0.0, 0.0, 9.0), max_speed=2.0).encode(),
     )
     world.step(3.0)  # the earlier packet is now too old, and it was never delivered
-    cmd = make_command(MODE_MOVE_TO, seq=7, target=(1.0, 1.0, 4.0), max_speed=2.0)
+    # Level: there is no FORCE here, and the arm's guard stops a descent without it.
+    cmd = make_command(MODE_MOVE_TO, seq=7, target=(1.0, 1.0, tip0[2]), max_speed=2.0)
     for data in _bad_copies(bus, channels.ARM_COMMAND, cmd, earlier):
         bus.lc.publish(bus.full_name(channels.ARM_COMMAND), data)
     for _ in range(100):

@@ -284,7 +284,7 @@ def test_ards_up_starts_the_page_with_its_token_out_of_argv(tmp_path: Path) -> N
     from ards.cli.up import rig_specs, sim_specs
 
     args = build_parser().parse_args(["up", "--sim", "--channel-suffix", "_x"])
-    specs = {s.name: s for s in sim_specs(args, tmp_path, "_x")}
+    specs = {s.name: s for s in sim_specs(args, tmp_path, "_x", str(tmp_path / "rig.key"))}
     op = specs["operator"]
     token = op.env[TOKEN_ENV]
     assert len(token) >= 16 and not any(token in a for a in op.argv)
@@ -294,11 +294,13 @@ def test_ards_up_starts_the_page_with_its_token_out_of_argv(tmp_path: Path) -> N
     names = list(specs)
     assert names.index("operator") < names.index("world")  # up before anything moves
     off = build_parser().parse_args(["up", "--sim", "--no-operator"])
-    assert "operator" not in {s.name for s in sim_specs(off, tmp_path, "")}
+    assert "operator" not in {
+        s.name for s in sim_specs(off, tmp_path, "", str(tmp_path / "rig.key"))
+    }
     rig = tmp_path / "rig.toml"
     rig.write_text('[operator]\nbind = "0.0.0.0"\nport = 9000\n')
     args = build_parser().parse_args(["up", "--config", str(rig)])
-    specs_rig, _, _ = rig_specs(str(rig), tmp_path, args)
+    specs_rig, _, _, _ = rig_specs(str(rig), tmp_path, args)
     op = next(s for s in specs_rig if s.name == "operator")
     assert op.argv[op.argv.index("--bind") + 1] == "0.0.0.0"
     assert op.argv[op.argv.index("--port") + 1] == "9000"

@@ -34,6 +34,7 @@ class OperatorPageConfig:
     port: int = field(default=8765, metadata={"min": 0, "max": 65535})  # 0 = a free port
 
 
+@dataclass
 class ArmBackendConfig:
     # "command": [arm_bridge].command runs the bridge; "ros": `ards arm-bridge` to a
     # SmartArmStack driver over ROS 1 (the lab's ROS master, from ROS_MASTER_URI).
