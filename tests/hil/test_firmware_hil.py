@@ -29,6 +29,7 @@ from typing import Any
 
 import pytest
 from ards import channels, proto
+from ards.auth import Authenticator, write_key_file
 from ards.lcm_bus import Bus
 
 from sim_devices import qemu_node
@@ -161,8 +162,8 @@ def test_commands_rate_and_waveform(node: QemuNode) -> None:
 
 
 class Listener:
-    def __init__(self, url: str, suffix: str) -> None:
-        self.bus = Bus(url, suffix, clock=time.monotonic)
+    def __init__(self, url: str, suffix: str, key: Path) -> None:
+        self.bus = Bus(url, suffix, clock=time.monotonic, auth=Authenticator.from_key_file(key))
         self.force: list[Any] = []
         self.status: list[Any] = []
         self.bus.subscribe(channels.FORCE, self.force.append)
@@ -170,11 +171,13 @@ class Listener:
 
 
 def test_sampler_streams_force_across_a_board_reset(
-    node: QemuNode, udpm_url: str, suffix: str
+    node: QemuNode, udpm_url: str, suffix: str, tmp_path: Path
 ) -> None:
-    listener = Listener(udpm_url, suffix)
+    key = write_key_file(tmp_path / "rig.key")  # the rig's key: FORCE goes out signed
+    listener = Listener(udpm_url, suffix, key)
     cmd = [sys.executable, "-m", "ards", "sampler", "--source", "uart", "--serial", node.pty]
     cmd += ["--rate", "128", "--lcm-url", udpm_url, "--channel-suffix", suffix, "--json"]
+    cmd += ["--key-file", str(key)]
     cmd += ["--duration", "8", "--realtime-priority", "10"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     reset_at_seq = None
