@@ -18,9 +18,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-import lcm
 import pytest
 from ards import channels
+from ards.auth import read_log
 from test_rig_hil import RigRun, host_slack_s, wide_watchdogs  # noqa: F401 (fixtures)
 
 pytestmark = [
@@ -38,12 +38,13 @@ ACTIVE = ["BASELINE", "DRILLING", "REPEAT_DRILLING", "PALPATION"]
 
 
 def logged(log_path: Path, suffix: str) -> tuple[list[Any], list[int]]:
+    """The run's commands and phases from its log (signed: auth.read_log unwraps them)."""
     commands, phases = [], []
-    for ev in lcm.EventLog(str(log_path), "r"):
-        if ev.channel == channels.SUPERVISOR_COMMAND + suffix:
-            commands.append(Command.decode(ev.data))
-        elif ev.channel == channels.WORKFLOW + suffix:
-            phases.append(Workflow.decode(ev.data).phase)
+    for _t, name, data in read_log(log_path, suffix):
+        if name == channels.SUPERVISOR_COMMAND:
+            commands.append(Command.decode(data))
+        elif name == channels.WORKFLOW:
+            phases.append(Workflow.decode(data).phase)
     return commands, phases
 
 
@@ -62,7 +63,15 @@ def test_the_page_shows_the_rig_and_its_buttons_drive_it(
     # and time for the first DEFLECTION after the baseline (the detector can take seconds here).
     config = tmp_path / "workflow.toml"
     config.write_text(wide_watchdogs["config"].read_text() + "startup_timeout_s = 120.0\n")
-    run = RigRun(udpm_url, suffix, out, config, "--scenario", "detachable")
+    run = RigRun(
+        udpm_url,
+        suffix,
+        out,
+        config,
+        "--scenario",
+        "detachable",
+        world_config=wide_watchdogs["world_config"],  # the arm's guard widened with them
+    )
     try:
         url_file = out / "operator.json"
         run.wait("the operator page's URL", url_file.exists, 180)

@@ -316,15 +316,15 @@ def summarise(results: list[RunResult], cfg: WorkflowConfig | None = None) -> li
             {
                 "fault": fault,
                 "runs": len(rs),
-                "safe": sum(r.safe(cfg) for r in rs),
-                "tripped": sum(r.tripped for r in rs),
+                "safe": int(sum(bool(r.safe(cfg)) for r in rs)),
+                "tripped": int(sum(r.tripped for r in rs)),
                 "detectable": DETECTABLE.get(fault, ""),
                 "delay_p50_ms": _ms(np.median(delays)) if delays else None,
                 "delay_max_ms": _ms(max(delays)) if delays else None,
                 "onset_to_stop_p50_ms": _ms(np.median(onset_delays)) if onset_delays else None,
                 "onset_to_stop_max_ms": _ms(max(onset_delays)) if onset_delays else None,
-                "peak_n_max": round(max(r.true_peak_n for r in rs), 3),
-                "press_peak_n_max": round(press_peak, 3),
+                "peak_n_max": round(float(max(r.true_peak_n for r in rs)), 3),
+                "press_peak_n_max": round(float(press_peak), 3),
             }
         )
     return rows
