@@ -19,6 +19,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sim_devices.ads1115 import FULL_SCALE_V
+from sim_devices.loadcell import DEFAULT_OFFSET_V, DEFAULT_SENSITIVITY_V_PER_N
+
 if TYPE_CHECKING:
     from sim_devices.world import World
 
@@ -175,8 +178,8 @@ class ForeignSampler:
         msg.utime_sample = int(t_sample * 1e6)
         self.seq += 1
         msg.seq = self.seq
-        msg.volts = 0.2 + 0.5 * force_n
-        msg.raw = int(msg.volts / 4.096 * 32768)
+        msg.volts = DEFAULT_OFFSET_V + DEFAULT_SENSITIVITY_V_PER_N * force_n
+        msg.raw = int(msg.volts / FULL_SCALE_V[1] * 32768)  # at the sampler's +-4.096 V
         msg.force_n = force_n
         msg.status = 0
         msg.source_id = self.source_id

@@ -198,8 +198,9 @@ class Supervisor:
         """Time-driven work: watchdogs, the trial's time cap, keep-alive, WORKFLOW at 10 Hz."""
         now = self.now
         if self.state.phase not in STOPPED and self.state.phase is not Phase.IDLE:
-            if self.check_watchdogs():
-                pass
+            tripped = self.check_watchdogs()
+            if tripped:
+                pass  # stopped and retracting: nothing more this step
             elif (
                 self.trial_start is not None
                 and now - self.trial_start > self.cfg.limits.max_trial_time_s
