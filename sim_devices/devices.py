@@ -25,6 +25,10 @@ from sim_devices.loadcell import DEFAULT_OFFSET_V, DEFAULT_SENSITIVITY_V_PER_N
 if TYPE_CHECKING:
     from sim_devices.world import World
 
+# The shunt-calibration resistor's step as its certificate states it (as if 0.5 N were added):
+# larger than any press force, so a gain that is 5 % off moves the reading 25 mN (12 x the noise).
+SHUNT_N = 0.5
+
 LOADCELL_DEFAULTS: dict[str, float] = {
     "noise_v_rms": 0.001,
     "drift_v_per_s": 5e-6,
@@ -54,9 +58,17 @@ class SensorOutput:
         self.sensitivity_v_per_n = cell.sensitivity_v_per_n
         self.offset_v = cell.offset_v
         self._held: float | None = None  # the output a stuck_sensor fault froze
+        self.shunt_n = SHUNT_N  # the certificate's force equivalent of the shunt resistor
+        self.shunt_in = False
+
+    def shunt_line(self) -> SimShuntLine:
+        """The switch of this cell's shunt-calibration resistor (ards.sampler.shunt.ShuntLine)."""
+        return SimShuntLine(self)
 
     def volts(self, t: float) -> float:
         v = float(self.loadcell.volts(t))
+        if self.shunt_in:  # across a bridge arm: inside the cell, before the output stage
+            v += self.sensitivity_v_per_n * self.shunt_n
         faults = self.world.faults
         if not faults.specs:
             return v
@@ -73,6 +85,16 @@ class SensorOutput:
             return self._held
         self._held = None
         return v
+
+
+class SimShuntLine:
+    """The sampler's GPIO output that switches the shunt resistor in, as the sim wires it."""
+
+    def __init__(self, output: SensorOutput) -> None:
+        self.output = output
+
+    def set(self, on: bool) -> None:
+        self.output.shunt_in = bool(on)
 
 
 def make_force_output(world: World, **loadcell_kwargs: Any) -> SensorOutput:

@@ -154,7 +154,11 @@ ACCEPTED_MEANS = {
     ),
     validate.sampler_command: (
         "sampler_command_t",
-        lambda m: 1 <= m.command <= 4 and (m.command != 4 or 0 < m.arg < math.inf),
+        lambda m: (
+            1 <= m.command <= 5
+            and (m.command != 4 or 0 < m.arg < math.inf)
+            and (m.command != 5 or m.arg in (0.0, 1.0))
+        ),
     ),
     validate.vision_command: ("vision_command_t", lambda m: 1 <= m.command <= 3),
 }

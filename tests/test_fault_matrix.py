@@ -77,3 +77,32 @@ def test_a_drifting_zero_before_contact_stops_the_press(windows: dict) -> None:
     r = fm.run_one("force_drift", "press_attached", a + 0.2)  # in the air, descending
     assert r.tripped and "drift" in r.trip_reason
     assert r.safe(CFG), r
+
+
+def test_a_gain_error_from_the_start_stops_the_first_touch_off(windows: dict) -> None:
+    """Half the gain before any touch: the shunt resistor's step reads half, before contact."""
+    a, _ = windows["touch_off"][0]
+    r = fm.run_one("gain_error", "touch_off", a - 1.0, horizon_s=5.0)
+    assert r.tripped and "gain check failed" in r.trip_reason, r
+    assert r.true_peak_n < 0.01  # stopped in the air
+    assert r.delay_s is not None and r.delay_s <= 3 * SAMPLE_PERIOD_S
+
+
+def test_a_gain_error_during_a_press_descent_stops_it_in_the_air(windows: dict) -> None:
+    a, _ = windows["press_attached"][0]
+    r = fm.run_one("gain_error", "press_attached", a + 0.5, horizon_s=5.0)
+    assert r.tripped and "gain check failed" in r.trip_reason, r
+    assert r.safe(CFG), r
+    assert r.delay_s is not None and r.delay_s <= 3 * SAMPLE_PERIOD_S
+
+
+def test_a_gain_error_in_contact_is_told_from_a_crack_and_stops_the_press(windows: dict) -> None:
+    """The unsafe run of the first matrix: half the gain with the tip on an attached flap,
+    late in the press (about 0.3 N): the reading falls, the press stops and switches the
+    resistor out, and the reading moves by half its step. (Early in contact the reading falls
+    below the air zero at once: the below-zero check stops it.)"""
+    onset = windows["press_attached"][1][1] - 0.04
+    r = fm.run_one("gain_error", "press_attached", onset, horizon_s=5.0)
+    assert r.tripped and "switched out in contact" in r.trip_reason, r
+    assert r.safe(CFG), r
+    assert r.delay_s is not None and r.delay_s <= 3 * SAMPLE_PERIOD_S

@@ -250,3 +250,15 @@ def test_feed_slows_in_proportion_when_the_thrust_is_over_its_target() -> None:
         if c.mode == ArmCommand.MODE_MOVE_TO and c.spindle_on
     ]
     assert cutting and all(v == pytest.approx(feed * 0.8 / 1.6, rel=0.05) for v in cutting)
+
+
+def test_a_required_gain_check_without_a_shunt_line_stops_before_the_first_touch() -> None:
+    # The fake rig's sampler reports no shunt-calibration line (no SAMPLER_STATUS at all).
+    cfg = fast_config()
+    cfg.safety.gain_check = "required"
+    rig = FakeRig(cfg=cfg, egg=FakeEgg(initial_fraction=1.0))
+    assert rig.run_trial(60) == "aborted"
+    assert 'gain_check = "required"' in rig.sup.trip_reason
+    assert "touch-off" in rig.sup.trip_reason
+    assert not rig.sup.touch_stiffness  # no touch was made
+    # "auto" (the default) goes on without one: the existing trials above.

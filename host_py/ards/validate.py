@@ -113,6 +113,13 @@ def force_sample(msg: Any) -> str | None:
     )
 
 
+def sampler_status(msg: Any) -> str | None:
+    """SAMPLER_STATUS, the part the supervisor uses: the shunt step finite, not negative."""
+    if not (math.isfinite(msg.shunt_n) and 0 <= msg.shunt_n <= MAX_ABS_FORCE_N):
+        return f"shunt_n {msg.shunt_n!r} N is not a shunt step (0..{MAX_ABS_FORCE_N:g})"
+    return None
+
+
 def arm_state(msg: Any) -> str | None:
     """ARM_STATE: a finite tip and velocity within reach, a known mode; any fault code stands
     (an unknown fault is still a fault, and trips). The fault message is clipped."""
@@ -163,6 +170,9 @@ def sampler_command(msg: Any) -> str | None:
         rate = msg.arg
         if not (math.isfinite(rate) and 0 < rate <= MAX_RATE_HZ):
             reason = f"set_rate {rate!r} /s is not a rate (0 < rate <= {MAX_RATE_HZ:g})"
+    shunt = message_class("sampler_command_t").COMMAND_SHUNT
+    if reason is None and msg.command == shunt and msg.arg not in (0.0, 1.0):
+        reason = f"shunt {msg.arg!r}: 1 (in) or 0 (out)"
     return reason
 
 

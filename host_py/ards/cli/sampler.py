@@ -33,6 +33,7 @@ from ards.sampler.config import (
 from ards.sampler.core import Sampler
 from ards.sampler.factory import SimOptions, build_source, parse_faults
 from ards.sampler.node_source import NodeSource
+from ards.sampler.shunt import GpiodShuntLine
 
 
 def i2c_address(text: str) -> int:
@@ -61,6 +62,11 @@ CONFIG_OPTIONS: dict[str, dict[str, Any]] = {
     "gpio_chip": {"help": "GPIO chip of the ALERT/RDY line (default /dev/gpiochip0)"},
     "gpio_line": {"type": int, "help": "GPIO line offset of ALERT/RDY (default 17)"},
     "sensitivity": {"type": float, "help": "load cell sensitivity at the ADC, V/N (default 0.5)"},
+    "shunt_n": {"type": float, "help": "the shunt resistor's certified step, N (default 0.5)"},
+    "shunt_gpio_line": {
+        "type": int,
+        "help": "GPIO line that switches the shunt resistor in (default -1: not wired)",
+    },
     "offset": {"type": float, "help": "ADC input voltage at zero force, V (default 0.2)"},
     "can_interface": {"help": "python-can interface (default socketcan)"},
     "can_channel": {"help": "python-can channel (default can0)"},
@@ -135,7 +141,13 @@ def run(args: argparse.Namespace) -> int:
     if config.realtime_priority:
         set_realtime(config.realtime_priority, "sampler")
     bus = Bus.from_args(args, clock=time.monotonic, key_file=config.key_file)
-    sampler = Sampler(source, bus, config, clock=time.monotonic)
+    shunt = None
+    if config.shunt_gpio_line >= 0:
+        try:
+            shunt = GpiodShuntLine(config.gpio_chip, config.shunt_gpio_line)
+        except RuntimeError as exc:
+            raise CliError(str(exc)) from None
+    sampler = Sampler(source, bus, config, clock=time.monotonic, shunt=shunt)
 
     stop = {"flag": False}
 

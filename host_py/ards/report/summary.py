@@ -56,6 +56,8 @@ class TrialSummary:
     wall_time_s: float
     message: str
     case: int | None = None
+    # The highest reading in the baseline, where the tip touches the shell only to find it.
+    max_touch_force_n: float = 0.0
     timeline: list[PhaseSpan] = field(default_factory=list)
     palpation: list[PalpationRound] = field(default_factory=list)
     extra: dict[str, Any] = field(default_factory=dict)
@@ -127,6 +129,11 @@ def summarise(
         if s.phase == "palpation":
             in_palp |= (rec.force_t >= t0 + s.start_s) & (rec.force_t < t0 + s.end_s)
     fp = np.abs(rec.force_n[in_palp])
+    in_base = np.zeros(rec.force_t.shape, dtype=bool)
+    for s in spans:
+        if s.phase == "baseline":
+            in_base |= (rec.force_t >= t0 + s.start_s) & (rec.force_t < t0 + s.end_s)
+    fb = np.abs(rec.force_n[in_base])
     v = verdict or {}
     end_msg = stopped[0].message if stopped else (last.message if last is not None else "")
     return TrialSummary(
@@ -145,6 +152,7 @@ def summarise(
         average_completion=float(last.average_completion) if last is not None else 0.0,
         max_force_n=round(float(f.max()), 4) if f.size else 0.0,
         max_palpation_force_n=round(float(fp.max()), 4) if fp.size else 0.0,
+        max_touch_force_n=round(float(fb.max()), 4) if fb.size else 0.0,
         wall_time_s=round(wall_time_s, 3),
         message=end_msg if phase is not None else "",
         timeline=spans,
@@ -171,6 +179,7 @@ def summary_from_dict(d: dict[str, Any]) -> TrialSummary:
         average_completion=float(d.get("average_completion", 0.0)),
         max_force_n=float(d.get("max_force_n", 0.0)),
         max_palpation_force_n=float(d.get("max_palpation_force_n", 0.0)),
+        max_touch_force_n=float(d.get("max_touch_force_n", 0.0)),
         wall_time_s=float(d.get("wall_time_s", 0.0)),
         message=d.get("message", ""),
         case=d.get("case"),

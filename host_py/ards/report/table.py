@@ -114,6 +114,9 @@ def campaign_figures(summaries: list[TrialSummary]) -> dict[str, Any]:
         "cases": {k: (v / n if n else 0.0) for k, v in counts.items()},
         "case_counts": counts,
         "outcomes": outcomes,
+        # The peaks over the campaign: a touch-off's (bound 0.15 N) and a press's (0.40 N).
+        "max_touch_force_n": max((s.max_touch_force_n for s in summaries), default=0.0),
+        "max_palpation_force_n": max((s.max_palpation_force_n for s in summaries), default=0.0),
     }
 
 
@@ -154,6 +157,11 @@ def sweep_table(columns: list[tuple[str, dict[str, Any]]]) -> str:
     ]
     for k, name in CASE_NAMES.items():
         rows.append([f"case {k}: {name}", *(case(f, str(k)) for _, f in cols)])
+    for key, name in (
+        ("max_touch_force_n", "peak touch-off force"),
+        ("max_palpation_force_n", "peak press force"),
+    ):
+        rows.append([name, *(f"{f[key]:.3f} N" if key in f else "–" for _, f in cols)])
     if any(f.get("errors") for _, f in columns):
         rows.append(["errors (not in the ratios)", *(str(f.get("errors", 0)) for _, f in cols)])
         rows[-1][-1] = ""

@@ -56,8 +56,10 @@ DETECTABLE: dict[str, str] = {
     "force_rail": "as stuck_sensor, once the true force passes the rail (flat codes)",
     "force_drift": "not by a single sample: bounded by the zero-drift check in the air and the "
     "below-zero check",
-    "gain_error": "not from the rig's measurements (a wrong gain looks like a softer specimen): "
-    "bounded by the press's travel limit and the arm-side hard limit",
+    "gain_error": "the first sample with the shunt-calibration resistor in after the onset (a "
+    "touch or a press switches it in: a gain g moves the reading by (g - 1) x its step; in "
+    "contact a fall makes the press stop and switch it out); while drilling, not from the "
+    "rig's measurements: bounded by the hard limit on the reading",
     "force_spike": "not a hazard: the reading rises, the true force does not",
     "second_sampler": "the first FORCE sample of another identity (signed with this rig's key: "
     "another rig's key is refused by authentication before this check)",
@@ -283,6 +285,10 @@ def _detectable(fault: str, onset: float, rec: _Recorder, cfg: WorkflowConfig) -
     if fault in ("stuck_sensor", "force_rail"):
         return next(
             (t for t, st, _ in rec.force if t >= onset and st & ForceSample.STATUS_STUCK), None
+        )
+    if fault == "gain_error":
+        return next(
+            (t for t, st, _ in rec.force if t >= onset and st & ForceSample.STATUS_SHUNT), None
         )
     if fault == "second_sampler":
         return next((t for t, _, sid in rec.force if t >= onset and sid != ours), None)

@@ -37,6 +37,7 @@ import numpy as np
 from ards import channels
 from ards.channels import message_class
 from ards.lcm_bus import Bus
+from ards.runtime.deferred_bus import DeferredPublisher
 from ards.runtime.recorder import EventLogRecorder
 from ards.workflow import Supervisor, WorkflowConfig
 from ards.workflow.machine import Phase
@@ -121,7 +122,9 @@ class LockstepTrial:
         self.clock = SimClock(self.world.t)
         self.tick_s = 1.0 / self.world.config.physics_hz
         self.bus = Bus("memq://", "", clock=self.clock)
-        self.world.attach_bus(self.bus, foreign_with_physics=False)
+        # The arm's ARM_STATE reaches the bus when the clock reaches its stamp (see the module).
+        self._world_bus = DeferredPublisher(self.bus, self.clock)
+        self.world.attach_bus(self._world_bus, foreign_with_physics=False)
         self._tmp = tempfile.TemporaryDirectory(prefix="ards-lockstep-")
         self.log_path = Path(log_path) if log_path else Path(self._tmp.name) / "trial.lcmlog"
         self.recorder = EventLogRecorder(self.bus, self.log_path, self.clock)
@@ -160,7 +163,10 @@ class LockstepTrial:
         chip = make_ads1115(self.world, osc, clock=self.clock, sleep=lambda s: None)
         cell = chip.loadcell
         scfg = SamplerConfig(
-            source="sim", sensitivity=cell.sensitivity_v_per_n, offset=cell.offset_v
+            source="sim",
+            sensitivity=cell.sensitivity_v_per_n,
+            offset=cell.offset_v,
+            shunt_n=cell.shunt_n,
         )
         source = Ads1115Source(
             chip,
@@ -177,7 +183,9 @@ class LockstepTrial:
         self.chip = chip
         # The identity comes from the seed, so that a trial (and its log) is reproducible.
         sampler_id = int(np.random.default_rng([self.seed, 0x51D]).integers(1, 2**62))
-        sampler = Sampler(source, self.bus, scfg, clock=self.clock, source_id=sampler_id)
+        sampler = Sampler(
+            source, self.bus, scfg, clock=self.clock, source_id=sampler_id, shunt=cell.shunt_line()
+        )
         sampler.start()
         return sampler
 
@@ -215,6 +223,8 @@ class LockstepTrial:
     def _drain_then_set(self, t: float) -> None:
         self.bus.drain()  # deliver what the last conversion published at its own time
         self.clock.set(t)
+        self._world_bus.release()
+        self.bus.drain()
         # A conversion is due now: a FORCE stream that stopped is seen at the sample period's
         # resolution (the rig's supervisor loop wakes on every sample or its deadline).
         self.supervisor.check_watchdogs()
@@ -240,6 +250,7 @@ class LockstepTrial:
         t_a = pc()
         self.sampler.step_until(t1, self._drain_then_set)
         self.clock.set(t1)
+        self._world_bus.release()
         self.world.foreign_sampler.step(t1)  # another rig's sampler, if a fault makes one
         self.bus.drain()
         t_b = pc()

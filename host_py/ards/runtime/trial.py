@@ -114,6 +114,7 @@ def run_trial(
             "palpation_share": d["palpation_share"],
             "drilling_cycles": d["drilling_cycles"],
             "max_palpation_force_n": d["max_palpation_force_n"],
+            "max_touch_force_n": d["max_touch_force_n"],
             "message": d["message"],
             "report": str(out / "report.md"),
             "log": str(out / "trial.lcmlog"),

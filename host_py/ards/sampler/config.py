@@ -33,6 +33,10 @@ class SamplerConfig:
     # Calibration: force_n = (volts - offset) / sensitivity - tare
     sensitivity: float = 0.5  # V/N
     offset: float = 0.2  # V at zero force
+    # Shunt calibration: the certified force equivalent of the shunt resistor's step (the load
+    # cell's certificate) and the GPIO output that switches it in; -1: no shunt line wired.
+    shunt_n: float = field(default=0.5, metadata={"min": 0.0})
+    shunt_gpio_line: int = field(default=-1, metadata={"min": -1})
     # Sensor node (firmware_proto): on CAN, or on a serial port (UART, Transport 2)
     can_interface: str = "socketcan"
     can_channel: str = "can0"

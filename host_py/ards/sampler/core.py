@@ -17,6 +17,7 @@ from ards import channels, validate
 from ards.lcm_bus import Bus
 from ards.sampler.config import SamplerConfig
 from ards.sampler.plausibility import StuckDetector
+from ards.sampler.shunt import SWITCHING_SAMPLES, ShuntLine
 from ards.sampler.source import Reading, Source
 
 # The status bits (force_sample_t.STATUS_*), states (sampler_status_t.STATE_*) and commands
@@ -64,11 +65,17 @@ class Sampler:
         config: SamplerConfig | None = None,
         clock: Callable[[], float] = time.monotonic,
         source_id: int | None = None,
+        shunt: ShuntLine | None = None,
     ) -> None:
         """``source_id``: this sampler's identity in every FORCE and SAMPLER_STATUS; a fresh
         random one per start of the process unless given (the lockstep runtime derives it from
-        the seed, so a trial is reproducible)."""
+        the seed, so a trial is reproducible). ``shunt``: the load cell's shunt-calibration
+        switch (None: not wired; SAMPLER_STATUS then says ``shunt_n`` 0)."""
         self.source = source
+        self.shunt = shunt
+        self.shunt_in = False
+        self._switching = 0  # samples still to flag STATUS_SWITCHING after a switch
+        self._last_force_n = 0.0
         self.source_id = source_id if source_id is not None else _boot_identity()
         self.bus = bus
         self.config = config or SamplerConfig()
@@ -108,6 +115,8 @@ class Sampler:
 
     def close(self) -> None:
         self.stop()
+        if self.shunt_in:
+            self._switch_shunt(False)
         self._stopped_by_command = True  # the last status says "stopped"
         self.publish_status()
         self.bus.unsubscribe(self._cmd_sub)
@@ -229,13 +238,25 @@ class Sampler:
             status |= cls.STATUS_GAP_BEFORE
         if self.stuck.observe(r.raw):
             status |= cls.STATUS_STUCK
+        force_n = force_untared - self.tare_n
+        if self._switching:
+            # This conversion mixes both states of the resistor: it repeats the last force so a
+            # reader that ignores the flag sees no spike, and says so.
+            self._switching -= 1
+            status |= cls.STATUS_SWITCHING
+            force_n = self._last_force_n
+        elif self.shunt_in:
+            # The certified step comes off: with the gain right the force reads as without it.
+            status |= cls.STATUS_SHUNT
+            force_n -= self.config.shunt_n
+        self._last_force_n = force_n
         msg = cls()
         msg.utime = int(self.clock() * 1e6)
         msg.utime_sample = int(r.t_read * 1e6)
         msg.seq = self._seq
         msg.raw = r.raw
         msg.volts = r.volts
-        msg.force_n = force_untared - self.tare_n
+        msg.force_n = force_n
         msg.status = status
         msg.source_id = self.source_id
         self.bus.publish(channels.FORCE, msg)
@@ -243,9 +264,11 @@ class Sampler:
         self._window.append((r.t_read, self._seq))
         while self._window and self._window[0][0] < r.t_read - RATE_WINDOW_S:
             self._window.popleft()
-        self._recent.append((r.t_read, force_untared, r.raw))
+        if not status & (cls.STATUS_SHUNT | cls.STATUS_SWITCHING):
+            # A tare's window holds only readings without the shunt resistor's step.
+            self._recent.append((r.t_read, force_untared, r.raw))
         window = max(self.config.tare_seconds, 0)
-        if self._floor_pending and r.t_read - self._recent[0][0] >= window * 0.99:
+        if self._floor_pending and self._recent and r.t_read - self._recent[0][0] >= window * 0.99:
             self._floor_pending = not self._measure_noise_floor()
         while self._recent and self._recent[0][0] < r.t_read - window:
             self._recent.popleft()
@@ -306,6 +329,7 @@ class Sampler:
         floor = self.stuck.floor
         msg.noise_codes_rms = floor.codes_rms if floor is not None else 0.0
         msg.stuck_run_codes = floor.run_codes if floor is not None else 0
+        msg.shunt_n = float(self.config.shunt_n) if self.shunt is not None else 0.0
         if why == self.message:
             self.message = ""  # a command's answer is reported once
         auth = self._auth_status()
@@ -337,7 +361,9 @@ class Sampler:
         if self.refusals.refused(channels.SAMPLER_COMMAND, reason):
             self.message = f"command refused: {reason}"
         elif msg.command == commands.COMMAND_TARE:
-            if not self._recent:
+            if self.shunt_in:
+                self.message = "tare refused: the shunt-calibration resistor is in"
+            elif not self._recent:
                 self.message = "tare refused: no samples in the tare window"
             else:
                 self.tare_n = sum(f for _, f, _ in self._recent) / len(self._recent)
@@ -357,7 +383,19 @@ class Sampler:
             else:
                 self._window.clear()
                 self.message = f"rate set to {msg.arg:g} /s"
+        elif msg.command == commands.COMMAND_SHUNT:
+            self._switch_shunt(bool(msg.arg))
         self.publish_status()
+
+    def _switch_shunt(self, on: bool) -> None:
+        if self.shunt is None:
+            self.message = "shunt refused: no shunt-calibration line is wired"
+            return
+        if on != self.shunt_in:
+            self.shunt.set(on)
+            self.shunt_in = on
+            self._switching = SWITCHING_SAMPLES
+        self.message = f"shunt {'in' if on else 'out'}"
 
     def summary(self) -> dict[str, Any]:
         state, why = self.state()

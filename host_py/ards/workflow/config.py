@@ -192,6 +192,14 @@ class SafetyConfig:
     # A FORCE source not heard for this long has gone; another identity after that is a
     # restarted sampler (picked up while idle), before it a second source on the channel.
     source_quiet_s: float = field(default=0.5, metadata=POSITIVE)
+    # The gain check with the load cell's shunt-calibration resistor (ards.sampler.shunt):
+    # "auto" where the sampler has a shunt line, "required" (no touch or press without one),
+    # "off". The resistor's step must read as its certificate says within gain_tolerance.
+    gain_check: str = field(default="auto", metadata={"choices": ("auto", "required", "off")})
+    gain_tolerance: float = field(default=0.05, metadata={"min": 0.001, "max": 0.5})
+    # With the resistor in and the tip in contact, a fall of the reading this large makes the
+    # press stop and switch the resistor out and in again: a crack, or a gain that changed, N.
+    gain_drop_n: float = field(default=0.02, metadata=POSITIVE)
 
     @property
     def force_timeout_s(self) -> float:

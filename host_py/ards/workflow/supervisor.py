@@ -45,6 +45,7 @@ from ards.lcm_bus import Bus
 from ards.planner import Path, TrajectoryPlanner, sample_points
 from ards.workflow.arm import ArmLink, FloorViolation
 from ards.workflow.config import WorkflowConfig
+from ards.workflow.gain_check import LEVEL_SAMPLES, ShuntState, gain_of
 from ards.workflow.machine import (
     ACTIVE,
     DRILLING_PHASES,
@@ -140,6 +141,8 @@ class Supervisor:
         # press is, for the checks that stop it on any sample the sampler cannot vouch for.
         self._pressing: str | None = None
         self.touch_stiffness: list[float] = []  # N/mm, one per touch-off that measured it
+        self.shunt = ShuntState(bus, clock)
+        self._no_shunt_noted = False
         self.deflection: Any = None  # latest deflection_t
         self._deflection_count = 0
         self._exception_streak = 0
@@ -156,6 +159,7 @@ class Supervisor:
         self._last_workflow = -math.inf
         self._dirty = True
         bus.subscribe(channels.FORCE, self._on_force)
+        bus.subscribe(channels.SAMPLER_STATUS, self._on_sampler_status)
         bus.subscribe(channels.DEFLECTION, self._on_deflection)
         bus.subscribe(channels.ARM_STATE, self._on_arm_state)
         bus.subscribe(channels.SUPERVISOR_COMMAND, self._on_command)
@@ -238,6 +242,8 @@ class Supervisor:
             if reason and self.state.phase not in STOPPED:
                 self._trip(reason)
             return  # another source's sample is never used
+        if not self.shunt.on_force(msg):
+            return  # the shunt resistor switched during this conversion: not a force
         self.force_n = float(msg.force_n)
         self._force_hist.append((msg.utime_sample * 1e-6, self.force_n))
         if reason is None and self.safety.armed:
@@ -272,11 +278,24 @@ class Supervisor:
             return f"FORCE sample flagged {'+'.join(flags)} during a {self._pressing}: stopped"
         below = self._air_zero - self.force_n
         if self._air_zero_taken and below > self.cfg.safety.max_below_zero_n:
+            if msg.status & ForceSample.STATUS_SHUNT and self.shunt.available:
+                return (
+                    f"gain check failed: with the shunt resistor in, the reading fell "
+                    f"{below:.3f} N below the air zero (a gain of "
+                    f"{gain_of(-below, self.shunt.shunt_n):.2f})"
+                )
             return (
                 f"force reads {below:.3f} N below the air zero (more than "
                 f"{self.cfg.safety.max_below_zero_n:g} N): a drifting or miscalibrated sensor"
             )
         return None
+
+    def _on_sampler_status(self, msg: Any) -> None:
+        if self._refuse(channels.SAMPLER_STATUS, validate.sampler_status(msg)):
+            return
+        known = self.safety.sources.source_id
+        if known is None or msg.source_id == known:
+            self.shunt.on_status(msg)
 
     def _on_arm_state(self, msg: Any) -> None:
         if self._refuse(channels.ARM_STATE, validate.arm_state(msg)):
@@ -625,6 +644,20 @@ class Supervisor:
         zero = self._still_zero(
             self.cfg.palpation.zero_window_s, "the touch-off's zero", m.settle_s
         )
+        what = f"touch-off at ({x:.2f}, {y:.2f}) mm"
+        yield from self._shunt_in(zero, what)
+        try:
+            z = yield from self._touch_descent(x, y, start_z, predicted_z, zero, what)
+        finally:
+            self._shunt_out()
+        yield from self._move((x, y, z + t.start_above_mm), m.approach_speed_mm_s, what="lift")
+        return z
+
+    def _touch_descent(
+        self, x: float, y: float, start_z: float, predicted_z: float, zero: float, what: str
+    ) -> Activity:
+        """The touch-off's descent until contact and rest; returns the contact's tip z."""
+        t, m = self.cfg.touch_off, self.cfg.motion
         low = max(start_z - t.max_travel_mm, t.z_min_mm)
         self.arm.move_to((x, y, low), t.speed_mm_s)
         slow = False
@@ -638,6 +671,7 @@ class Supervisor:
             if abs(f) + rise >= t.contact_force_n:
                 break
             self._check_air_drift("touch-off")
+            self._check_gain_in_air(f, what)
             if not slow and self.arm.tip_now()[2] <= predicted_z:
                 self.arm.move_to((x, y, low), t.contact_speed_mm_s)
                 slow = True
@@ -661,7 +695,6 @@ class Supervisor:
         k = _stiffness(contact)
         if k is not None:
             self.touch_stiffness.append(k)
-        yield from self._move((x, y, z + t.start_above_mm), m.approach_speed_mm_s, what="lift")
         return z
 
     def _still_zero(self, window_s: float, what: str, still_s: float | None = None) -> float:
@@ -818,6 +851,25 @@ class Supervisor:
         yield from self._lift_and_travel(sp.x_mm, sp.y_mm, s + p.start_above_mm, s + p.retract_mm)
         yield from self._sleep(m.settle_s)
         zero = self._still_zero(p.zero_window_s, "the press's zero", m.settle_s)
+        what = f"palpation point {j + 1}"
+        yield from self._shunt_in(zero, what)
+        try:
+            result, reason, f = yield from self._press_descent(j, sp, s, zero, what)
+        finally:
+            self._shunt_out()
+        z_end = self.arm.tip[2]
+        d_end = self.deflection.d_mean_mm if self.deflection is not None else math.nan
+        yield from self._wait_still("palpation")
+        self._pressing = None
+        yield from self._move((sp.x_mm, sp.y_mm, s + p.retract_mm), m.approach_speed_mm_s)
+        return PressResult(self.state.palpation_round, sp, result, f, d_end, z_end, reason)
+
+    def _press_descent(
+        self, j: int, sp: StrategicPoint, s: float, zero: float, what: str
+    ) -> Activity:
+        """The press from its start above the surface until a decision; returns (result,
+        reason, the force at the decision)."""
+        p, m = self.cfg.palpation, self.cfg.motion
         bottom_z = max(s - p.max_press_depth_mm, self.arm.floor(sp.x_mm, sp.y_mm))
         bottom = (sp.x_mm, sp.y_mm, bottom_z)
         began = self.now
@@ -827,16 +879,32 @@ class Supervisor:
         deadline = began + (s + p.start_above_mm - bottom_z) / p.speed_mm_s * 1.5 + 5.0
         self._pressing = "palpation press"
         contact: _ContactSpan | None = None  # the force's span since the first contact
+        recent: deque[float] = deque(maxlen=4)  # the last forces in contact, for a fall
         while True:
             f = self.force_n - zero
             if contact is None:
                 if abs(f) >= self.cfg.touch_off.contact_force_n:
                     contact = _ContactSpan(self.arm.tip_now()[2])
                 else:
-                    self._check_air_drift(f"palpation point {j + 1}")
+                    self._check_air_drift(what)
+                    self._check_gain_in_air(f, what)
             if contact is not None:
                 contact.add(abs(f))
                 self._check_force_follows(contact, j)
+                if (
+                    self.shunt.commanded_in
+                    and recent
+                    and max(recent) - f > self.cfg.safety.gain_drop_n
+                ):
+                    # A crack, or the gain fell: stop, and let the resistor tell them apart.
+                    self.arm.stop()
+                    paused = self.now
+                    yield from self._reverify_gain(what)
+                    recent.clear()
+                    deadline += self.now - paused
+                    self.arm.move_to(bottom, p.speed_mm_s)
+                    continue
+                recent.append(f)
             # The limit is judged on the force the arm will have reached by the time it stops:
             # this sample plus its rise over the stop lead (the arm's latency and one step).
             rise = max(self._force_slope(0.04) * math.copysign(1.0, f), 0.0) * p.stop_lead_s
@@ -859,12 +927,74 @@ class Supervisor:
             if self.now > deadline:
                 raise ActivityError(f"palpation point {j + 1}: press did not end in time")
             yield
-        z_end = self.arm.tip[2]
-        d_end = self.deflection.d_mean_mm if self.deflection is not None else math.nan
-        yield from self._wait_still("palpation")
-        self._pressing = None
-        yield from self._move((sp.x_mm, sp.y_mm, s + p.retract_mm), m.approach_speed_mm_s)
-        return PressResult(self.state.palpation_round, sp, result, f, d_end, z_end, reason)
+        return result, reason, f
+
+    # --- the gain check (ards.workflow.gain_check) ------------------------------------------
+    def _shunt_in(self, zero: float, what: str) -> Activity:
+        """Switch the load cell's shunt resistor in and check that its certified step reads
+        as certified (the sampler takes it off: the reading must stay at ``zero``)."""
+        mode = self.cfg.safety.gain_check
+        if mode == "off":
+            return
+        if not self.shunt.available:
+            if mode == "required":
+                raise ActivityError(
+                    f'{what}: safety.gain_check = "required", but the sampler has no '
+                    "shunt-calibration line (SAMPLER_STATUS shunt_n = 0)"
+                )
+            if not self._no_shunt_noted:
+                log.warning(
+                    "the sampler has no shunt-calibration line: touches and presses go "
+                    "without a gain check"
+                )
+                self._no_shunt_noted = True
+            return
+        self.shunt.switch(True)
+        deadline = self.now + 0.5
+        while not self.shunt.settled():
+            self._check_gain_in_air(self.force_n - zero, what)  # a large error: at once
+            if self.now > deadline:
+                raise ActivityError(f"{what}: the sampler did not switch the shunt resistor in")
+            yield
+        self._check_gain(self.shunt.level() - zero, what, "switched in")
+
+    def _shunt_out(self) -> None:
+        if self.shunt.commanded_in:
+            self.shunt.switch(False)
+
+    def _check_gain(self, move: float, what: str, when: str) -> None:
+        """``move``: the reading's move at a switch of the resistor, as at switching it in."""
+        tol, step = self.cfg.safety.gain_tolerance, self.shunt.shunt_n
+        if abs(move) > tol * step:
+            raise ActivityError(
+                f"{what}: gain check failed: with the shunt resistor {when}, the reading "
+                f"moved {move * 1e3:+.1f} mN for its certified {step:g} N step (a gain of "
+                f"{gain_of(move, step):.3f}; tolerance {tol:.0%})"
+            )
+
+    def _check_gain_in_air(self, f: float, what: str) -> None:
+        """With the resistor in and the tip in the air, a gain g reads (g - 1) x the step."""
+        if self.shunt.commanded_in and f < -self.cfg.safety.gain_tolerance * self.shunt.shunt_n:
+            self._check_gain(f, what, "in and the tip in the air")
+
+    def _reverify_gain(self, what: str) -> Activity:
+        """In contact, the arm stopping: switch the resistor out and in again. With a gain g
+        the reading moves by (1 - g) x the step at the switch, whatever the force."""
+        n = LEVEL_SAMPLES // 2
+        yield from self._wait_still(what)
+        yield from self._wait(
+            lambda: self.shunt.settled(n), 0.5, f"{what}: no samples with the shunt resistor in"
+        )
+        level_in = self.shunt.level(n)
+        self.shunt.switch(False)
+        yield from self._wait(
+            lambda: self.shunt.settled(n), 0.5, f"{what}: the sampler did not switch it out"
+        )
+        self._check_gain(level_in - self.shunt.level(n), what, "switched out in contact")
+        self.shunt.switch(True)
+        yield from self._wait(
+            lambda: self.shunt.settled(n), 0.5, f"{what}: the sampler did not switch it in"
+        )
 
     def _check_force_follows(self, contact: _ContactSpan, j: int) -> None:
         """Past the first contact the force must move with the tip's advance: its span since

@@ -1,0 +1,82 @@
+"""The supervisor's side of the shunt-calibration gain check (see ards.sampler.shunt).
+
+A wrong gain cannot be seen in the force alone: half the gain reads like a specimen half as
+stiff. The load cell's shunt resistor adds a certified step, and the sampler takes that step
+off again: with the gain right, switching the resistor in leaves the reading where it was.
+With a gain g the reading moves by (g - 1) x the step, so before a touch or a press the check
+sees a wrong gain; while the resistor stays in, a gain that changes moves the reading by
+(1 - g) x (force + step), which the press cannot tell from a crack until it stops the arm and
+switches the resistor out: the reading then moves by (1 - g) x the step.
+
+``ShuntState`` follows what the sampler reports; the supervisor's activities use it.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+from ards import channels
+from ards.channels import message_class
+from ards.lcm_bus import Bus
+
+ForceSample = message_class("force_sample_t")
+SamplerCommand = message_class("sampler_command_t")
+
+# Clean samples averaged for a level: 8 (62 ms at 128 /s) takes the noise to 0.7 mN.
+LEVEL_SAMPLES = 8
+
+
+class ShuntState:
+    """The sampler's shunt line as FORCE and SAMPLER_STATUS show it, and its switching."""
+
+    def __init__(self, bus: Bus, clock: Callable[[], float]) -> None:
+        self.bus = bus
+        self.clock = clock
+        self.shunt_n = 0.0  # the certified step (SAMPLER_STATUS); 0: no line
+        self.commanded_in = False
+        self._in: deque[float] = deque(maxlen=LEVEL_SAMPLES)  # shunt-in forces since switching
+        self._out: deque[float] = deque(maxlen=LEVEL_SAMPLES)  # shunt-out forces since then
+
+    @property
+    def available(self) -> bool:
+        return self.shunt_n > 0
+
+    def on_status(self, msg: Any) -> None:
+        self.shunt_n = float(msg.shunt_n) if msg.shunt_n > 0 else 0.0
+
+    def on_force(self, msg: Any) -> bool:
+        """Note a sample of the trusted source; False if its value is not a force (the
+        resistor switched during its conversion)."""
+        if msg.status & ForceSample.STATUS_SWITCHING:
+            return False
+        shunted = bool(msg.status & ForceSample.STATUS_SHUNT)
+        if shunted == self.commanded_in:  # a sample of the state asked for
+            (self._in if shunted else self._out).append(float(msg.force_n))
+        return True
+
+    def switch(self, on: bool) -> None:
+        """Ask the sampler to switch the resistor in or out; the levels start anew."""
+        self.commanded_in = on
+        self._in.clear()
+        self._out.clear()
+        msg = SamplerCommand()
+        msg.utime = int(self.clock() * 1e6)
+        msg.command = SamplerCommand.COMMAND_SHUNT
+        msg.arg = 1.0 if on else 0.0
+        self.bus.publish(channels.SAMPLER_COMMAND, msg)
+
+    def settled(self, n: int = LEVEL_SAMPLES) -> bool:
+        """``n`` samples of the commanded state since the switch."""
+        return len(self._in if self.commanded_in else self._out) >= n
+
+    def level(self, n: int = LEVEL_SAMPLES) -> float:
+        """The mean force of the last ``n`` samples of the commanded state."""
+        vals = list(self._in if self.commanded_in else self._out)[-n:]
+        return sum(vals) / len(vals) if vals else 0.0
+
+
+def gain_of(move_n: float, shunt_n: float) -> float:
+    """The gain a move of the reading at switching the resistor in implies (1: none)."""
+    return 1.0 + move_n / shunt_n
