@@ -979,22 +979,24 @@ class Supervisor:
 
     def _reverify_gain(self, what: str) -> Activity:
         """In contact, the arm stopping: switch the resistor out and in again. With a gain g
-        the reading moves by (1 - g) x the step at the switch, whatever the force."""
+        the reading moves by (1 - g) x the step at the switch, whatever the force; the level
+        out is compared with the mean of the levels in before and after it, so a force that
+        still creeps (a cracked bridge settling, the flap relaxing) cancels to first order."""
         n = LEVEL_SAMPLES // 2
         yield from self._wait_still(what)
+        levels = []
+        for on in (False, True):
+            yield from self._wait(
+                lambda: self.shunt.settled(n), 0.5, f"{what}: the shunt resistor did not switch"
+            )
+            levels.append(self.shunt.level(n))
+            self.shunt.switch(on)
         yield from self._wait(
-            lambda: self.shunt.settled(n), 0.5, f"{what}: no samples with the shunt resistor in"
+            lambda: self.shunt.settled(n), 0.5, f"{what}: the shunt resistor did not switch"
         )
-        level_in = self.shunt.level(n)
-        self.shunt.switch(False)
-        yield from self._wait(
-            lambda: self.shunt.settled(n), 0.5, f"{what}: the sampler did not switch it out"
-        )
-        self._check_gain(level_in - self.shunt.level(n), what, "switched out in contact")
-        self.shunt.switch(True)
-        yield from self._wait(
-            lambda: self.shunt.settled(n), 0.5, f"{what}: the sampler did not switch it in"
-        )
+        levels.append(self.shunt.level(n))
+        before_in, out, after_in = levels
+        self._check_gain((before_in + after_in) / 2 - out, what, "switched out in contact")
 
     def _check_force_follows(self, contact: _ContactSpan, j: int) -> None:
         """Past the first contact the force must move with the tip's advance: its span since
