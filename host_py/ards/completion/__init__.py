@@ -20,7 +20,13 @@ from ards.completion.calibration import (
     sample_points_mm,
     sample_points_px,
 )
-from ards.completion.dataset import DatasetError, DatasetWriter, Sample, read_dataset
+from ards.completion.dataset import (
+    DatasetError,
+    DatasetWriter,
+    Sample,
+    read_dataset,
+    write_dataset,
+)
 from ards.completion.metrics import band_metrics
 from ards.completion.occlusion import points_clear_of_tool
 from ards.completion.patches import PatchSpec, extract_patches
@@ -43,4 +49,5 @@ __all__ = [
     "sample_angles",
     "sample_points_mm",
     "sample_points_px",
+    "write_dataset",
 ]

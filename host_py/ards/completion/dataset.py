@@ -1,7 +1,7 @@
 """The completion dataset format: a directory of images and one ``annotations.jsonl``.
 
-A lab fills it with its own annotated rig images; the simulator writes the same format
-(``ards completion dataset``). One JSON object per line::
+A lab fills it with its own annotated rig images; ``write_dataset`` writes any source's
+labelled images in it (``ards completion dataset``: the simulator's). One JSON object per line::
 
     {"image": "img_00000.png",              # path relative to the directory
      "points_px": [[x, y], ...],            # the sample points' pixel positions (32 on the rig)
@@ -16,9 +16,10 @@ path works as well as a full 4K frame. ``dataset.json`` (optional) describes how
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -140,3 +141,53 @@ class DatasetWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class LabelledImage(Protocol):
+    """What ``write_dataset`` takes: an image, its points' positions and levels, and its meta
+    (``meta["kind"]``, if there, is counted in the summary)."""
+
+    image: np.ndarray
+    points_px: np.ndarray
+    levels: np.ndarray
+
+    @property
+    def pixels_per_mm(self) -> float: ...
+
+    @property
+    def meta(self) -> dict[str, Any]: ...
+
+
+def write_dataset(
+    out_dir: str | Path,
+    frames: Iterable[LabelledImage],
+    info: dict[str, Any],
+    *,
+    crop_margin_mm: float | None = 2.0,
+    ext: str = ".png",
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Write ``frames`` as a new dataset; ``info`` (how they were made) goes into dataset.json.
+    With ``crop_margin_mm`` the images are crops around the points (that margin beyond them;
+    ``meta["crop_origin_px"]`` says where), else whole frames. ``progress`` gets the count."""
+    info = {**info, "crop_margin_mm": crop_margin_mm, "format": ext.lstrip(".")}
+    kinds: dict[str, int] = {}
+    with DatasetWriter(out_dir, info) as writer:
+        for fr in frames:
+            img, pts = fr.image, fr.points_px
+            origin = [0, 0]
+            if crop_margin_mm is not None:
+                m = crop_margin_mm * fr.pixels_per_mm
+                h, w = img.shape[:2]
+                x0, y0 = (max(0, int(v)) for v in np.floor(pts.min(axis=0) - m))
+                x1 = min(w, int(np.ceil(pts[:, 0].max() + m)))
+                y1 = min(h, int(np.ceil(pts[:, 1].max() + m)))
+                img, pts, origin = img[y0:y1, x0:x1], pts - [x0, y0], [x0, y0]
+            meta = {**fr.meta, "crop_origin_px": origin}
+            writer.add(img, pts, fr.levels, meta, ext)
+            if "kind" in meta:
+                kinds[str(meta["kind"])] = kinds.get(str(meta["kind"]), 0) + 1
+            if progress:
+                progress(writer.count)
+        count = writer.count
+    return {"out": str(out_dir), "images": count, "kinds": kinds, **info}

@@ -13,12 +13,14 @@ along its columns, z up towards the camera.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import cv2
 import numpy as np
+
+from ards.vision.mscs_calibration import MscsCalibration
 
 log = logging.getLogger(__name__)
 
@@ -28,24 +30,13 @@ class CalibrationError(ValueError):
 
 
 @dataclass
-class StereoCalibrationResult:
-    K1: np.ndarray
-    D1: np.ndarray
-    K2: np.ndarray
-    D2: np.ndarray
-    R: np.ndarray
-    T: np.ndarray
-    image_size: tuple[int, int]  # (width, height)
-    T_task_cam: np.ndarray
-    rms_px: float  # stereo RMS reprojection error
-    rms_left_px: float
-    rms_right_px: float
+class StereoCalibrationResult(MscsCalibration):
+    """A calibration (``write_yaml`` writes it, with its RMS error) and how it was obtained."""
+
+    rms_left_px: float = math.nan
+    rms_right_px: float = math.nan
     views_used: list[str] = field(default_factory=list)
     views_skipped: list[str] = field(default_factory=list)
-
-    @property
-    def baseline_mm(self) -> float:
-        return float(np.linalg.norm(self.T))
 
     def summary(self) -> dict[str, object]:
         return {
@@ -58,23 +49,6 @@ class StereoCalibrationResult:
             "views_used": len(self.views_used),
             "views_skipped": self.views_skipped,
         }
-
-    def write_yaml(self, path: str | Path) -> Path:
-        """OpenCV FileStorage YAML, the format ``ards.vision.StereoCalibration.load`` reads."""
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_WRITE)
-        try:
-            for name in ("K1", "D1", "K2", "D2", "R"):
-                fs.write(name, np.asarray(getattr(self, name), np.float64))
-            fs.write("T", np.asarray(self.T, np.float64).reshape(3, 1))
-            fs.write("image_width", int(self.image_size[0]))
-            fs.write("image_height", int(self.image_size[1]))
-            fs.write("T_task_cam", np.asarray(self.T_task_cam, np.float64))
-            fs.write("rms_px", float(self.rms_px))
-        finally:
-            fs.release()
-        return p
 
 
 def board_points(cols: int, rows: int, square_mm: float) -> np.ndarray:
