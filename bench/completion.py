@@ -19,7 +19,7 @@ import numpy as np
 from ards.completion import CompletionRater, default_model_path, sample_points_px
 from ards.completion.patches import extract_patches, to_input
 
-from sim_devices.overview import labelled_frames
+from sim_devices.rendering.labelled_frames import labelled_frames
 
 
 def interleaved(fns: dict[str, object], reps: int) -> dict[str, np.ndarray]:

@@ -24,7 +24,11 @@ import cv2
 import numpy as np
 from ards.vision import DeflectionDetector, DetectorConfig, StereoCalibration
 
-from sim_devices import mscs
+from sim_devices.rendering.drill import DrillBit
+from sim_devices.rendering.groove_scene import GrooveScene
+from sim_devices.rendering.mscs_rig import simulated_calibration
+from sim_devices.rendering.stereo import StereoRenderer
+from sim_devices.rendering.task_grid import TaskGrid
 
 
 def log(msg: str) -> None:
@@ -154,11 +158,11 @@ class StraightforwardDetector:
 
 
 def render_frames(n: int, seed: int, tmp: Path):
-    calib = mscs.simulated_calibration()
+    calib = simulated_calibration()
     path = calib.write_yaml(tmp / "bench_mscs.yaml")
-    grid = mscs.TaskGrid.covering(calib)
-    scene = mscs.GrooveScene()
-    renderer = mscs.StereoRenderer(calib, grid, scene.shell(grid), seed=seed)
+    grid = TaskGrid.covering(calib)
+    scene = GrooveScene()
+    renderer = StereoRenderer(calib, grid, scene.shell(grid), seed=seed)
     initial = renderer.render(scene.colour(grid, seed, drilled=False), noise_sigma=2.0)
     colour = scene.colour(grid, seed)
     rng = np.random.default_rng(seed)
@@ -172,7 +176,7 @@ def render_frames(n: int, seed: int, tmp: Path):
             x, y = rng.uniform(-3, 3, 2)
             g = grid
             z = float(h[round((y - g.y0_mm) / g.res_mm), round((x - g.x0_mm) / g.res_mm)])
-            drill = mscs.DrillBit((float(x), float(y), z))
+            drill = DrillBit((float(x), float(y), z))
         frames.append(renderer.render(colour, h, drill=drill, noise_sigma=2.0))
         truth.append(defl)
     return path, initial, frames, truth
@@ -182,16 +186,16 @@ def time_renderer(seed: int, reps: int = 20) -> dict[str, dict[str, float]]:
     """sim_devices.mscs: a stereo pair with a deflected flap, the drill bit, noise and gain, as a
     full render, through the ``changed`` fast path (the window around the path traced anew) and
     for a scene that did not change since the last frame (only the bit and the noise)."""
-    calib = mscs.simulated_calibration()
-    grid = mscs.TaskGrid.covering(calib)
-    scene = mscs.GrooveScene()
-    renderer = mscs.StereoRenderer(calib, grid, scene.shell(grid), seed=seed)
+    calib = simulated_calibration()
+    grid = TaskGrid.covering(calib)
+    scene = GrooveScene()
+    renderer = StereoRenderer(calib, grid, scene.shell(grid), seed=seed)
     colour = scene.colour(grid, seed)
     h = scene.height(grid, deflection_mm=0.2)
     res = grid.res_mm
     rows = slice(round((-4.8 - grid.y0_mm) / res), round((4.8 - grid.y0_mm) / res))
     cols = slice(round((-4.8 - grid.x0_mm) / res), round((4.8 - grid.x0_mm) / res))
-    drill = mscs.DrillBit((1.0, 0.5, float(h[rows, cols].max())))
+    drill = DrillBit((1.0, 0.5, float(h[rows, cols].max())))
     renderer.render(colour, h)
     out = {}
     nothing = (slice(0, 0), slice(0, 0))

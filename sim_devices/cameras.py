@@ -28,8 +28,8 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
-from sim_devices.mscs import union_regions
 from sim_devices.params import RING_BINS
+from sim_devices.rendering.stereo import union_regions
 
 if TYPE_CHECKING:
     from sim_devices.world import World
@@ -113,7 +113,7 @@ class StereoScene:
     """Height and colour maps of the world on the MSCS task grid, updated incrementally."""
 
     def __init__(self, world: World, grid: Any, seed: int) -> None:
-        from sim_devices.mscs import shell_texture
+        from sim_devices.rendering.textures import shell_texture
 
         self.world = world
         self.grid = grid
@@ -264,7 +264,10 @@ class StereoCameraSource:
         crop (5.5 mm half side by default, plus the disparity margin), so this saves ~3/4 of the
         render without changing what it sees. None renders every pixel of every frame; a rig
         whose detector crop is larger must raise it."""
-        from sim_devices.mscs import DrillBit, StereoRenderer, TaskGrid, simulated_calibration
+        from sim_devices.rendering.drill import DrillBit
+        from sim_devices.rendering.mscs_rig import simulated_calibration
+        from sim_devices.rendering.stereo import StereoRenderer
+        from sim_devices.rendering.task_grid import TaskGrid
 
         self.world = world
         self.calibration = calibration or simulated_calibration()
@@ -343,7 +346,7 @@ class OverviewCameraSource:
     """The 4K overview camera: ``sim_devices.overview`` fed with the groove's completion."""
 
     def __init__(self, world: World, *, fps: float = 30.0, renderer: Any = None) -> None:
-        from sim_devices.overview import OverviewRenderer
+        from sim_devices.rendering.overview_renderer import OverviewRenderer
 
         self.world = world
         self.renderer = renderer or OverviewRenderer.random_egg(world.seed)

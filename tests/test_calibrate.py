@@ -10,8 +10,10 @@ import pytest
 from ards.cli import run
 from ards.vision import DeflectionDetector, StereoCalibration
 from ards.vision.calibrate import CalibrationError, calibrate_stereo
+from ards.vision.mscs_calibration import MscsCalibration
 
-from sim_devices import mscs
+from sim_devices.rendering.chessboard import BoardPose, ChessboardRenderer, calibration_poses
+from sim_devices.rendering.mscs_rig import simulated_calibration
 
 BOARD = (9, 6)
 SQUARE_MM = 1.5
@@ -19,10 +21,10 @@ SQUARE_MM = 1.5
 
 @pytest.fixture(scope="module")
 def views():
-    calib = mscs.simulated_calibration()
-    renderer = mscs.ChessboardRenderer(calib)
-    poses = mscs.calibration_poses(9, seed=2)
-    poses[0] = mscs.BoardPose((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # flat where the egg will be
+    calib = simulated_calibration()
+    renderer = ChessboardRenderer(calib)
+    poses = calibration_poses(9, seed=2)
+    poses[0] = BoardPose((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # flat where the egg will be
     pairs = [renderer.render(p, *BOARD, SQUARE_MM, seed=i) for i, p in enumerate(poses)]
     return calib, [a for a, _ in pairs], [b for _, b in pairs]
 
@@ -64,6 +66,7 @@ def test_cli_writes_a_calibration_the_vision_core_loads(views, tmp_path, capsys)
     assert run(argv) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["views_used"] == len(left) and summary["rms_px"] < 0.2
+    assert MscsCalibration.read_yaml(out).rms_px == pytest.approx(summary["rms_px"], abs=1e-12)
     loaded = StereoCalibration.load(out)
     assert loaded.baseline_mm == pytest.approx(120.0, rel=0.01)
     det = DeflectionDetector(loaded)  # the path (task origin) is in view of the calibrated rig

@@ -12,7 +12,7 @@ from ards.completion.calibration import sample_points_px
 from ards.completion.metrics import band_metrics, format_table
 from ards.completion.patches import extract_patches, to_input
 
-from sim_devices.overview import labelled_frames
+from sim_devices.rendering.labelled_frames import labelled_frames
 
 FIXTURES = Path(__file__).parent / "data" / "completion"
 # Dataset seed of the held-out eggs: the shipped model was trained on seed 1 (eggs

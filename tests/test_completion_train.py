@@ -10,16 +10,16 @@ import pytest
 torch = pytest.importorskip("torch", reason="training needs the `train` extra (torch)")
 pytest.importorskip("onnx", reason="training needs the `train` extra (onnx)")
 
+from ards.cli import run  # noqa: E402
 from ards.completion import CompletionRater, read_dataset  # noqa: E402
 from ards.completion.train import TrainConfig, train  # noqa: E402
-
-from sim_devices.overview import write_dataset  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("train") / "ds"
-    write_dataset(out, images=4, seed=5151, images_per_egg=2)
+    argv = ["completion", "dataset", "--out", str(out), "--images", "4", "--seed", "5151"]
+    assert run([*argv, "--images-per-egg", "2", "--json"]) == 0
     return out
 
 

@@ -11,16 +11,20 @@ import numpy as np
 import pytest
 from ards.vision import DepthEstimator, StereoCalibration, StereoConfig
 
-from sim_devices import mscs
+from sim_devices.rendering.ground_truth import true_depth_rectified
+from sim_devices.rendering.mscs_rig import simulated_calibration
+from sim_devices.rendering.stereo import StereoRenderer
+from sim_devices.rendering.task_grid import TaskGrid
+from sim_devices.rendering.textures import shell_texture
 
 
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory):
-    calib = mscs.simulated_calibration()
+    calib = simulated_calibration()
     path = calib.write_yaml(tmp_path_factory.mktemp("rig") / "mscs.yaml")
-    grid = mscs.TaskGrid.covering(calib)
+    grid = TaskGrid.covering(calib)
     base = np.zeros(grid.shape, np.float32)  # a flat plane: constant disparity, SGBM's worst case
-    renderer = mscs.StereoRenderer(calib, grid, base, seed=7)
+    renderer = StereoRenderer(calib, grid, base, seed=7)
     vision_calib = StereoCalibration.load(path)
     return calib, grid, renderer, vision_calib
 
@@ -30,7 +34,7 @@ _TEXTURES: dict[int, np.ndarray] = {}
 
 def texture(grid, seed: int) -> np.ndarray:
     if seed not in _TEXTURES:
-        _TEXTURES[seed] = mscs.shell_texture(grid, seed=seed)
+        _TEXTURES[seed] = shell_texture(grid, seed=seed)
     return _TEXTURES[seed]
 
 
@@ -62,7 +66,7 @@ def depth_errors(rig, height, regions, config=None, noise=1.5):
     rect = estimator.rectification
     left, right = renderer.render(texture(grid, 3), height, noise_sigma=noise)
     depth = estimator.depth(left, right, ROI)
-    truth = mscs.true_depth_rectified(renderer, height, rect.R1, rect.P1, ROI)
+    truth = true_depth_rectified(renderer, height, rect.R1, rect.P1, ROI)
     out = []
     for inside in regions:
         m = region_mask(renderer, rect, inside) & np.isfinite(depth)
@@ -122,7 +126,7 @@ def test_step_height(rig, step_mm):
     rect = estimator.rectification
     left, right = renderer.render(texture(grid, 3), height, noise_sigma=1.5)
     depth = estimator.depth(left, right, ROI)
-    truth = mscs.true_depth_rectified(renderer, height, rect.R1, rect.P1, ROI)
+    truth = true_depth_rectified(renderer, height, rect.R1, rect.P1, ROI)
     m_low = region_mask(renderer, rect, low) & np.isfinite(depth)
     m_high = region_mask(renderer, rect, high) & np.isfinite(depth)
     measured = float(np.mean(depth[m_low]) - np.mean(depth[m_high]))
@@ -139,7 +143,7 @@ def test_refinement_removes_sgbm_pixel_locking(rig):
     renderer = rig[2]
     rect = DepthEstimator(rig[3]).rectification
     z_now = float(
-        np.median(mscs.true_depth_rectified(renderer, None, rect.R1, rect.P1)[260:280, 470:490])
+        np.median(true_depth_rectified(renderer, None, rect.R1, rect.P1)[260:280, 470:490])
     )
     d_now = rect.disparity_from_depth(z_now)
     d_want = np.floor(d_now) + 0.3
@@ -169,7 +173,7 @@ def test_calibration_that_does_not_fit_the_images_is_refused(rig):
 
 def test_bad_calibration_files_are_refused(tmp_path):
     missing_key = tmp_path / "no_t.yaml"
-    calib = mscs.simulated_calibration()
+    calib = simulated_calibration()
     calib.write_yaml(missing_key)
     text = missing_key.read_text()
     start = text.index("T:")

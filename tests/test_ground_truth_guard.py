@@ -90,7 +90,7 @@ def test_the_source_scan_catches_lazy_imports(tmp_path):
         "def f():\n"
         "    from sim_devices import scorer\n"
         "    import sim_devices.world as w\n"
-        "    return importlib.import_module('sim_devices.mscs'), __import__('sim_devices')\n"
+        "    return importlib.import_module('sim_devices.rendering'), __import__('sim_devices')\n"
         "from sim_devices_x import y\n"  # another package whose name merely starts the same
     )
     assert [hit.rsplit(":", 1)[1] for hit in sim_imports(p)] == ["3", "4", "5", "5"]

@@ -2,29 +2,36 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+from ards.vision.mscs_calibration import MscsCalibration
 
-from sim_devices import mscs
+from sim_devices.rendering.drill import DrillBit
+from sim_devices.rendering.mscs_rig import MscsRigSpec, simulated_calibration
+from sim_devices.rendering.stereo import CATCH_UP_FRAMES, CONVERGED_MM, StereoRenderer
+from sim_devices.rendering.task_grid import TaskGrid
+from sim_devices.rendering.textures import shell_texture
 
 
 @pytest.fixture(scope="module")
-def calib() -> mscs.MscsCalibration:
-    return mscs.simulated_calibration()
+def calib() -> MscsCalibration:
+    return simulated_calibration()
 
 
 @pytest.fixture(scope="module")
 def scene(calib):
-    grid = mscs.TaskGrid.covering(calib)
+    grid = TaskGrid.covering(calib)
     x, y = grid.coords()
     # A curved, tilted shell: sphere of radius 25 mm, 0.1 slope along x.
     base = (-(x**2 + y**2) / 50.0 + 0.1 * x + 0 * y).astype(np.float32)
-    renderer = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.0, seed=3)
+    renderer = StereoRenderer(calib, grid, base, blur_sigma_px=0.0, seed=3)
     return grid, base, renderer
 
 
 def test_rig_geometry_matches_the_stated_spec(calib):
-    spec = mscs.MscsRigSpec()
+    spec = MscsRigSpec()
     assert calib.baseline_mm == pytest.approx(spec.baseline_mm, rel=1e-9)
     assert calib.image_size == (960, 540)
     # The task origin is near the image centre of both cameras, ~500 mm away.
@@ -34,7 +41,7 @@ def test_rig_geometry_matches_the_stated_spec(calib):
         _, centre = calib.camera_pose(cam)
         assert np.linalg.norm(centre) == pytest.approx(503.6, abs=0.5)
     # Field of view at the working distance: about 30 mm across 960 px.
-    grid = mscs.TaskGrid.covering(calib, margin_mm=0.0)
+    grid = TaskGrid.covering(calib, margin_mm=0.0)
     width_mm = grid.shape[1] * grid.res_mm
     assert 28.0 < width_mm < 36.0
 
@@ -44,17 +51,27 @@ def test_yaml_round_trip(calib, tmp_path):
     text = path.read_text()
     for key in ("K1", "D1", "K2", "D2", "R", "T", "image_width", "image_height", "T_task_cam"):
         assert f"{key}:" in text
-    back = mscs.MscsCalibration.read_yaml(path)
+    back = MscsCalibration.read_yaml(path)
     for name in ("K1", "D1", "K2", "D2", "R", "T", "T_task_cam"):
         np.testing.assert_allclose(getattr(back, name), getattr(calib, name), atol=1e-12)
     assert back.image_size == calib.image_size
+
+
+def test_yaml_keeps_a_sessions_rms_error(calib, tmp_path):
+    # The simulator's file has none; a calibration session's (ards calibrate) carries its own.
+    assert "rms_px" not in calib.write_yaml(tmp_path / "sim.yaml").read_text()
+    assert MscsCalibration.read_yaml(tmp_path / "sim.yaml").rms_px is None
+    session = dataclasses.replace(calib, rms_px=0.137)
+    back = MscsCalibration.read_yaml(session.write_yaml(tmp_path / "session.yaml"))
+    assert back.rms_px == pytest.approx(0.137, abs=1e-12)
+    np.testing.assert_allclose(back.T_task_cam, calib.T_task_cam, atol=1e-12)
 
 
 def test_read_yaml_names_missing_key(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("%YAML:1.0\n---\nimage_width: 960\n")
     with pytest.raises(ValueError, match="K1"):
-        mscs.MscsCalibration.read_yaml(bad)
+        MscsCalibration.read_yaml(bad)
 
 
 @pytest.mark.parametrize("point", [(0.0, 0.0), (5.0, 3.0), (-7.0, -4.0)])
@@ -79,9 +96,9 @@ def test_rendered_dot_lands_where_the_calibration_projects_it(calib, scene, poin
 
 def test_drill_occludes_and_shadows(scene):
     grid, base, renderer = scene
-    colour = mscs.shell_texture(grid, seed=2)
+    colour = shell_texture(grid, seed=2)
     plain, _ = renderer.render(colour)
-    drill = mscs.DrillBit(tip_mm=(1.0, 0.5, float(-(1.0 + 0.25) / 50.0 + 0.1)))
+    drill = DrillBit(tip_mm=(1.0, 0.5, float(-(1.0 + 0.25) / 50.0 + 0.1)))
     with_bit, _ = renderer.render(colour, drill=drill)
     changed = np.any(plain != with_bit, axis=2)
     assert changed.sum() > 500  # the bit and its shadow are visible
@@ -112,9 +129,9 @@ def test_noise_is_seeded_and_has_the_requested_sigma(scene):
 
 
 def test_grid_that_does_not_cover_the_view_is_refused(calib):
-    small = mscs.TaskGrid(-2.0, -2.0, 0.02, (200, 200))
+    small = TaskGrid(-2.0, -2.0, 0.02, (200, 200))
     with pytest.raises(ValueError, match="leaves the scene grid"):
-        mscs.StereoRenderer(calib, small, np.zeros(small.shape, np.float32))
+        StereoRenderer(calib, small, np.zeros(small.shape, np.float32))
 
 
 def test_colour_and_height_shapes_are_checked(scene):
@@ -128,7 +145,7 @@ def test_colour_and_height_shapes_are_checked(scene):
 def test_changed_region_fast_path_matches_a_full_render(scene):
     grid, base, renderer = scene
     x, y = grid.coords()
-    colour = mscs.shell_texture(grid, seed=5)
+    colour = shell_texture(grid, seed=5)
     renderer.render(colour, base)  # the full render the fast path builds on
     r0, r1 = round((-5 - grid.y0_mm) / grid.res_mm), round((5 - grid.y0_mm) / grid.res_mm)
     c0, c1 = round((-5 - grid.x0_mm) / grid.res_mm), round((5 - grid.x0_mm) / grid.res_mm)
@@ -152,9 +169,9 @@ def test_a_change_is_caught_up_in_the_frames_after_it(calib, scene):
     an unchanged scene costs no tracing at all."""
     grid, base, _ = scene
     x, y = grid.coords()
-    colour = mscs.shell_texture(grid, seed=5)
-    fast_r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.0, height_iterations=1)
-    exact_r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.0, height_iterations=12)
+    colour = shell_texture(grid, seed=5)
+    fast_r = StereoRenderer(calib, grid, base, blur_sigma_px=0.0, height_iterations=1)
+    exact_r = StereoRenderer(calib, grid, base, blur_sigma_px=0.0, height_iterations=12)
     box = tuple(slice(round((-5 - o) / grid.res_mm), round((5 - o) / grid.res_mm)) for o in
                 (grid.y0_mm, grid.x0_mm))  # fmt: skip
     nothing = (slice(0, 0), slice(0, 0))
@@ -169,11 +186,11 @@ def test_a_change_is_caught_up_in_the_frames_after_it(calib, scene):
 
     fast_r.render(colour, height, changed=box)
     errors = [t_error()]
-    for _ in range(mscs.CATCH_UP_FRAMES):
+    for _ in range(CATCH_UP_FRAMES):
         later = fast_r.render(colour, height, changed=nothing, refresh=box)[0]
         errors.append(t_error())
     assert errors[0] > 0.004  # one step from the old surface: micrometres off on the bump
-    assert errors[-1] < mscs.CONVERGED_MM and errors == sorted(errors, reverse=True), errors
+    assert errors[-1] < CONVERGED_MM and errors == sorted(errors, reverse=True), errors
     assert 0 not in fast_r._pending  # converged: the next unchanged frame traces nothing
     again = fast_r.render(colour, height, changed=nothing, refresh=box)[0]
     assert np.array_equal(again, later)
@@ -185,8 +202,8 @@ def test_a_window_catches_up_for_a_few_frames_even_if_the_scene_changes_in_every
     grid, base, _ = scene
     x, y = grid.coords()
     x, y = np.broadcast_arrays(x, y)
-    colour = mscs.shell_texture(grid, seed=5)
-    r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.0, height_iterations=1)
+    colour = shell_texture(grid, seed=5)
+    r = StereoRenderer(calib, grid, base, blur_sigma_px=0.0, height_iterations=1)
     r.render(colour, base)
     rr = np.hypot(x, y)
     bump = 0.25 * np.cos(np.pi / 2 * np.clip((rr - 2.0) / 1.0, 0.0, 1.0)) ** 2  # as above
@@ -198,7 +215,7 @@ def test_a_window_catches_up_for_a_few_frames_even_if_the_scene_changes_in_every
     pit = np.hypot(x - 6.0, y) < 0.8
     rows, cols = np.nonzero(pit)
     small = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
-    for _ in range(mscs.CATCH_UP_FRAMES + 2):
+    for _ in range(CATCH_UP_FRAMES + 2):
         height = height.copy()
         height[pit] -= 0.02  # the pit deepens by 20 um in every frame
         r.render(colour, height, changed=small)
@@ -213,10 +230,10 @@ def test_changed_region_frames_track_a_gradually_pressed_flap(calib, scene):
     little each frame stays at least as close to the converged surface as a full render."""
     grid, base, _ = scene
     x, y = grid.coords()
-    colour = mscs.shell_texture(grid, seed=5)
-    fast_r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.7, seed=3)
-    full_r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.7, seed=3)
-    exact_r = mscs.StereoRenderer(calib, grid, base, blur_sigma_px=0.7, height_iterations=12)
+    colour = shell_texture(grid, seed=5)
+    fast_r = StereoRenderer(calib, grid, base, blur_sigma_px=0.7, seed=3)
+    full_r = StereoRenderer(calib, grid, base, blur_sigma_px=0.7, seed=3)
+    exact_r = StereoRenderer(calib, grid, base, blur_sigma_px=0.7, height_iterations=12)
     r = np.hypot(*np.broadcast_arrays(x, y))
     u = np.clip((r - 4.0) / 0.25, -1.0, 1.0)
     groove = (0.3 * np.cos(np.pi * u / 2) ** 2).astype(np.float32)  # a smooth 0.3 mm groove

@@ -14,20 +14,14 @@ from ards.completion.calibration import (
     sample_points_mm,
     sample_points_px,
 )
-from ards.completion.dataset import read_dataset
+from ards.completion.dataset import read_dataset, write_dataset
 from ards.completion.patches import extract_patches
+from ards.completion.ring import periodic_interp
 
-from sim_devices.overview import (
-    COMPLETION_KINDS,
-    OverviewRenderer,
-    apparent_completion,
-    default_camera,
-    labelled_frames,
-    periodic_interp,
-    random_camera,
-    random_state,
-    write_dataset,
-)
+from sim_devices.rendering.completion_states import COMPLETION_KINDS, random_state
+from sim_devices.rendering.labelled_frames import dataset_info, labelled_frames
+from sim_devices.rendering.overview_camera import default_camera, random_camera
+from sim_devices.rendering.overview_renderer import OverviewRenderer, apparent_completion
 
 
 @pytest.fixture(scope="module")
@@ -210,9 +204,16 @@ def test_random_states_cover_kinds_and_levels() -> None:
     assert all(c.max() - c.min() > 0.15 for c in bridges)
 
 
+def simulated_dataset(out: Path, images: int, seed: int) -> dict[str, object]:
+    frames = labelled_frames(seed, images, images_per_egg=2, point_jitter_mm=0.03)
+    return write_dataset(out, frames, dataset_info(seed, images, 2, 0.03))
+
+
 def test_write_dataset_matches_the_format(tmp_path: Path) -> None:
-    summary = write_dataset(tmp_path / "ds", images=3, seed=31, images_per_egg=2)
-    assert summary["images"] == 3
+    summary = simulated_dataset(tmp_path / "ds", images=3, seed=31)
+    assert summary["images"] == 3 and sum(summary["kinds"].values()) == 3  # type: ignore[union-attr]
+    info = json.loads((tmp_path / "ds" / "dataset.json").read_text())
+    assert info["seed"] == 31 and info["crop_margin_mm"] == 2.0 and info["format"] == "png"
     samples = read_dataset(tmp_path / "ds")
     assert len(samples) == 3
     assert samples[0].meta["egg_seed"] == samples[1].meta["egg_seed"] != samples[2].meta["egg_seed"]
@@ -226,9 +227,9 @@ def test_write_dataset_matches_the_format(tmp_path: Path) -> None:
     direct = [f.levels for f in labelled_frames(31, 3, images_per_egg=2)]
     assert np.allclose([s.levels for s in samples], direct, atol=1e-5)
     with pytest.raises(ValueError, match="exists"):
-        write_dataset(tmp_path / "ds", images=1, seed=31)
+        simulated_dataset(tmp_path / "ds", images=1, seed=31)
     # Reproducible from the seed, byte for byte.
-    write_dataset(tmp_path / "again", images=1, seed=31, images_per_egg=2)
+    simulated_dataset(tmp_path / "again", images=1, seed=31)
     first = (tmp_path / "ds" / "annotations.jsonl").read_text().splitlines()[0]
     assert (tmp_path / "again" / "annotations.jsonl").read_text().strip() == first
     png = "img_00000.png"

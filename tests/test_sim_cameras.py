@@ -7,7 +7,7 @@ import pytest
 
 from sim_devices import cameras, scorer
 from sim_devices.arm import MODE_VELOCITY
-from sim_devices.mscs import true_depth_rectified
+from sim_devices.rendering.ground_truth import true_depth_rectified
 from sim_devices.scripted import Driver
 from sim_devices.world import World
 

@@ -9,17 +9,20 @@ import numpy as np
 import pytest
 from ards.cli import run
 
-from sim_devices import mscs
+from sim_devices.rendering.groove_scene import GrooveScene
+from sim_devices.rendering.mscs_rig import simulated_calibration
+from sim_devices.rendering.stereo import StereoRenderer
+from sim_devices.rendering.task_grid import TaskGrid
 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("pairs")
-    calib = mscs.simulated_calibration()
+    calib = simulated_calibration()
     calib.write_yaml(d / "mscs.yaml")
-    grid = mscs.TaskGrid.covering(calib)
-    scene = mscs.GrooveScene()
-    renderer = mscs.StereoRenderer(calib, grid, scene.shell(grid), seed=5)
+    grid = TaskGrid.covering(calib)
+    scene = GrooveScene()
+    renderer = StereoRenderer(calib, grid, scene.shell(grid), seed=5)
     l0, r0 = renderer.render(scene.colour(grid, 2, drilled=False), noise_sigma=1.5)
     h = scene.height(grid, deflection_mm=0.2)
     l1, r1 = renderer.render(scene.colour(grid, 2), h, noise_sigma=1.5)

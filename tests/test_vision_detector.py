@@ -18,20 +18,22 @@ from ards.vision import (
     StereoCalibration,
 )
 
-from sim_devices import mscs
+from sim_devices.rendering.drill import DrillBit
+from sim_devices.rendering.groove_scene import GrooveScene
+from sim_devices.rendering.mscs_rig import simulated_calibration
+from sim_devices.rendering.stereo import StereoRenderer
+from sim_devices.rendering.task_grid import TaskGrid
 
 NOISE = 2.0
 
 
 class Rig:
     def __init__(self, tmp) -> None:
-        self.calib = mscs.simulated_calibration()
+        self.calib = simulated_calibration()
         self.path = self.calib.write_yaml(tmp / "mscs.yaml")
-        self.grid = mscs.TaskGrid.covering(self.calib)
-        self.scene = mscs.GrooveScene()
-        self.renderer = mscs.StereoRenderer(
-            self.calib, self.grid, self.scene.shell(self.grid), seed=11
-        )
+        self.grid = TaskGrid.covering(self.calib)
+        self.scene = GrooveScene()
+        self.renderer = StereoRenderer(self.calib, self.grid, self.scene.shell(self.grid), seed=11)
         self.intact = self.scene.colour(self.grid, seed=4, drilled=False)
         self.drilled = self.scene.colour(self.grid, seed=4)
         self.vcalib = StereoCalibration.load(self.path)
@@ -45,7 +47,7 @@ class Rig:
         h = self.scene.height(self.grid, **kw)
         drill = None
         if drill_at is not None:
-            drill = mscs.DrillBit((*drill_at, self.surface_z(*drill_at, h)))
+            drill = DrillBit((*drill_at, self.surface_z(*drill_at, h)))
         return self.renderer.render(self.drilled, h, drill=drill, gain=gain, noise_sigma=NOISE)
 
     def detector(self, config: DetectorConfig | None = None) -> DeflectionDetector:
@@ -145,7 +147,7 @@ def test_baseline_without_texture_gives_invalid_frames(rig):
 
 def moved_rig(tmp_path, dx_mm: float) -> StereoCalibration:
     """The same cameras registered to a task frame ``dx_mm`` away: the path is elsewhere."""
-    moved = mscs.simulated_calibration()
+    moved = simulated_calibration()
     moved.T_task_cam[0, 3] += dx_mm
     return StereoCalibration.load(moved.write_yaml(tmp_path / f"moved{dx_mm}.yaml"))
 

@@ -99,7 +99,7 @@ def _emit(args: argparse.Namespace, data: dict[str, Any], text: str) -> None:
 
 
 def run_dataset(args: argparse.Namespace) -> int:
-    from ards.completion.dataset import DatasetError
+    from ards.completion.dataset import DatasetError, write_dataset
 
     if args.images < 1:
         raise CliError(f"--images {args.images}: need at least 1")
@@ -109,18 +109,18 @@ def run_dataset(args: argparse.Namespace) -> int:
         raise CliError("--margin-mm must be > 0 and --point-jitter-mm >= 0")
     # The simulator is the data source here, as a lab's rig would be; nothing else in ards
     # imports it.
-    from sim_devices.overview import write_dataset
+    from sim_devices.rendering.labelled_frames import dataset_info, labelled_frames
 
+    per_egg, jitter = args.images_per_egg, args.point_jitter_mm
+    report = _progress("images")
     try:
         summary = write_dataset(
             args.out,
-            args.images,
-            args.seed,
-            images_per_egg=args.images_per_egg,
+            labelled_frames(args.seed, args.images, per_egg, jitter),
+            dataset_info(args.seed, args.images, per_egg, jitter),
             crop_margin_mm=None if args.full_frame else args.margin_mm,
             ext="." + args.format,
-            point_jitter_mm=args.point_jitter_mm,
-            progress=_progress("images"),
+            progress=lambda n: report(n, args.images),
         )
     except DatasetError as exc:
         raise CliError(str(exc)) from None
@@ -253,7 +253,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
 def run_render(args: argparse.Namespace) -> int:
     import cv2
 
-    from sim_devices.overview import OverviewRenderer, random_completion
+    from ards.completion.calibration import sample_angles
+    from ards.completion.ring import periodic_interp
+    from sim_devices.rendering.completion_states import random_completion
+    from sim_devices.rendering.overview_renderer import OverviewRenderer
 
     if args.level is not None and not 0.0 <= args.level <= 1.0:
         raise CliError(f"--level {args.level}: must be within 0..1")
@@ -267,9 +270,6 @@ def run_render(args: argparse.Namespace) -> int:
         raise CliError(f"cannot write {args.out}")
     if args.calibration_out:
         renderer.calib.save(args.calibration_out)
-    from ards.completion.calibration import sample_angles
-    from sim_devices.overview import periodic_interp
-
     levels = periodic_interp(comp, sample_angles()).astype(float)
     data = {"image": str(args.out), "seed": args.seed, "level": [round(v, 4) for v in levels]}
     _emit(args, data, f"wrote {args.out}")

@@ -165,8 +165,8 @@ def run_score(args: argparse.Namespace) -> int:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from sim_devices.mscs import write_simulated_calibration
-    from sim_devices.overview import OverviewRenderer
+    from sim_devices.rendering.mscs_rig import write_simulated_calibration
+    from sim_devices.rendering.overview_renderer import OverviewRenderer
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
