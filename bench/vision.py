@@ -183,7 +183,7 @@ def render_frames(n: int, seed: int, tmp: Path):
 
 
 def time_renderer(seed: int, reps: int = 20) -> dict[str, dict[str, float]]:
-    """sim_devices.mscs: a stereo pair with a deflected flap, the drill bit, noise and gain, as a
+    """sim_devices.rendering.stereo: a stereo pair with a deflected flap, the drill bit, noise and gain, as a
     full render, through the ``changed`` fast path (the window around the path traced anew) and
     for a scene that did not change since the last frame (only the bit and the noise)."""
     calib = simulated_calibration()
@@ -296,7 +296,7 @@ def main() -> int:
     ref.set_baseline(*initial)
     ref.process(*frames[0])  # warm-up
     py = [ref.process(*f) for f in frames]
-    log("renderer (sim_devices.mscs)")
+    log("renderer (sim_devices.rendering.stereo)")
     render_ms = time_renderer(args.seed)
     diffs = [abs(c.d_mean_mm - p["d_mean_mm"]) for c, p in zip(cpp["results"], py)]
     err_cpp = [abs(c.d_mean_mm - t) for c, t in zip(cpp["results"], truth)]

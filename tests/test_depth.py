@@ -1,4 +1,4 @@
-"""Depth from the stereo core on pairs rendered from known geometry (sim_devices.mscs).
+"""Depth from the stereo core on pairs rendered from known geometry (sim_devices.rendering).
 
 The rig: the simulated MSCS, 960 x 540, f = 16000 px, baseline 120 mm, 500 mm working distance
 (a 30 x 17 mm field; one pixel of disparity is ~0.13 mm of depth). Truth is the ray-cast depth

@@ -1,4 +1,4 @@
-"""The Deflection Detector on stereo pairs rendered from known geometry (sim_devices.mscs).
+"""The Deflection Detector on stereo pairs rendered from known geometry (sim_devices.rendering).
 
 Scene: a curved, tilted shell with the circular groove of the path (r = 4 mm) around the task
 origin; the initial pair is the intact shell before drilling, as in the paper. Noise is on.
