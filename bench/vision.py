@@ -183,9 +183,9 @@ def render_frames(n: int, seed: int, tmp: Path):
 
 
 def time_renderer(seed: int, reps: int = 20) -> dict[str, dict[str, float]]:
-    """sim_devices.rendering.stereo: a stereo pair with a deflected flap, the drill bit, noise and gain, as a
-    full render, through the ``changed`` fast path (the window around the path traced anew) and
-    for a scene that did not change since the last frame (only the bit and the noise)."""
+    """sim_devices.rendering.stereo: a stereo pair with a deflected flap, the drill bit, noise and
+    gain, as a full render, through the ``changed`` fast path (the window around the path traced
+    anew) and for a scene that did not change since the last frame (only the bit and the noise)."""
     calib = simulated_calibration()
     grid = TaskGrid.covering(calib)
     scene = GrooveScene()
