@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -204,14 +205,14 @@ def test_random_states_cover_kinds_and_levels() -> None:
     assert all(c.max() - c.min() > 0.15 for c in bridges)
 
 
-def simulated_dataset(out: Path, images: int, seed: int) -> dict[str, object]:
+def simulated_dataset(out: Path, images: int, seed: int) -> dict[str, Any]:
     frames = labelled_frames(seed, images, images_per_egg=2, point_jitter_mm=0.03)
     return write_dataset(out, frames, dataset_info(seed, images, 2, 0.03))
 
 
 def test_write_dataset_matches_the_format(tmp_path: Path) -> None:
     summary = simulated_dataset(tmp_path / "ds", images=3, seed=31)
-    assert summary["images"] == 3 and sum(summary["kinds"].values()) == 3  # type: ignore[union-attr]
+    assert summary["images"] == 3 and sum(summary["kinds"].values()) == 3
     info = json.loads((tmp_path / "ds" / "dataset.json").read_text())
     assert info["seed"] == 31 and info["crop_margin_mm"] == 2.0 and info["format"] == "png"
     samples = read_dataset(tmp_path / "ds")
