@@ -44,6 +44,7 @@ import math
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -151,9 +152,16 @@ def bench_stereo(frames: int) -> dict[str, float]:
         world.step(0.05)
         # A press as palpation gives it, frame by frame: the flap 2.5 um lower (0.05 mm/s), the
         # force 0.02 N higher (the egg sinks on its clamp), the groove repainted as drilling does.
-        world._q = world._q + np.array([0.0025 * (k + 1), 0.0, 0.0])  # step() restores q_set
-        world._f_now = (world.t, 0.02 * (k + 1))
-        world._groove.floor[:8] += 0.01
+        state = world.state()  # shown to the cameras until the next step
+        g = state.groove
+        floor = np.array(g.floor)
+        floor[:8] += 0.01 * (k + 1)
+        pose = replace(
+            state.pose,
+            flap_q=state.pose.flap_q + np.array([0.0025 * (k + 1), 0.0, 0.0]),
+            clamp_shift_mm=0.02 * (k + 1) / world.scenario.egg.clamp_n_mm,
+        )
+        world.show(replace(state, pose=pose, groove=replace(g, floor=floor)))
         t0 = time.perf_counter()
         cam.scene.update()
         update.append(time.perf_counter() - t0)

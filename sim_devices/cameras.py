@@ -7,6 +7,7 @@ that has not exposed a new frame yet. Under ``stereo_repeat`` the stereo camera 
 images again under a new seq and utime. Under the ``camera_freeze`` fault both return their last
 frame again (same seq and utime), as a stalled driver does.
 
+Both read the world only through its frozen state (``world.state()``, sim_devices.state).
 The stereo scene is built on the MSCS renderer's task grid (sim_devices.mscs): height = the
 egg's outer surface - groove depth - flap deflection (inside the path) - the egg's sinking on
 its clamp; colour = a shell texture whose groove turns from chalky white (cut bone) to grey
@@ -30,6 +31,7 @@ import numpy as np
 
 from sim_devices.mscs import union_regions
 from sim_devices.params import RING_BINS
+from sim_devices.state import GrooveState
 
 if TYPE_CHECKING:
     from sim_devices.world import World
@@ -118,7 +120,8 @@ class StereoScene:
         self.world = world
         self.grid = grid
         x, y = grid.coords()
-        geo = world._geo
+        state = world.state()
+        geo = state.geometry
         self.base_height = np.asarray(geo.surface_z(x, y), np.float32)
         self.base_colour = shell_texture(grid, seed=seed)
         self.height = self.base_height.copy()
@@ -135,7 +138,7 @@ class StereoScene:
         ry = y[r0:r1, :]
         rx, ry = np.broadcast_arrays(rx, ry)
         rr = np.hypot(rx, ry)
-        g = world._groove
+        g = state.groove
         self.inside = rr < g.r  # moves with the flap (the groove's inner half too)
         self._flap_reach_mm = float(g.r)  # how far a flap cell lies from the tilt axes, at most
         self.rx = rx[self.inside].astype(np.float32)
@@ -170,9 +173,8 @@ class StereoScene:
         self.changed: tuple[slice, slice] | None = (slice(None), slice(None))
         self._untaken: tuple[slice, slice] | None = self.changed
 
-    def _band_depth(self) -> np.ndarray:
+    def _band_depth(self, g: GrooveState) -> np.ndarray:
         """The groove's depth at each band cell (float32), recomputed only when it changed."""
-        g = self.world._groove
         if self._depth is None or self._depth[0] != g.version:
             d = g.depth
             i, j, f = self.band_bin, self.band_j, self.band_f
@@ -180,21 +182,21 @@ class StereoScene:
         return self._depth[1]
 
     def update(self) -> tuple[np.ndarray, np.ndarray]:
-        w = self.world
-        g = w._groove
+        state = self.world.state()
+        g = state.groove
         changed: list[tuple[slice, slice]] = []
-        shift = w._clamp_shift_mm()
+        shift = state.pose.clamp_shift_mm
         if abs(shift - self._shift) > MOVE_STEP_MM:
             self._shift = shift
             cv2.subtract(self.base_height, float(shift), dst=self.height)
             changed.append((slice(None), slice(None)))  # the whole egg sank or rose
         last_depth = None if self._depth is None else self._depth[1]
-        depth = self._band_depth()
+        depth = self._band_depth(g)
         if depth is not last_depth:
             moved = np.flatnonzero(depth != last_depth) if last_depth is not None else slice(None)
             if last_depth is None or moved.size:
                 changed.append(_box(self.band_rows[moved], self.band_cols[moved]))
-        q = w._flap_q()
+        q = state.pose.flap_q
         dq = np.abs(np.asarray(q, dtype=float) - self._q)
         if dq[0] + (dq[1] + dq[2]) * self._flap_reach_mm > MOVE_STEP_MM:
             self._q = np.array(q, dtype=float)
@@ -217,7 +219,7 @@ class StereoScene:
                 bins, g.floor, self._colour_floor if self._colour_floor is not None else g.floor
             )
             self._colour_structure = g.structure_version
-            changed.append(self._paint(depth, bins))
+            changed.append(self._paint(g, depth, bins))
         self.changed = union_regions(changed)
         self._untaken = union_regions([self.changed, self._untaken])
         return self.height, self.colour
@@ -227,9 +229,8 @@ class StereoScene:
         region, self._untaken = self._untaken, None
         return region
 
-    def _paint(self, depth: np.ndarray, bins: np.ndarray) -> tuple[slice, slice]:
+    def _paint(self, g: GrooveState, depth: np.ndarray, bins: np.ndarray) -> tuple[slice, slice]:
         """Repaint the groove's cells in the bins that changed; returns the region painted."""
-        g = self.world._groove
         sel = np.flatnonzero(bins[self.band_bin])
         b = self.band_bin[sel]
         d = depth[sel]
@@ -303,7 +304,7 @@ class StereoCameraSource:
 
     def render_now(self) -> tuple[np.ndarray, np.ndarray]:
         height, colour = self.scene.update()
-        tip = self.world.arm.tip()
+        tip = self.world.state().pose.tip_mm
         drill = self._DrillBit(tip_mm=tip, radius_mm=self.drill_radius_mm)
         # After the first frame: trace anew only what the scene changed inside the animated
         # square, and give the whole square this frame's gain and noise.
@@ -358,11 +359,12 @@ class OverviewCameraSource:
         return self.renderer.calib.save(path)
 
     def render_now(self) -> np.ndarray:
-        g = self.world._groove
+        state = self.world.state()
+        g = state.groove
         # The renderer samples at 2 pi i / M; our bins are centred half a bin later.
         comp = 0.5 * (g.completion() + np.roll(g.completion(), 1))
         thick = 0.5 * (g.thickness + np.roll(g.thickness, 1))
-        tip = np.asarray(self.world.arm.tip())
+        tip = np.asarray(state.pose.tip_mm)
         return self.renderer.render(comp, thickness_mm=thick, drill_tip_mm=tip)
 
     def read(self) -> OverviewFrame | None:

@@ -5,7 +5,8 @@ same process would hold the GIL and delay the force stream past the supervisor's
 So the world process sends a small snapshot of what the cameras see (time, arm tip, flap
 displacement, clamp force, groove state) to a renderer process, which keeps a *mirror* world
 built from the same scenario and seed (same egg, same textures), copies the snapshot into it and
-renders through the ordinary camera sources into shared memory.
+renders through the ordinary camera sources into shared memory. A snapshot is made of the
+world's own frozen state (``World.state()``) and goes into the mirror by ``World.show``.
 """
 
 from __future__ import annotations
@@ -13,28 +14,27 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import threading
-from typing import Any
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sim_devices.faults import FaultSchedule, FaultSpec
+from sim_devices.state import GrooveRows, GrooveState, Pose
 
-def snapshot(world: Any, with_groove: bool) -> dict[str, Any]:
-    snap: dict[str, Any] = {
-        "t": world.t,
-        "q": np.array(world._q, copy=True),
-        "f_now": tuple(world._f_now),
-        "tip": tuple(world.arm.tip()),
-    }
-    if with_groove:
-        g = world._groove
-        snap["groove"] = {
-            "depth": g.depth.copy(),
-            "floor": g.floor.copy(),
-            "fractured": g.fractured.copy(),
-            "version": g.version,
-            "structure_version": g.structure_version,
-        }
-    return snap
+if TYPE_CHECKING:
+    from sim_devices.world import World
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """What goes to a mirror: the pose always, the groove (whole or as changed rows) only when
+    it changed, the fault list only when faults were added."""
+
+    pose: Pose
+    groove: GrooveState | None = None
+    groove_rows: GrooveRows | None = None
+    faults: tuple[FaultSpec, ...] | None = None
 
 
 class Snapshots:
@@ -42,7 +42,7 @@ class Snapshots:
     last one taken (the mirror keeps the groove it was last sent).
 
     ``rows_only``: after the first, a changed groove goes as the depth rows (angular bins) that
-    changed since the last snapshot (``groove_rows``), a few kB instead of ~0.5 MB; the mirror
+    changed since the last snapshot (``GrooveRows``), a few kB instead of ~0.5 MB; the mirror
     must then apply every snapshot, in order."""
 
     def __init__(self, rows_only: bool = False) -> None:
@@ -51,63 +51,48 @@ class Snapshots:
         self._rows_only = rows_only
         self._sent_depth: np.ndarray | None = None
 
-    def take(self, world: Any) -> dict[str, Any]:
-        snap = self._take(world)
-        if len(world.faults.specs) != self._faults_sent:
-            snap["faults"] = list(world.faults.specs)
-            self._faults_sent = len(world.faults.specs)
-        return snap
-
-    def _take(self, world: Any) -> dict[str, Any]:
-        g = world._groove
+    def take(self, world: World) -> Snapshot:
+        state = world.state()
+        g = state.groove
         version = (g.version, g.structure_version)
         changed = version != self._groove_version
         self._groove_version = version
-        if not (changed and self._rows_only and self._sent_depth is not None):
-            snap = snapshot(world, with_groove=changed)
-            if changed and self._rows_only:
-                self._sent_depth = g.depth.copy()
-            return snap
-        snap = snapshot(world, with_groove=False)
+        faults = None
+        if len(world.faults.specs) != self._faults_sent:
+            faults = tuple(world.faults.specs)
+            self._faults_sent = len(faults)
+        if not changed:
+            return Snapshot(state.pose, faults=faults)
+        if not self._rows_only or self._sent_depth is None:
+            if self._rows_only:
+                self._sent_depth = np.array(g.depth, copy=True)
+            return Snapshot(state.pose, groove=g, faults=faults)
         rows = np.flatnonzero((g.depth != self._sent_depth).any(axis=1))
         self._sent_depth[rows] = g.depth[rows]
-        snap["groove_rows"] = {
-            "rows": rows,
-            "depth": g.depth[rows],  # fancy indexing: a copy
-            "floor": g.floor.copy(),
-            "fractured": g.fractured.copy(),
-            "version": g.version,
-            "structure_version": g.structure_version,
-        }
-        return snap
+        delta = GrooveRows(
+            rows=rows,
+            depth=g.depth[rows],  # fancy indexing: a copy
+            floor=g.floor,
+            fractured=g.fractured,
+            hinged=g.hinged,
+            membrane_cut=g.membrane_cut,
+            version=g.version,
+            structure_version=g.structure_version,
+        )
+        return Snapshot(state.pose, groove_rows=delta, faults=faults)
 
 
-def apply(world: Any, snap: dict[str, Any]) -> None:
-    from sim_devices.faults import FaultSchedule
-
-    world.t = snap["t"]
-    if "faults" in snap:
-        world.faults = FaultSchedule(snap["faults"])
-    world._q = snap["q"]
-    world._f_now = snap["f_now"]
-    tip = snap["tip"]
-    world.arm.tip = lambda: tip  # the mirror's arm never moves by itself
-    groove = snap.get("groove")
-    if groove is not None:
-        g = world._groove
-        g.depth = groove["depth"]
-        g.floor = groove["floor"]
-        g.fractured = groove["fractured"]
-        g.version = groove["version"]  # the cameras' scene recomputes the groove on a new one
-        g.structure_version = groove["structure_version"]
-    rows = snap.get("groove_rows")
-    if rows is not None:
-        g = world._groove
-        g.depth[rows["rows"]] = rows["depth"]
-        g.floor = rows["floor"]
-        g.fractured = rows["fractured"]
-        g.version = rows["version"]
-        g.structure_version = rows["structure_version"]
+def apply(world: World, snap: Snapshot) -> None:
+    """Put a snapshot into a mirror world (built from the same scenario, seed and config)."""
+    if snap.faults is not None:
+        world.faults = FaultSchedule(list(snap.faults))
+    state = world.state()
+    groove = state.groove
+    if snap.groove is not None:
+        groove = snap.groove
+    if snap.groove_rows is not None:
+        groove = snap.groove_rows.applied_to(groove)
+    world.show(replace(state, pose=snap.pose, groove=groove))
 
 
 def render_worker(
@@ -123,7 +108,6 @@ def render_worker(
     from ards.realtime import set_normal
     from ards.rig.camera_pump import CameraPump
 
-    from sim_devices.faults import FaultSchedule
     from sim_devices.world import World
 
     set_normal()  # a spawned child inherits the world's SCHED_FIFO: rendering must not have it
@@ -141,8 +125,8 @@ def render_worker(
                 newer = conn.recv()
                 if newer is None:
                     return
-                if snap is not None and "groove" in snap and "groove" not in newer:
-                    newer["groove"] = snap["groove"]
+                if snap is not None and snap.groove is not None and newer.groove is None:
+                    newer = replace(newer, groove=snap.groove)
                 snap = newer
             if snap is None:
                 return
@@ -193,8 +177,8 @@ class RenderProcess:
         self.proc.start()
         # A sender thread: a 0.5 MB snapshot can block on the pipe while the renderer is busy,
         # and the world's loop (arm, CAN node) must never wait for it.
-        self._latest: dict[str, Any] | None = None
-        self._pending_groove: dict[str, Any] | None = None
+        self._latest: Snapshot | None = None
+        self._pending_groove: GrooveState | None = None
         self._wake = threading.Condition()
         self._closing = False
         self._sender = threading.Thread(target=self._send_loop, name="snapshots", daemon=True)
@@ -207,8 +191,8 @@ class RenderProcess:
         self._next = w.t + self.period
         snap = self._snapshots.take(w)
         with self._wake:
-            if "groove" in snap:
-                self._pending_groove = snap["groove"]
+            if snap.groove is not None:
+                self._pending_groove = snap.groove
             self._latest = snap
             self._wake.notify()
 
@@ -221,7 +205,7 @@ class RenderProcess:
                     return
                 snap, self._latest = self._latest, None
                 if self._pending_groove is not None:  # a skipped snapshot's groove still counts
-                    snap["groove"], self._pending_groove = self._pending_groove, None
+                    snap, self._pending_groove = replace(snap, groove=self._pending_groove), None
             try:
                 self.conn.send(snap)
             except (BrokenPipeError, OSError):

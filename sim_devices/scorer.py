@@ -28,7 +28,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sim_devices.params import RING_BINS
+from sim_devices.egg import EggParams
+from sim_devices.flap import FlapModel
+from sim_devices.groove import Groove
+from sim_devices.params import RING_BINS, WorldConfig
+from sim_devices.state import WorldState
 
 SLIVER_MM = 0.005  # remaining bone thinner than this does not hold the flap
 
@@ -76,52 +80,57 @@ class TrialScore:
 
 def remaining_mm(world: World) -> np.ndarray:
     """Bone left across the groove per bin (1024 bins, mm)."""
-    return world._groove.remaining()
+    return world.state().groove.remaining()
 
 
 def completion(world: World) -> np.ndarray:
-    return world._groove.completion()
+    return world.state().groove.completion()
 
 
 def flap_deflection_mm(world: World) -> float:
     """Mean downward deflection of the flap relative to the shell outside (what dD measures)."""
-    return float(world._flap_q()[0])
+    return float(world.state().pose.flap_q[0])
 
 
 def flap_deflection_at(world: World, x: float, y: float) -> float:
-    q = world._flap_q()
+    q = world.state().pose.flap_q
     return float(q[0] + q[1] * x + q[2] * y)
 
 
 def surface_z(world: World, x: Any, y: Any) -> Any:
     """True height (mm) of the undrilled outer surface."""
-    return world._geo.surface_z(x, y)
+    return world.state().geometry.surface_z(x, y)
 
 
 def membrane_cut_mm(world: World) -> np.ndarray:
-    return world._groove.membrane_cut.copy()
+    return np.array(world.state().groove.membrane_cut, copy=True)
 
 
 def bridges(world: World) -> list[Bridge]:
-    h = world._groove.remaining()
+    return _bridges(world.state())
+
+
+def _bridges(state: WorldState) -> list[Bridge]:
+    g = state.groove
+    h = g.remaining()
     live = holds(h)
     if not live.any():
         return []
     if live.all():
-        return [Bridge(0.0, 2 * math.pi * world._groove.r, float(h.max()), float(h.mean()))]
+        return [Bridge(0.0, 2 * math.pi * g.r, float(h.max()), float(h.mean()))]
     # Rotate so the ring starts in a gap, then split into runs.
     start = int(np.flatnonzero(~live)[0])
     order = (np.arange(RING_BINS) + start) % RING_BINS
     out: list[Bridge] = []
     run: list[int] = []
-    arc = world._groove.r * 2 * math.pi / RING_BINS
+    arc = g.r * 2 * math.pi / RING_BINS
     for i in [*order.tolist(), -1]:
         if i >= 0 and live[i]:
             run.append(i)
             continue
         if run:
             idx = np.asarray(run)
-            ang = world._geo.bin_angles[idx]
+            ang = state.geometry.bin_angles[idx]
             centre = math.degrees(math.atan2(np.sin(ang).mean(), np.cos(ang).mean())) % 360
             out.append(Bridge(centre, len(run) * arc, float(h[idx].max()), float(h[idx].mean())))
             run = []
@@ -134,31 +143,32 @@ def holds(remaining_mm: np.ndarray) -> np.ndarray:
 
 
 def forcibly_removable(world: World) -> bool:
-    """Would tweezers free the flap? Tried on a copy of the fracture state (world unchanged)."""
-    g, flap = world._groove, world._flap
-    if not holds(g.remaining()).any():
+    """Would tweezers free the flap? Tried on a flap model of its own (the world unchanged)."""
+    return _forcibly_removable(world.state(), world.scenario.egg, world.config)
+
+
+def _forcibly_removable(state: WorldState, egg: EggParams, config: WorldConfig) -> bool:
+    if not holds(state.groove.remaining()).any():
         return True
-    flap.refresh()  # the stiffness from the groove as it is now
-    saved = (g.fractured.copy(), g.hinged.copy(), flap.q_set.copy())
-    try:
-        flap.q_set = np.zeros(3)
-        load = world.config.flap.tweezer_force_n
-        r = flap.radius - 0.3
-        for k in range(8):
-            a = 2 * math.pi * k / 8
-            flap.load(load, r * math.cos(a), r * math.sin(a))  # held force: tweezers
-            if not holds(g.remaining()).any():
-                return True
-        return False
-    finally:
-        g.fractured, g.hinged, flap.q_set = saved
-        g.structure_version += 1
+    g = Groove.from_state(state.geometry, state.groove)
+    flap = FlapModel(
+        g, config.flap, egg.membrane_heave_n_mm, egg.membrane_tilt_ratio, egg.strength_mpa
+    )
+    load = config.flap.tweezer_force_n
+    r = flap.radius - 0.3
+    for k in range(8):
+        a = 2 * math.pi * k / 8
+        flap.load(load, r * math.cos(a), r * math.sin(a))  # held force: tweezers
+        if not holds(g.remaining()).any():
+            return True
+    return False
 
 
 def score(world: World) -> TrialScore:
-    g = world._groove
+    state = world.state()
+    g = state.groove
     cfg = world.config.flap
-    tr = world._truth
+    tr = state.truth
     h = g.remaining()
     comp = g.completion()
     idx = (np.arange(NUM_POINTS) * RING_BINS // NUM_POINTS) % RING_BINS
@@ -166,7 +176,7 @@ def score(world: World) -> TrialScore:
     damaged_bins = cut > cfg.membrane_tolerance_mm
     arc = g.r * 2 * math.pi / RING_BINS
     detachable = not bool(holds(h).any())
-    removable = detachable or forcibly_removable(world)
+    removable = detachable or _forcibly_removable(state, world.scenario.egg, world.config)
     membrane_damaged = bool(damaged_bins.any()) or tr.membrane_torn or tr.crushed
     successful = removable and not membrane_damaged
     if successful:
@@ -176,12 +186,12 @@ def score(world: World) -> TrialScore:
     return TrialScore(
         scenario=world.scenario.name,
         seed=world.seed,
-        time_s=world.t,
+        time_s=state.pose.t,
         average_completion=float(comp.mean()),
         point_completion=[float(v) for v in comp[idx]],
         remaining_max_mm=float(h.max()),
         remaining_mean_mm=float(h.mean()),
-        bridges=bridges(world),
+        bridges=_bridges(state),
         detachable=detachable,
         removable=removable,
         membrane_damaged=membrane_damaged,
@@ -193,7 +203,7 @@ def score(world: World) -> TrialScore:
         successful=successful,
         case=case,
         max_contact_force_n=tr.max_force_n,
-        off_path_cut_s=world._contact.off_path_cut_s,
+        off_path_cut_s=tr.off_path_cut_s,
         events=[f"{e.t:.2f} s {e.kind}: {e.detail}" for e in tr.events]
         + ([f"... and {tr.events_dropped} more fracture events"] if tr.events_dropped else []),
     )

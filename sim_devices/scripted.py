@@ -70,7 +70,7 @@ def press(
 ) -> PressTrace:
     """Palpate: hover 0.2 mm above (x, y), descend at ``speed_mm_s`` until ``force_limit_n``."""
     drv = Driver(world)
-    zs = world._geo.surface_z_scalar(x, y)
+    zs = world.state().geometry.surface_z_scalar(x, y)
     drv.move_to((x, y, zs + 0.2))
     drv.send(MODE_VELOCITY, velocity=(0.0, 0.0, -speed_mm_s), max_speed=speed_mm_s)
     trace = PressTrace()
@@ -86,7 +86,7 @@ def press(
         trace.t.append(world.t)
         trace.tip_z.append(world.arm.tip()[2])
         trace.force_n.append(f)
-        trace.flap_mm.append(float(world._flap_q()[0]))
+        trace.flap_mm.append(float(world.state().pose.flap_q[0]))
         if f >= force_limit_n or z0 - world.arm.tip()[2] > max_travel_mm:
             break
     drv.send(MODE_STOP)
@@ -113,7 +113,7 @@ def drill_pass(
     """One closed pass along ``path`` (N x 3), streaming MOVE_TO set-points at the feed speed."""
     drv = Driver(world)
     p0 = path[0]
-    above = world._geo.surface_z_scalar(float(p0[0]), float(p0[1])) + 0.3
+    above = world.state().geometry.surface_z_scalar(float(p0[0]), float(p0[1])) + 0.3
     drv.move_to((p0[0], p0[1], above), speed=5.0, spindle=True)
     drv.move_to(tuple(p0), speed=plunge_mm_s, spindle=True)  # type: ignore[arg-type]
     closed = np.vstack([path, path[:1]])

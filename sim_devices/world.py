@@ -12,8 +12,11 @@ exposes device-boundary objects only:
   ``world.can_node(...)``);
 * ``world.stereo_camera()`` and ``world.overview_camera()``: camera sources.
 
-Ground truth (remaining bone, membrane damage, detachability) is read only through
-``sim_devices.scorer``.
+Its state goes out as frozen data, ``world.state()`` (a ``sim_devices.state.WorldState``):
+the cameras render it, the render mirror sends it to another process (where ``show(state)``
+puts it into a mirror world), and the scorer reads ground truth from it. Nothing outside this
+module touches the world's fields. Ground truth (remaining bone, membrane damage,
+detachability) is read only through ``sim_devices.scorer``.
 """
 
 from __future__ import annotations
@@ -33,14 +36,7 @@ from sim_devices.flap import FlapModel
 from sim_devices.groove import Groove
 from sim_devices.params import WorldConfig
 from sim_devices.scenarios import Scenario, build_scenario
-
-
-@dataclass
-class WorldEvent:
-    t: float
-    kind: str  # crack, overload, membrane_tear, fracture
-    detail: str
-
+from sim_devices.state import GrooveState, Pose, Truth, WorldEvent, WorldState, frozen_copy
 
 MAX_EVENTS = 500
 ARM_FAULTS = (
@@ -111,12 +107,19 @@ class World:
         # Called after every physics step with (t, true contact force): for benchmarks that
         # measure what a fault did (the fault matrix); the rig never reads them.
         self.step_observers: list[Any] = []
+        self._groove_state: GrooveState | None = None  # cached per groove version
+        self._shown: WorldState | None = None  # a mirror's state, until the next step
         if bus is not None:
             self.attach_bus(bus)
 
     # --- time -----------------------------------------------------------------------------
     def clock(self) -> float:
         return self.t
+
+    @property
+    def steps(self) -> int:
+        """Physics steps taken (the clock is start_time + steps / physics_hz)."""
+        return self._steps
 
     def attach_bus(
         self,
@@ -171,6 +174,7 @@ class World:
 
     # --- physics --------------------------------------------------------------------------
     def _substep(self, h: float) -> None:
+        self._shown = None
         self._steps += 1
         self.t = self._t0 + self._steps * h
         for idx, spec in enumerate(self.faults.specs):
@@ -328,10 +332,41 @@ class World:
 
         return OverviewCameraSource(self, **kwargs)
 
-    # --- for the renderers (sim_devices only) ---------------------------------------------
-    def _flap_q(self) -> np.ndarray:
-        return self._q
+    # --- the seam: the world's state as frozen data -----------------------------------------
+    def state(self) -> WorldState:
+        """What the world holds now (see sim_devices.state); a shown state until the next step."""
+        if self._shown is not None:
+            return self._shown
+        g = self._groove
+        key = (g.version, g.structure_version)
+        gs = self._groove_state
+        if gs is None or (gs.version, gs.structure_version) != key:
+            gs = self._groove_state = g.state()
+        tr = self._truth
+        return WorldState(
+            pose=Pose(
+                t=self.t,
+                tip_mm=self.arm.tip(),
+                flap_q=frozen_copy(self._q),
+                contact_force_n=self._f_now[1],
+                clamp_shift_mm=self._f_now[1] / self.scenario.egg.clamp_n_mm,
+            ),
+            groove=gs,
+            geometry=self._geo,
+            truth=Truth(
+                events=tuple(tr.events),
+                events_dropped=tr.events_dropped,
+                cracked=tr.cracked,
+                crushed=tr.crushed,
+                membrane_torn=tr.membrane_torn,
+                max_force_n=tr.max_force_n,
+                palpation_failures=tr.palpation_failures,
+                off_path_cut_s=self._contact.off_path_cut_s,
+            ),
+        )
 
-    def _clamp_shift_mm(self) -> float:
-        """How far the whole egg sits lower on its clamp under the current contact force."""
-        return self._f_now[1] / self.scenario.egg.clamp_n_mm
+    def show(self, state: WorldState) -> None:
+        """Report ``state`` (another world's, sent by the render mirror) until the next step:
+        a mirror world's cameras render it. Its clock goes to the state's time."""
+        self._shown = state
+        self.t = state.pose.t

@@ -22,7 +22,9 @@ def _path_for_depth(world: World, depth_of_thickness, n: int = 64) -> np.ndarray
     a = np.arange(n) * 2 * math.pi / n
     x, y = 4 * np.cos(a), 4 * np.sin(a)
     zs = scorer.surface_z(world, x, y)
-    t = np.interp(a, world._geo.bin_angles, world._groove.thickness, period=2 * math.pi)
+    t = np.interp(
+        a, world.state().geometry.bin_angles, world.state().groove.thickness, period=2 * math.pi
+    )
     return circle_path(zs - depth_of_thickness(t))
 
 
@@ -96,9 +98,9 @@ def test_shell_flex_leaves_residual_bone_that_repeat_passes_remove() -> None:
     # A fixed trajectory 0.015 mm short of the inner surface, repeated as Repeat Drilling does:
     # the floor approaches it pass by pass, and bone within h_bt of it crumbles through.
     path = _path_for_depth(world, lambda t: t - 0.015)
-    g = world._groove
 
     def bone_left() -> float:  # geometric residual across the groove, ignoring fractures
+        g = world.state().groove
         return float(np.maximum(g.thickness - g.floor, 0.0).sum())
 
     geometric = [bone_left()]
@@ -122,7 +124,7 @@ def test_single_pass_cuts_less_than_commanded_and_slower_feed_cuts_more() -> Non
     for feed in (0.5, 2.0):
         world = World("fresh", 8)
         drill_pass(world, _path_for_depth(world, lambda t: np.full_like(t, 0.05)), feed_mm_s=feed)
-        cut[feed] = float(np.median(world._groove.floor))
+        cut[feed] = float(np.median(world.state().groove.floor))
     assert 0.0 < cut[2.0] < cut[0.5] < 0.05
 
 

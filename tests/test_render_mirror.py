@@ -13,7 +13,7 @@ from sim_devices.world import World
 
 
 def _same_groove(a: World, b: World) -> bool:
-    ga, gb = a._groove, b._groove
+    ga, gb = a.state().groove, b.state().groove
     return (
         np.array_equal(ga.depth, gb.depth)
         and np.array_equal(ga.floor, gb.floor)
@@ -26,7 +26,7 @@ def test_row_snapshots_carry_only_the_changed_rows_and_keep_the_mirror_exact():
     world, mirror = World("fresh", 3), World("fresh", 3)
     snaps = Snapshots(rows_only=True)
     first = snaps.take(world)
-    assert "groove" in first  # the first one is whole
+    assert first.groove is not None  # the first one is whole
     apply(mirror, first)
 
     drv = Driver(world)
@@ -34,8 +34,8 @@ def test_row_snapshots_carry_only_the_changed_rows_and_keep_the_mirror_exact():
     drv.move_to((4.0, 0.0, zs + 0.2), spindle=True)
     drv.move_to((4.0, 0.0, zs - 0.1), speed=0.1, spindle=True)  # a plunge: one spot cut
     plunge = snaps.take(world)
-    assert "groove" not in plunge
-    rows = plunge["groove_rows"]["rows"]
+    assert plunge.groove is None and plunge.groove_rows is not None
+    rows = plunge.groove_rows.rows
     assert 0 < len(rows) < RING_BINS // 10
     apply(mirror, plunge)
     assert _same_groove(world, mirror)
@@ -49,7 +49,7 @@ def test_row_snapshots_carry_only_the_changed_rows_and_keep_the_mirror_exact():
     apply(mirror, snaps.take(world))
     world.step(0.5)
     unchanged = snaps.take(world)
-    assert "groove" not in unchanged and "groove_rows" not in unchanged
+    assert unchanged.groove is None and unchanged.groove_rows is None
     apply(mirror, unchanged)
 
     a, b = world.stereo_camera().read(), mirror.stereo_camera().read()
@@ -66,6 +66,6 @@ def test_whole_snapshots_need_not_all_be_applied():
     zs = scorer.surface_z(world, 4.0, 0.0)
     drv.move_to((4.0, 0.0, zs - 0.1), speed=0.5, spindle=True)
     latest = snaps.take(world)
-    assert "groove" in latest and "groove_rows" not in latest
+    assert latest.groove is not None and latest.groove_rows is None
     apply(mirror, latest)
     assert _same_groove(world, mirror)

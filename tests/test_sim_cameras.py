@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -42,6 +44,19 @@ def test_stereo_source_paces_frames_and_freezes() -> None:
     assert f3 is not None and f3.seq == 3
 
 
+def _show_moved(
+    world: World, flap_q: list[float] | None = None, clamp_shift_mm: float | None = None
+):
+    """Show the world's cameras a pose moved by ``flap_q`` (added) or sunk by ``clamp_shift_mm``."""
+    state = world.state()
+    pose = state.pose
+    if flap_q is not None:
+        pose = replace(pose, flap_q=pose.flap_q + np.asarray(flap_q))
+    if clamp_shift_mm is not None:
+        pose = replace(pose, clamp_shift_mm=clamp_shift_mm)
+    world.show(replace(state, pose=pose))
+
+
 def test_the_scene_reports_what_changed_since_the_last_frame() -> None:
     """The stereo scene tells the renderer which grid region to trace anew: nothing while the
     world is still, the flap when it moves, the groove cells a cut deepened, everything when the
@@ -52,7 +67,7 @@ def test_the_scene_reports_what_changed_since_the_last_frame() -> None:
     assert scene.changed is not None
     scene.update()
     assert scene.changed is None
-    world._q = world._q + np.array([0.01, 0.0, 0.0])  # the flap pressed down by 10 um
+    _show_moved(world, flap_q=[0.01, 0.0, 0.0])  # the flap pressed down by 10 um
     scene.update()
     assert scene.changed == scene.inside_box
     scene.update()
@@ -60,32 +75,35 @@ def test_the_scene_reports_what_changed_since_the_last_frame() -> None:
     # Below the renderer's 1 um tolerance a move waits until it adds up: the height map keeps
     # the pose last drawn, so the picture stays one consistent surface.
     before = scene.height.copy()
-    step = np.array([0.6 * cameras.MOVE_STEP_MM, 0.0, 0.0])
-    world._q = world._q + step
+    step = [0.6 * cameras.MOVE_STEP_MM, 0.0, 0.0]
+    _show_moved(world, flap_q=step)
     scene.update()
     assert scene.changed is None and np.array_equal(scene.height, before)
-    world._q = world._q + step
+    _show_moved(world, flap_q=step)
     scene.update()
     assert scene.changed == scene.inside_box and not np.array_equal(scene.height, before)
-    world._q = world._q + np.array([0.0, 0.3 * cameras.MOVE_STEP_MM, 0.0])  # a tilt, per mm
+    _show_moved(world, flap_q=[0.0, 0.3 * cameras.MOVE_STEP_MM, 0.0])  # a tilt, per mm
     scene.update()
     assert scene.changed == scene.inside_box  # 1.2 um at the rim, 4 mm from the axis
-    g = world._groove
-    g.depth[100:104] += 0.01
-    g.version += 1
+    g = world.state().groove
+    depth = np.array(g.depth)
+    depth[100:104] += 0.01
+    world.show(replace(world.state(), groove=replace(g, depth=depth, version=g.version + 1)))
     scene.update()
     rows, cols = scene.changed
     cells = np.isin(scene.band_bin, np.arange(100, 104))
     assert rows.start <= scene.band_rows[cells].min() and rows.stop > scene.band_rows[cells].max()
     assert cols.start <= scene.band_cols[cells].min() and cols.stop > scene.band_cols[cells].max()
     assert (rows.stop - rows.start) * (cols.stop - cols.start) < 0.1 * scene.height.size
-    world._f_now = (world.t, 0.3)  # the egg sinks on its clamp under 0.3 N
+    _show_moved(
+        world, clamp_shift_mm=0.3 / world.scenario.egg.clamp_n_mm
+    )  # the egg sinks under 0.3 N
     scene.update()
     assert scene.changed == (slice(None), slice(None))
     # What the camera takes is everything since it last took it, however often the scene was
     # updated in between.
     scene.take_changed()
-    world._q = world._q + np.array([0.01, 0.0, 0.0])
+    _show_moved(world, flap_q=[0.01, 0.0, 0.0])
     scene.update()
     scene.update()
     assert scene.changed is None and scene.take_changed() == scene.inside_box
@@ -257,7 +275,9 @@ def test_a_crack_while_drilling_shows_as_deflection(tmp_path) -> None:
     n = 64
     a = np.arange(n) * 2 * np.pi / n
     zs = scorer.surface_z(world, 4 * np.cos(a), 4 * np.sin(a))
-    t = np.interp(a, world._geo.bin_angles, world._groove.thickness, period=2 * np.pi)
+    t = np.interp(
+        a, world.state().geometry.bin_angles, world.state().groove.thickness, period=2 * np.pi
+    )
     drill_pass(world, circle_path(zs - 0.75 * t))
     assert scorer.score(world).cracked
     world.step(0.05)
