@@ -50,9 +50,9 @@ from ards.bridge.transport import loopback_pair
 from ards.lcm_bus import Bus
 from ards.workflow.config import WorkflowConfig
 
-from sim_devices.arm import SimArm, make_command
-from sim_devices.bridge_rig import BridgeRig
-from sim_devices.joint_arm import JointServoArm
+from sim_devices.devices.arm import SimArm, make_command
+from sim_devices.devices.bridge_rig import BridgeRig
+from sim_devices.devices.joint_arm import JointServoArm
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 MOVE_TO, VELOCITY = 1, 2

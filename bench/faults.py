@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from ards.runtime import fault_matrix as fm
 from ards.workflow import WorkflowConfig
 
-from sim_devices.faults import FAULT_NAMES
+from sim_devices.scenarios.faults import FAULT_NAMES
 
 
 def main(argv: list[str] | None = None) -> int:

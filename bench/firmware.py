@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ards import proto
 
-from sim_devices import qemu_node
+from sim_devices.devices import qemu_node
 
 FLASH_BUDGET = 32 * 1024
 RAM_BUDGET = 8 * 1024

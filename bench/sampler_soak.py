@@ -40,7 +40,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def baseline_child(args: argparse.Namespace) -> int:
     """The naive loop: read the conversion register, publish, sleep 1/128 s."""
-    from sim_devices.force_waveform import build_sim_chip
+    from sim_devices.devices.force_waveform import build_sim_chip
 
     chip, _cell = build_sim_chip(time.monotonic, osc_error=args.osc_error)
     cont_128 = (0b001 << 9) | (0b100 << 5)  # AIN0-AIN1, +-4.096 V, continuous, 128 SPS

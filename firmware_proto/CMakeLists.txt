@@ -1,7 +1,7 @@
 # firmware_proto: the sensor-node protocol. A portable C99 library (encode/decode every frame,
 # the reference node logic behind a HAL) with no dependencies, so it builds in every profile
 # (also the Raspberry Pi one). The shared build of it is installed as the Python package
-# `ards_fw`, which sim_devices.can_node loads to run the node logic in the emulated CAN node.
+# `ards_fw`, which sim_devices.devices.can_node loads to run the node logic in the emulated CAN node.
 
 set(ARDS_FW_SOURCES src/proto.c src/node.c)
 

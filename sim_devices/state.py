@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_devices.egg import EggGeometry
+from sim_devices.physics.egg import EggGeometry
 
 
 def remaining_bone(thickness: np.ndarray, floor: np.ndarray, fractured: np.ndarray) -> np.ndarray:

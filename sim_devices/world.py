@@ -16,7 +16,7 @@ Its state goes out as frozen data, ``world.state()`` (a ``sim_devices.state.Worl
 the cameras render it, the render mirror sends it to another process (where ``show(state)``
 puts it into a mirror world), and the scorer reads ground truth from it. Nothing outside this
 module touches the world's fields. Ground truth (remaining bone, membrane damage,
-detachability) is read only through ``sim_devices.scorer``.
+detachability) is read only through ``sim_devices.scoring.scorer``.
 """
 
 from __future__ import annotations
@@ -28,14 +28,14 @@ from typing import Any
 
 import numpy as np
 
-from sim_devices.arm import SimArm
-from sim_devices.drilling import REGION_NONE, ContactResult, DrillContact
-from sim_devices.egg import EggGeometry
-from sim_devices.faults import FaultSchedule, FaultSpec
-from sim_devices.flap import FlapModel
-from sim_devices.groove import Groove
+from sim_devices.devices.arm import SimArm
 from sim_devices.params import WorldConfig
-from sim_devices.scenarios import Scenario, build_scenario
+from sim_devices.physics.drilling import REGION_NONE, ContactResult, DrillContact
+from sim_devices.physics.egg import EggGeometry
+from sim_devices.physics.flap import FlapModel
+from sim_devices.physics.groove import Groove
+from sim_devices.scenarios.catalog import Scenario, build_scenario
+from sim_devices.scenarios.faults import FaultSchedule, FaultSpec
 from sim_devices.state import GrooveState, Pose, Truth, WorldEvent, WorldState, frozen_copy
 
 MAX_EVENTS = 500
@@ -133,7 +133,7 @@ class World:
         (lockstep) passes ``foreign_with_physics=False`` and steps ``foreign_sampler`` with its
         own sampler, so a foreign sample is never delivered before the runtime's clock reaches
         its time."""
-        from sim_devices.devices import ForeignSampler
+        from sim_devices.devices.force_chain import ForeignSampler
 
         self.arm.attach(bus, arrival_clock)  # (see SimArm.attach)
         self.foreign_sampler = ForeignSampler(self, bus)
@@ -311,24 +311,24 @@ class World:
 
     def ads1115(self, **kwargs: Any) -> Any:
         """An SMBus-like ADS1115 emulator reading the load cell under this egg (see devices.py)."""
-        from sim_devices.devices import make_ads1115
+        from sim_devices.devices.force_chain import make_ads1115
 
         return make_ads1115(self, **kwargs)
 
     def can_node(self, bus: Any, **kwargs: Any) -> Any:
         """The CAN sensor node under this egg, sending on the python-can ``bus``."""
-        from sim_devices.devices import make_can_node
+        from sim_devices.devices.force_chain import make_can_node
 
         return make_can_node(self, bus, **kwargs)
 
     # --- device boundary: cameras ---------------------------------------------------------
     def stereo_camera(self, **kwargs: Any) -> Any:
-        from sim_devices.cameras import StereoCameraSource
+        from sim_devices.rendering.cameras import StereoCameraSource
 
         return StereoCameraSource(self, **kwargs)
 
     def overview_camera(self, **kwargs: Any) -> Any:
-        from sim_devices.cameras import OverviewCameraSource
+        from sim_devices.rendering.cameras import OverviewCameraSource
 
         return OverviewCameraSource(self, **kwargs)
 

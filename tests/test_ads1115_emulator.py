@@ -7,8 +7,8 @@ import errno
 import pytest
 from smbus2 import i2c_msg
 
-from sim_devices.ads1115 import CONFIG_RESET, Ads1115Emulator
-from sim_devices.loadcell import LoadCell
+from sim_devices.devices.ads1115 import CONFIG_RESET, Ads1115Emulator
+from sim_devices.devices.loadcell import LoadCell
 
 ADDR = 0x48
 

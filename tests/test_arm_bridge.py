@@ -1,6 +1,6 @@
 """The arm bridge's kinematics and controller (no ROS): the bridge and the joint-space robot in
-lockstep through the in-memory transport (sim_devices.bridge_rig), every mode of the contract,
-the refusals, the singularity, the watchdogs and the arm-side guard."""
+lockstep through the in-memory transport (sim_devices.devices.bridge_rig), every mode of the
+contract, the refusals, the singularity, the watchdogs and the arm-side guard."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from ards.bridge.kinematics import Kinematics
 from ards.bridge.model import default_model_path, load_model, model_from_mapping
 from ards.config import ConfigError
 
-from sim_devices.bridge_rig import BridgeRig
+from sim_devices.devices.bridge_rig import BridgeRig
 
 HOLD, MOVE_TO, VELOCITY, STOP, RETRACT = 0, 1, 2, 3, 4
 FAULT_NONE, FAULT_WORKSPACE, FAULT_DRIVE, FAULT_COMMAND_TIMEOUT = 0, 1, 2, 3

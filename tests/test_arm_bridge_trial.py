@@ -1,6 +1,6 @@
 """A whole detachable trial through the arm bridge, in the lockstep runtime: the world's arm is
-the joint-space CVR038 robot driven by ``ArmBridge`` (sim_devices.bridge_rig.BridgedArm) on the
-trial's bus, so the supervisor's ARM_COMMANDs go through the controller and the joint servos and
+the joint-space CVR038 robot driven by ``ArmBridge`` (sim_devices.devices.bridge_rig.BridgedArm) on
+the trial's bus, so the supervisor's ARM_COMMANDs go through the controller and the joint servos and
 its ARM_STATE is the forward kinematics of the measured joints. The trial must end as it does
 with the task-space arm (test_trial_scenarios.py): done after one palpation round, detachable,
 the press within the force limit plus one control period. No ROS (the in-memory transport)."""
@@ -16,7 +16,7 @@ from ards.runtime.lockstep import LockstepConfig
 from ards.runtime.trial import run_trial
 from test_trial_scenarios import ONE_CONTROL_PERIOD_OVERSHOOT_N, lean_config
 
-from sim_devices.bridge_rig import BridgedArm
+from sim_devices.devices.bridge_rig import BridgedArm
 from sim_devices.world import World
 
 # Minutes of CPU (the controller steps at every 10 ms of a ~10-minute simulated trial): it runs

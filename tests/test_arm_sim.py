@@ -14,7 +14,7 @@ from ards import channels
 from ards.auth import Authenticator, write_key_file
 from ards.lcm_bus import Bus
 
-from sim_devices.arm import (
+from sim_devices.devices.arm import (
     FAULT_COMMAND_TIMEOUT,
     FAULT_DRIVE,
     FAULT_NONE,

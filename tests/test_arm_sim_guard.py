@@ -13,7 +13,7 @@ from ards.arm_guard import ArmGuardConfig
 from ards.channels import message_class
 from ards.lcm_bus import Bus
 
-from sim_devices.arm import (
+from sim_devices.devices.arm import (
     FAULT_GUARD,
     FAULT_NONE,
     MODE_MOVE_TO,

@@ -317,7 +317,7 @@ def test_refused_force_is_a_missing_force_to_the_watchdog() -> None:
 
 
 def test_the_sim_arm_does_not_move_on_a_refused_command() -> None:
-    from sim_devices.arm import MODE_MOVE_TO, make_command
+    from sim_devices.devices.arm import MODE_MOVE_TO, make_command
     from sim_devices.world import World
 
     world = World("fresh", 1)

@@ -14,9 +14,9 @@ from ards.lcm_bus import Bus
 from ards.sampler import CanSource, Sampler, SamplerConfig
 from ards.sampler.source import STATE_DEGRADED, STATE_FAULT, STATE_RUNNING
 
-from sim_devices.can_node import CanSensorNode, load_firmware
-from sim_devices.force_waveform import staircase_force_n
-from sim_devices.loadcell import LoadCell
+from sim_devices.devices.can_node import CanSensorNode, load_firmware
+from sim_devices.devices.force_waveform import staircase_force_n
+from sim_devices.devices.loadcell import LoadCell
 
 LSB_N = 4.096 / 32768 / 0.5
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_devices import scorer
 from sim_devices.params import RING_BINS
-from sim_devices.render_mirror import Snapshots, apply
-from sim_devices.scripted import Driver
+from sim_devices.rendering.render_mirror import Snapshots, apply
+from sim_devices.scenarios.scripted import Driver
+from sim_devices.scoring import scorer
 from sim_devices.world import World
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim_devices import scorer
-from sim_devices.scenarios import SCENARIOS, build_scenario, population
+from sim_devices.scenarios.catalog import SCENARIOS, build_scenario, population
+from sim_devices.scoring import scorer
 from sim_devices.world import World
 
 
@@ -36,7 +36,7 @@ def test_named_states_match_their_definitions(seed: int) -> None:
 
 
 def test_tweezers_free_thin_bridges_but_not_thick_ones() -> None:
-    from sim_devices.egg import EggGeometry
+    from sim_devices.physics.egg import EggGeometry
 
     def ring(residual_mm: float) -> World:
         sc = build_scenario("fresh", 3)

@@ -15,11 +15,11 @@ from ards.sampler.can_source import CanSource
 from ards.sampler.config import SamplerConfig
 from ards.sampler.core import Sampler
 
-from sim_devices import scorer
-from sim_devices.ads1115 import Ads1115Emulator
-from sim_devices.arm import MODE_MOVE_TO
-from sim_devices.devices import make_loadcell
-from sim_devices.scripted import Driver
+from sim_devices.devices.ads1115 import Ads1115Emulator
+from sim_devices.devices.arm import MODE_MOVE_TO
+from sim_devices.devices.force_chain import make_loadcell
+from sim_devices.scenarios.scripted import Driver
+from sim_devices.scoring import scorer
 from sim_devices.world import World
 
 
@@ -100,7 +100,7 @@ def test_sampler_reads_the_contact_force_through_the_can_node() -> None:
     host_bus = can.Bus(interface="virtual", channel=channel)
     try:
         cell = make_loadcell(world)
-        from sim_devices.can_node import CanSensorNode
+        from sim_devices.devices.can_node import CanSensorNode
 
         node = CanSensorNode(node_bus, cell.volts, clock)
         bus = Bus("memq://", clock=clock)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from ards.config import ConfigError, load_toml
 
-from sim_devices import scorer
 from sim_devices.params import WorldConfig
+from sim_devices.scoring import scorer
 from sim_devices.world import World
 
 

@@ -17,10 +17,10 @@ from ards.sampler import Sampler, SamplerConfig
 from ards.sampler.source import STATE_FAULT, STATE_RUNNING
 from ards.sampler.uart_source import UartSource
 
-from sim_devices.can_node import CanSensorNode
-from sim_devices.force_waveform import staircase_force_n
-from sim_devices.loadcell import LoadCell
-from sim_devices.uart_bus import UartStreamBus
+from sim_devices.devices.can_node import CanSensorNode
+from sim_devices.devices.force_waveform import staircase_force_n
+from sim_devices.devices.loadcell import LoadCell
+from sim_devices.devices.uart_bus import UartStreamBus
 
 pytest.importorskip("serial")
 

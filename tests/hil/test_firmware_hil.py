@@ -32,8 +32,8 @@ from ards import channels, proto
 from ards.auth import Authenticator, write_key_file
 from ards.lcm_bus import Bus
 
-from sim_devices import qemu_node
-from sim_devices.qemu_node import NodeClient, NodeFrame, QemuNode
+from sim_devices.devices import qemu_node
+from sim_devices.devices.qemu_node import NodeClient, NodeFrame, QemuNode
 
 pytestmark = [pytest.mark.firmware, pytest.mark.hil]
 

@@ -26,7 +26,7 @@ from ards import channels
 from ards.auth import Authenticator, write_key_file
 from ards.lcm_bus import Bus
 
-from sim_devices.force_waveform import staircase_force_n, step_boundaries
+from sim_devices.devices.force_waveform import staircase_force_n, step_boundaries
 
 pytestmark = pytest.mark.hil
 
@@ -195,7 +195,7 @@ def can_group() -> str:
 
 
 def start_node(group: str, *args: str) -> subprocess.Popen[str]:
-    cmd = [sys.executable, "-m", "sim_devices.can_node", "--interface", "udp_multicast"]
+    cmd = [sys.executable, "-m", "sim_devices.devices.can_node", "--interface", "udp_multicast"]
     cmd += ["--channel", group, "--json", "--realtime-priority", "10", *args]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 

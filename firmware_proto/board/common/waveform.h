@@ -1,5 +1,5 @@
 /* The deterministic test input behind the node's read_adc HAL, for boards (or emulators) whose
- * ADC gives no meaningful signal. The same staircase as sim_devices.force_waveform, on the node
+ * ADC gives no meaningful signal. The same staircase as sim_devices.devices.force_waveform, on the node
  * clock: level k = floor(t / 0.25 s) is ((k * 37) % 101) / 100 N, through a load cell of
  * 0.5 V/N and 0.2 V at 0 N, read as ADS1115-like counts of a 4.096 V full scale. */
 #ifndef ARDS_WAVEFORM_H

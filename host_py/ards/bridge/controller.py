@@ -5,7 +5,7 @@ Two layers, each with one job:
 * the task-space reference: the contract's motion law for every mode (HOLD, MOVE_TO on a
   straight line with bounded speed and acceleration, VELOCITY with its 0.5 s watchdog, STOP,
   RETRACT, the spindle, the workspace box) is the one the simulated task-space arm executes, so
-  the bridge runs that same object (``sim_devices.arm.SimArm``, without latency) as its
+  the bridge runs that same object (``sim_devices.devices.arm.SimArm``, without latency) as its
   reference generator instead of a second copy of the law;
 * the joint-space tracker: each driver period one step of weighted damped least squares on the
   tip position and the tool axis (kept vertical, burr down), from the last joint *target* (open
@@ -41,7 +41,7 @@ MOTION_MODES = (MODE_MOVE_TO, MODE_VELOCITY)
 
 def make_reference(cfg: ControlConfig, clock: Callable[[], float], start_mm: np.ndarray) -> Any:
     """The contract's task-space motion law, without latency (see the module docstring)."""
-    from sim_devices.arm import SimArm
+    from sim_devices.devices.arm import SimArm
     from sim_devices.params import ArmConfig
 
     arm_cfg = ArmConfig(

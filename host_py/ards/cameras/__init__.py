@@ -1,8 +1,9 @@
 """Camera sources for the rig runtime.
 
 Every source has ``read() -> frame | None`` (the same interface as the simulated cameras in
-``sim_devices.cameras``): stereo frames carry ``utime, seq, left, right``; overview frames carry
-``utime, seq, image``. ``open_stereo`` and ``open_overview`` build one from a spec string:
+``sim_devices.rendering.cameras``): stereo frames carry ``utime, seq, left, right``; overview
+frames carry ``utime, seq, image``. ``open_stereo`` and ``open_overview`` build one from a spec
+string:
 
 * ``shm:NAME``: frames published into shared memory by another process (the simulated rig, or a
   frame grabber bridge): images never travel over LCM;

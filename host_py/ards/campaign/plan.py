@@ -137,7 +137,7 @@ class Plan:
 
 
 def population_seeds(seed: int, trials: int) -> list[int]:
-    from sim_devices.scenarios import population
+    from sim_devices.scenarios.catalog import population
 
     return [s.seed for s in population(seed, trials)]
 
@@ -209,7 +209,7 @@ def plan_from_sweep(
     """Every parameter set of the sweep on every population; CLI values win over [campaign]."""
     from ards.campaign.sweep import PopulationSpec, load_sweep
     from ards.workflow import WorkflowConfig
-    from sim_devices.scenarios import SCENARIOS
+    from sim_devices.scenarios.catalog import SCENARIOS
 
     sweep = load_sweep(path)
     base = _base_workflow(config)

@@ -3,7 +3,7 @@
 Reads the load cell through an ADS1115 on I2C, a sensor node on CAN or on a serial port
 (``--source uart --serial PORT``: Transport 2 of firmware_proto/PROTOCOL.md), or the built-in
 emulator (``--source sim``: an emulated ADS1115 fed by the staircase of
-``sim_devices.force_waveform``, for tests and dry runs), publishes FORCE per sample and
+``sim_devices.devices.force_waveform``, for tests and dry runs), publishes FORCE per sample and
 SAMPLER_STATUS at 1 Hz, and obeys SAMPLER_COMMAND. Settings come from ``--config`` (TOML, the
 same keys with underscores) and are overridden by the options given. SIGTERM or SIGINT stop it
 cleanly.

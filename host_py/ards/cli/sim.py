@@ -29,9 +29,9 @@ from ards.realtime import set_realtime
 
 
 def _world(args: argparse.Namespace, start_time: float = 0.0) -> Any:
-    from sim_devices.faults import parse_fault
     from sim_devices.params import WorldConfig
-    from sim_devices.scenarios import SCENARIOS
+    from sim_devices.scenarios.catalog import SCENARIOS
+    from sim_devices.scenarios.faults import parse_fault
     from sim_devices.world import World
 
     if args.scenario not in SCENARIOS:
@@ -70,7 +70,7 @@ def run_arm(args: argparse.Namespace) -> int:
             )
         # IP_MULTICAST_ALL off: hear only our own group, not other runs on the same port.
         node = world.can_node(open_can_bus(iface, channel), clock=time.monotonic)
-    from ards.rig.sim_extras import SimRigExtras
+    from sim_devices.rig.extras import SimRigExtras
 
     extras = SimRigExtras(
         world,
@@ -123,7 +123,7 @@ def _joint_space_arm(args: argparse.Namespace, world: Any) -> Any:
     from ards.bridge.kinematics import Kinematics
     from ards.bridge.model import default_model_path, load_model
     from ards.bridge.ros1 import Ros1Driver, RosUnavailable
-    from sim_devices.joint_arm import JointServoArm
+    from sim_devices.devices.joint_arm import JointServoArm
 
     kin = Kinematics(load_model(args.robot or default_model_path()))
     try:
@@ -135,7 +135,7 @@ def _joint_space_arm(args: argparse.Namespace, world: Any) -> Any:
 
 
 def run_scenarios(args: argparse.Namespace) -> int:
-    from sim_devices.scenarios import SCENARIOS, build_scenario
+    from sim_devices.scenarios.catalog import SCENARIOS, build_scenario
 
     rows = []
     for name in SCENARIOS:
@@ -150,7 +150,7 @@ def run_scenarios(args: argparse.Namespace) -> int:
 
 
 def run_score(args: argparse.Namespace) -> int:
-    from sim_devices.scorer import score
+    from sim_devices.scoring.scorer import score
 
     s = score(_world(args))
     if args.json:

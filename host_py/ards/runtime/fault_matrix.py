@@ -226,8 +226,8 @@ def run_one(
 ) -> RunResult:
     """One cell of the matrix: the phase's scenario with ``fault`` from ``onset_s``."""
     from ards.runtime.lockstep import LockstepConfig, LockstepTrial
-    from sim_devices import scorer
-    from sim_devices.faults import FaultSpec
+    from sim_devices.scenarios.faults import FaultSpec
+    from sim_devices.scoring import scorer
     from sim_devices.world import World
 
     cfg = cfg or WorkflowConfig()

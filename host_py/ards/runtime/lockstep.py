@@ -150,7 +150,7 @@ class LockstepTrial:
         from ards.sampler.ads1115 import Ads1115Source
         from ards.sampler.config import SamplerConfig
         from ards.sampler.core import Sampler
-        from sim_devices.devices import default_osc_error, make_ads1115
+        from sim_devices.devices.force_chain import default_osc_error, make_ads1115
 
         osc = self.rt.osc_error
         if osc is None:
@@ -255,7 +255,7 @@ class LockstepTrial:
         w["supervisor"] += t_d - t_c
 
     def run(self) -> TrialResult:
-        from sim_devices import scorer
+        from sim_devices.scoring import scorer
 
         wall0 = self.wall_start = time.perf_counter()
         t_start = self.clock.t

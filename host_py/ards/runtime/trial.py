@@ -30,7 +30,7 @@ JSON_KEYS = (
 
 
 def known_scenarios() -> list[str]:
-    from sim_devices.scenarios import SCENARIOS
+    from sim_devices.scenarios.catalog import SCENARIOS
 
     return list(SCENARIOS)
 

@@ -3,8 +3,8 @@
 On the rig the cameras and the Deflection Detector run in their own process and a result
 reaches the supervisor some milliseconds after the frame was taken. Here the same happens on the
 simulated clock. When a frame is wanted the main process sends a snapshot of the world as it is
-at that moment (``sim_devices.render_mirror``: time, flap pose, contact force, tip, and the
-groove when it changed) to a worker process, which applies it to its mirror of the world, reads
+at that moment (``sim_devices.rendering.render_mirror``: time, flap pose, contact force, tip, and
+the groove when it changed) to a worker process, which applies it to its mirror of the world, reads
 its simulated MSCS (the render) and runs the detector, while the main process steps the world
 on. The DEFLECTION message is published ``latency_s`` of simulated time after the frame's
 capture (the caller picks it per frame), waiting for the worker only if it is not done by then.
@@ -44,8 +44,8 @@ def _worker(
     import threading
 
     from ards.vision import DeflectionDetector, StereoCalibration
-    from sim_devices.faults import FaultSchedule
-    from sim_devices.render_mirror import apply
+    from sim_devices.rendering.render_mirror import apply
+    from sim_devices.scenarios.faults import FaultSchedule
     from sim_devices.world import World
 
     scenario, seed, config, faults = world_args
@@ -107,7 +107,7 @@ class PipelinedVision:
         self.has_baseline = False
         self._want_baseline = False
         self._pending: deque[float] = deque()  # publish times of the frames in the worker
-        from sim_devices.render_mirror import Snapshots
+        from sim_devices.rendering.render_mirror import Snapshots
 
         self._snapshots = Snapshots(rows_only=True)  # the worker applies every snapshot
         ctx = mp.get_context("spawn")  # a clean interpreter: no LCM state, no threads

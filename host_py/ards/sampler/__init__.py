@@ -3,7 +3,8 @@
 Sources (``ards.sampler.source.Source``): the ADS1115 on I2C through an ``smbus2.SMBus``-like
 object (``Ads1115Source``), a CAN sensor node speaking firmware_proto through a python-can bus
 (``CanSource``), and ``sim``: the ADS1115 source reading the register-level emulator of
-``sim_devices.ads1115`` driven by a deterministic staircase (``sim_devices.force_waveform``).
+``sim_devices.devices.ads1115`` driven by a deterministic staircase
+(``sim_devices.devices.force_waveform``).
 
 Every conversion exactly once, although the chip's rate is up to 10 % off nominal
 ----------------------------------------------------------------------------------------

@@ -46,8 +46,8 @@ def build_source(
     its ground-truth statistics."""
     common = {"clock": clock, "stuck_seconds": config.stuck_seconds}
     if config.source == "sim":
-        from sim_devices.ads1115 import FAULT_KINDS
-        from sim_devices.force_waveform import build_sim_chip
+        from sim_devices.devices.ads1115 import FAULT_KINDS
+        from sim_devices.devices.force_waveform import build_sim_chip
 
         sim = sim or SimOptions()
         chip, _cell = build_sim_chip(

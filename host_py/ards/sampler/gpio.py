@@ -3,7 +3,7 @@
 ``RdyLine`` is the small interface the ADS1115 source needs: the timestamps of falling edges
 since the last call, and a blocking wait for the real-time loop. On the Raspberry Pi it is a
 GPIO line through libgpiod (``GpiodRdyLine``, the ``gpiod`` PyPI package, imported only when
-used so the sampler runs without it in simulation); in simulation ``sim_devices.ads1115``'s
+used so the sampler runs without it in simulation); in simulation ``sim_devices.devices.ads1115``'s
 ``chip.rdy`` provides the same interface. Edge timestamps are CLOCK_MONOTONIC seconds, the clock
 the sampler runs on in real time.
 """

@@ -2,9 +2,9 @@
 
 The node session is ``NodeSource``; this module moves its frames as COBS packets with a CRC
 (``ards.proto.uart_encode`` / ``UartReceiver``) through pyserial: a USB serial adapter on the
-Pi, or the pty of the firmware image in QEMU (``sim_devices.qemu_node``). A packet that does not
-decode is counted as a decode error and the stream resynchronises at the next delimiter; a port
-that fails (an adapter unplugged) is reopened with a backoff.
+Pi, or the pty of the firmware image in QEMU (``sim_devices.devices.qemu_node``). A packet that
+does not decode is counted as a decode error and the stream resynchronises at the next delimiter; a
+port that fails (an adapter unplugged) is reopened with a backoff.
 """
 
 from __future__ import annotations

@@ -23,8 +23,8 @@ from ards.bridge.process import ArmBridge
 from ards.bridge.transport import loopback_pair
 from ards.lcm_bus import Bus
 
-from sim_devices.arm import make_command
-from sim_devices.joint_arm import JointServoArm
+from sim_devices.devices.arm import make_command
+from sim_devices.devices.joint_arm import JointServoArm
 
 ForceSample = channels.message_class("force_sample_t")
 

@@ -28,10 +28,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sim_devices.egg import EggParams
-from sim_devices.flap import FlapModel
-from sim_devices.groove import Groove
 from sim_devices.params import RING_BINS, WorldConfig
+from sim_devices.physics.egg import EggParams
+from sim_devices.physics.flap import FlapModel
+from sim_devices.physics.groove import Groove
 from sim_devices.state import WorldState
 
 SLIVER_MM = 0.005  # remaining bone thinner than this does not hold the flap

@@ -26,8 +26,8 @@ import math
 
 import numpy as np
 
-from sim_devices.groove import Groove
 from sim_devices.params import RING_BINS, FlapConfig
+from sim_devices.physics.groove import Groove
 
 
 class FlapModel:

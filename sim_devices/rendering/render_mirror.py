@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sim_devices.faults import FaultSchedule, FaultSpec
+from sim_devices.scenarios.faults import FaultSchedule, FaultSpec
 from sim_devices.state import GrooveRows, GrooveState, Pose
 
 if TYPE_CHECKING:
@@ -106,8 +106,8 @@ def render_worker(
     overview_hz: float,
 ) -> None:
     from ards.realtime import set_normal
-    from ards.rig.camera_pump import CameraPump
 
+    from sim_devices.rig.camera_pump import CameraPump
     from sim_devices.world import World
 
     set_normal()  # a spawned child inherits the world's SCHED_FIFO: rendering must not have it

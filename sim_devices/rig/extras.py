@@ -2,8 +2,8 @@
 calibration files a rig would have (MSCS YAML, overview camera model, the load cell's
 calibration for the sampler), and the ground-truth score written when it ends (for the report).
 
-The cameras render in a process of their own (``sim_devices.render_mirror``), so rendering never
-delays the physics, the arm or the CAN node of the world process.
+The cameras render in a process of their own (``sim_devices.rendering.render_mirror``), so
+rendering never delays the physics, the arm or the CAN node of the world process.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ class SimRigExtras:
         if files_dir:
             self.write_files(Path(files_dir))
         if stereo_shm or overview_shm:
-            from sim_devices.render_mirror import RenderProcess
+            from sim_devices.rendering.render_mirror import RenderProcess
 
             # 4K renders are costly; the supervisor needs one per drilling cycle, not 30 Hz.
             self.renderer = RenderProcess(
@@ -38,7 +38,7 @@ class SimRigExtras:
             )
 
     def write_files(self, out: Path) -> None:
-        from sim_devices.devices import make_loadcell
+        from sim_devices.devices.force_chain import make_loadcell
 
         out.mkdir(parents=True, exist_ok=True)
         self.world.stereo_camera().write_calibration(out / "mscs.yaml")
@@ -57,6 +57,6 @@ class SimRigExtras:
         if self.renderer is not None:
             self.renderer.close()
         if self.score_out:
-            from sim_devices.scorer import score
+            from sim_devices.scoring.scorer import score
 
             Path(self.score_out).write_text(json.dumps(score(self.world).to_dict(), indent=2))

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_devices.arm import MODE_MOVE_TO, MODE_STOP, MODE_VELOCITY, make_command
+from sim_devices.devices.arm import MODE_MOVE_TO, MODE_STOP, MODE_VELOCITY, make_command
 from sim_devices.world import World
 
 

@@ -1,6 +1,7 @@
 """A python-can bus over a byte stream in Transport 2 of PROTOCOL.md (COBS packets with a CRC),
-so the emulated node of ``sim_devices.can_node`` (the firmware's C logic) can be the far end of
-a serial line, e.g. the master side of a pty whose slave ``ards sampler --source uart`` opens.
+so the emulated node of ``sim_devices.devices.can_node`` (the firmware's C logic) can be the far
+end of a serial line, e.g. the master side of a pty whose slave ``ards sampler --source uart``
+opens.
 """
 
 from __future__ import annotations

@@ -23,10 +23,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from sim_devices.egg import EggGeometry, EggParams, Flaw
-from sim_devices.faults import FaultSpec
-from sim_devices.groove import Groove
 from sim_devices.params import RING_BINS, EggPopulation
+from sim_devices.physics.egg import EggGeometry, EggParams, Flaw
+from sim_devices.physics.groove import Groove
+from sim_devices.scenarios.faults import FaultSpec
 
 ANGLES = (np.arange(RING_BINS) + 0.5) * (2 * math.pi / RING_BINS)
 

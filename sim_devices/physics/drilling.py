@@ -31,10 +31,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_devices.egg import EggGeometry, EggParams
-from sim_devices.flap import FlapModel
-from sim_devices.groove import Groove
 from sim_devices.params import RING_BINS, DrillConfig
+from sim_devices.physics.egg import EggGeometry, EggParams
+from sim_devices.physics.flap import FlapModel
+from sim_devices.physics.groove import Groove
 
 REGION_NONE = 0
 REGION_FLAP = 1

@@ -1,11 +1,11 @@
 """The force chain under the simulated egg: load cell -> ADS1115 emulator or CAN sensor node.
 
 The world gives the force on the load cell (``World.force_input_n``: contact force, cutting
-ripple, knocks); the load cell turns it into volts (sim_devices.loadcell), its output stage
+ripple, knocks); the load cell turns it into volts (sim_devices.devices.loadcell), its output stage
 applies the faults that act after the cell (``SensorOutput``: stuck, rail, drift, gain), and the
-ADC turns that into registers (sim_devices.ads1115) or the sensor node into CAN frames
-(sim_devices.can_node). The world's ``sensor_dropout`` faults become ADS1115 NAKs (every transfer
-raises OSError EREMOTEIO) or a silent node, also when injected while a run is under way.
+ADC turns that into registers (sim_devices.devices.ads1115) or the sensor node into CAN frames
+(sim_devices.devices.can_node). The world's ``sensor_dropout`` faults become ADS1115 NAKs (every
+transfer raises OSError EREMOTEIO) or a silent node, also when injected while a run is under way.
 
 Load-cell defaults here (per egg seed): 0.5 V/N, 1 mV rms noise (2 mN), 5 uV/s thermal drift
 (10 uN/s) plus a 20 uV/sqrt(s) random walk; the ADS1115's oscillator is off by U(-8 %, +8 %).
@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sim_devices.ads1115 import FULL_SCALE_V
-from sim_devices.loadcell import DEFAULT_OFFSET_V, DEFAULT_SENSITIVITY_V_PER_N
+from sim_devices.devices.ads1115 import FULL_SCALE_V
+from sim_devices.devices.loadcell import DEFAULT_OFFSET_V, DEFAULT_SENSITIVITY_V_PER_N
 
 if TYPE_CHECKING:
     from sim_devices.world import World
@@ -33,7 +33,7 @@ LOADCELL_DEFAULTS: dict[str, float] = {
 
 
 def make_loadcell(world: World, **kwargs: Any) -> Any:
-    from sim_devices.loadcell import LoadCell
+    from sim_devices.devices.loadcell import LoadCell
 
     opts: dict[str, Any] = dict(LOADCELL_DEFAULTS)
     opts.update(kwargs)
@@ -96,7 +96,7 @@ def make_ads1115(
     """An ``Ads1115Emulator`` (SMBus-like) wired to the load cell under ``world``'s egg; the
     world's ``sensor_dropout`` faults, scheduled or injected later, make it NAK. ``clock``: the
     chip's time (default the world's); ``sleep``: how it waits (default real sleeping)."""
-    from sim_devices.ads1115 import Ads1115Emulator
+    from sim_devices.devices.ads1115 import Ads1115Emulator
 
     output = make_force_output(world, **loadcell_kwargs)
     if osc_error is None:
@@ -116,10 +116,10 @@ def make_ads1115(
 
 
 def make_can_node(world: World, bus: Any, **kwargs: Any) -> Any:
-    """The CAN sensor node (``sim_devices.can_node.CanSensorNode``) under ``world``'s egg, sending
-    on the python-can ``bus``; step it with ``node.step()`` after each world step. The world's
-    ``sensor_dropout`` faults silence it."""
-    from sim_devices.can_node import CanSensorNode
+    """The CAN sensor node (``sim_devices.devices.can_node.CanSensorNode``) under ``world``'s egg,
+    sending on the python-can ``bus``; step it with ``node.step()`` after each world step. The
+    world's ``sensor_dropout`` faults silence it."""
+    from sim_devices.devices.can_node import CanSensorNode
 
     output = make_force_output(world)
     # A real-time rig passes its wall clock: the node's conversions then keep their own pace

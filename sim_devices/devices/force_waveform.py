@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from sim_devices.ads1115 import Ads1115Emulator
-from sim_devices.loadcell import LoadCell
+from sim_devices.devices.ads1115 import Ads1115Emulator
+from sim_devices.devices.loadcell import LoadCell
 
 DEFAULT_STEP_S = 0.25
 DEFAULT_MAX_FORCE_N = 1.0

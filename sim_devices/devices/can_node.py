@@ -13,7 +13,7 @@ never lost. Faults (``inject``): ``"silent"`` (nothing is transmitted), ``"reset
 reboots: offline for the duration, then boots with its sequence restarting), ``"adc"`` (ADC
 read errors).
 
-Run it as a process: ``python -m sim_devices.can_node --interface udp_multicast --channel
+Run it as a process: ``python -m sim_devices.devices.can_node --interface udp_multicast --channel
 239.255.1.2 --duration 5 --json`` (``--help`` for the rest).
 """
 
@@ -303,13 +303,13 @@ class CanSensorNode:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from sim_devices.force_waveform import staircase_force_n
-    from sim_devices.loadcell import LoadCell
+    from sim_devices.devices.force_waveform import staircase_force_n
+    from sim_devices.devices.loadcell import LoadCell
 
     p = argparse.ArgumentParser(
-        prog="python -m sim_devices.can_node",
+        prog="python -m sim_devices.devices.can_node",
         description="Emulated CAN load-cell node running the firmware_proto node logic; its "
-        "input is the staircase of sim_devices.force_waveform through a load cell.",
+        "input is the staircase of sim_devices.devices.force_waveform through a load cell.",
     )
     p.add_argument("--interface", default="udp_multicast", help="python-can interface")
     p.add_argument("--channel", default="239.255.42.1", help="python-can channel / group")

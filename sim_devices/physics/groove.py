@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from sim_devices.egg import EggGeometry
 from sim_devices.params import RING_BINS
+from sim_devices.physics.egg import EggGeometry
 from sim_devices.state import GrooveState, completion_of, frozen_copy, frozen_view, remaining_bone
 
 RADIAL_STEP_MM = 0.04

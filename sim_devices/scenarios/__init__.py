@@ -1,0 +1,1 @@
+"""Named, seeded starting states, the faults a scenario schedules, and scripted arm motions."""
