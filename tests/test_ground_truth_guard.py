@@ -15,7 +15,9 @@ from pathlib import Path
 
 import ards
 
-GUARDED = ("workflow", "planner", "vision", "completion", "services")
+# The sampler too: it is the Raspberry Pi's package, and reaches the emulated chip of
+# ``--source sim`` through an entry point the simulator registers.
+GUARDED = ("workflow", "planner", "vision", "completion", "services", "sampler")
 ARDS_DIR = Path(ards.__file__).parent
 PACKAGES = [f"ards.{name}" for name in GUARDED if (ARDS_DIR / name / "__init__.py").is_file()]
 SIM = "sim_devices"

@@ -12,7 +12,13 @@ import pytest
 from ards import channels
 from ards.lcm_bus import Bus
 from ards.sampler import Ads1115Source, Sampler, SamplerConfig
-from ards.sampler.factory import SimOptions, build_source, parse_faults
+from ards.sampler.factory import (
+    EMULATOR_GROUP,
+    SimOptions,
+    build_source,
+    load_emulator,
+    parse_faults,
+)
 from ards.sampler.source import STATE_DEGRADED, STATE_FAULT, STATE_RUNNING, STATE_STOPPED
 
 from sim_devices.devices.force_waveform import staircase_force_n, step_boundaries
@@ -365,3 +371,11 @@ def test_stall_monitor_measures_how_long_an_event_can_wait(
     assert src.polls >= 15
     assert sampler.stalls.max_s * 1e3 == pytest.approx(max_ms, abs=1e-6)
     assert sampler.stalls.events == events
+
+
+def test_the_sim_source_is_the_simulators_entry_point() -> None:
+    """``--source sim`` finds the emulated chip through the entry point the simulator registers
+    (ards.sampler never imports sim_devices); a missing one says what is missing."""
+    assert load_emulator("ads1115") is sampler_chip
+    with pytest.raises(ValueError, match=EMULATOR_GROUP):
+        load_emulator("no-such-chip")

@@ -9,9 +9,10 @@ any sample's timestamp. The force goes through the load-cell model into the ADS1
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
-from sim_devices.devices.ads1115 import Ads1115Emulator
+from sim_devices.devices.ads1115 import FAULT_KINDS, Ads1115Emulator
 from sim_devices.devices.loadcell import LoadCell
 
 DEFAULT_STEP_S = 0.25
@@ -57,3 +58,21 @@ def build_sim_chip(
         cell.volts, clock=clock, osc_error=osc_error, wired_mux=wired_mux, **kwargs
     )
     return chip, cell
+
+
+def sampler_chip(
+    clock: Callable[[], float],
+    *,
+    faults: Sequence[tuple[str, float, float | None]] = (),
+    **kwargs: Any,
+) -> Ads1115Emulator:
+    """``ards sampler --source sim``'s chip (entry point ``ards.sampler.emulators: ads1115``):
+    ``build_sim_chip(clock, **kwargs)`` with ``faults`` (kind, seconds after now, duration)
+    scheduled on it."""
+    chip, _cell = build_sim_chip(clock, **kwargs)
+    t0 = clock()
+    for kind, at, duration in faults:
+        if kind not in FAULT_KINDS:
+            raise ValueError(f"fault kind {kind!r}: one of {', '.join(FAULT_KINDS)}")
+        chip.inject(kind, t0 + at, duration)
+    return chip

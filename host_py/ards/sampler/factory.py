@@ -5,11 +5,30 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from typing import Any
 
 from ards.sampler.ads1115 import Ads1115Source
 from ards.sampler.can_source import CanSource
 from ards.sampler.config import SamplerConfig
 from ards.sampler.source import Source
+
+# ``--source sim`` reaches the emulated chip through this entry-point group, which the
+# simulator's distribution fills (pyproject.toml): the Pi's package never imports sim_devices.
+EMULATOR_GROUP = "ards.sampler.emulators"
+
+
+def load_emulator(name: str) -> Callable[..., Any]:
+    """The emulator factory registered as ``name`` (``ads1115``: an SMBus-like chip on the
+    staircase input, see sim_devices.devices.force_waveform.sampler_chip)."""
+    found = entry_points(group=EMULATOR_GROUP, name=name)
+    if not found:
+        raise ValueError(
+            f"--source sim: no {name!r} emulator in entry points {EMULATOR_GROUP!r} "
+            "(the simulator, sim_devices, is not installed here)"
+        )
+    factory: Callable[..., Any] = next(iter(found)).load()
+    return factory
 
 
 @dataclass
@@ -46,11 +65,8 @@ def build_source(
     its ground-truth statistics."""
     common = {"clock": clock, "stuck_seconds": config.stuck_seconds}
     if config.source == "sim":
-        from sim_devices.devices.ads1115 import FAULT_KINDS
-        from sim_devices.devices.force_waveform import build_sim_chip
-
         sim = sim or SimOptions()
-        chip, _cell = build_sim_chip(
+        chip = load_emulator("ads1115")(
             clock,
             osc_error=sim.osc_error,
             noise_v_rms=sim.noise_v_rms,
@@ -60,12 +76,8 @@ def build_source(
             max_force_n=sim.max_force_n,
             wired_mux=config.input,
             sleep=sleep,
+            faults=sim.faults,
         )
-        t0 = clock()
-        for kind, at, duration in sim.faults:
-            if kind not in FAULT_KINDS:
-                raise ValueError(f"fault kind {kind!r}: one of {', '.join(FAULT_KINDS)}")
-            chip.inject(kind, t0 + at, duration)
         source: Source = Ads1115Source(
             chip,
             address=config.address,
