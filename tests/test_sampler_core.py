@@ -21,7 +21,7 @@ from ards.sampler.factory import (
 )
 from ards.sampler.source import STATE_DEGRADED, STATE_FAULT, STATE_RUNNING, STATE_STOPPED
 
-from sim_devices.devices.force_waveform import staircase_force_n, step_boundaries
+from sim_devices.devices.force_waveform import sampler_chip, staircase_force_n, step_boundaries
 
 LSB_N = 4.096 / 32768 / 0.5  # one ADC count in newtons at the default gain and sensitivity
 
