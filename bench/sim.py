@@ -53,8 +53,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sim_devices.devices.arm import MODE_MOVE_TO, MODE_VELOCITY
-from sim_devices.scenarios.scripted import Driver, circle_path, drill_pass
 from sim_devices.scoring import scorer
+from sim_devices.scripted import Driver, circle_path, drill_pass
 from sim_devices.world import World
 
 

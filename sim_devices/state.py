@@ -10,28 +10,22 @@ handed a state with ``World.show(state)`` and reports it until it is next steppe
   membrane cuts) with the two version counters the renderers key their caches on;
 * ``Truth``: what happened (crack, crush, membrane tear, peak force, events), for the scorer.
 
-The arrays are read-only copies: a reader cannot change the world through them.
+The arrays are read-only copies: a reader cannot change the world through them. Readers type
+the world they hold as ``WorldView`` (below), so nothing under ``sim_devices.world`` imports it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
+from sim_devices.params import WorldConfig
 from sim_devices.physics.egg import EggGeometry
-
-
-def remaining_bone(thickness: np.ndarray, floor: np.ndarray, fractured: np.ndarray) -> np.ndarray:
-    """Bone left across the groove per bin (mm); 0 where cut through or fractured."""
-    h = np.maximum(thickness - floor, 0.0)
-    h[fractured] = 0.0
-    return h
-
-
-def completion_of(floor: np.ndarray, thickness: np.ndarray) -> np.ndarray:
-    """Drilled fraction of the local thickness per bin, 0..1."""
-    return np.minimum(floor / thickness, 1.0)
+from sim_devices.physics.groove import Groove, completion_of, remaining_bone
+from sim_devices.scenarios.catalog import Scenario
+from sim_devices.scenarios.faults import FaultSchedule
 
 
 def frozen_copy(a: np.ndarray) -> np.ndarray:
@@ -90,6 +84,34 @@ class GrooveState:
         """Drilled fraction of the local thickness per bin, 0..1."""
         return completion_of(self.floor, self.thickness)
 
+    @classmethod
+    def of(cls, g: Groove) -> GrooveState:
+        """The groove as frozen data (copies: drilling goes on changing ``g``)."""
+        return cls(
+            depth=frozen_copy(g.depth),
+            floor=frozen_copy(g.floor),
+            fractured=frozen_copy(g.fractured),
+            hinged=frozen_copy(g.hinged),
+            membrane_cut=frozen_copy(g.membrane_cut),
+            thickness=frozen_view(g.thickness),
+            u=frozen_view(g.u),
+            r=g.r,
+            dtheta=g.dtheta,
+            version=g.version,
+            structure_version=g.structure_version,
+        )
+
+    def to_groove(self, geometry: EggGeometry) -> Groove:
+        """A groove of its own on ``geometry`` in this drilled state (to try things on)."""
+        g = Groove(geometry)
+        g.depth = np.array(self.depth, copy=True)
+        g.floor = np.array(self.floor, copy=True)
+        g.fractured = np.array(self.fractured, copy=True)
+        g.hinged = np.array(self.hinged, copy=True)
+        g.membrane_cut = np.array(self.membrane_cut, copy=True)
+        g.version, g.structure_version = self.version, self.structure_version
+        return g
+
 
 @dataclass(frozen=True)
 class GrooveRows:
@@ -142,3 +164,19 @@ class WorldState:
     groove: GrooveState
     geometry: EggGeometry  # the egg's shape (constant; the scorer's true surface)
     truth: Truth = field(default_factory=Truth)
+
+
+class WorldView(Protocol):
+    """A world as the seam's readers (cameras, scorer, render mirror, devices) hold it: its
+    frozen state, the constants it was built from and the faults at its device boundary.
+    ``sim_devices.world.World`` is one; typing against this keeps them below the world."""
+
+    t: float
+    seed: int
+    config: WorldConfig
+    scenario: Scenario
+    faults: FaultSchedule
+
+    def state(self) -> WorldState: ...
+
+    def show(self, state: WorldState) -> None: ...

@@ -27,13 +27,18 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from ards.lcm_bus import Bus
 
+from sim_devices.devices.ads1115 import Ads1115Emulator
 from sim_devices.devices.arm import SimArm
+from sim_devices.devices.can_node import CanSensorNode
+from sim_devices.devices.force_chain import ForeignSampler, make_ads1115, make_can_node
 from sim_devices.params import WorldConfig
 from sim_devices.physics.drilling import REGION_NONE, ContactResult, DrillContact
 from sim_devices.physics.egg import EggGeometry
 from sim_devices.physics.flap import FlapModel
 from sim_devices.physics.groove import Groove
+from sim_devices.rendering.cameras import OverviewCameraSource, StereoCameraSource
 from sim_devices.scenarios.catalog import Scenario, build_scenario
 from sim_devices.scenarios.faults import FaultSchedule, FaultSpec
 from sim_devices.state import GrooveState, Pose, Truth, WorldEvent, WorldState, frozen_copy
@@ -133,18 +138,13 @@ class World:
         (lockstep) passes ``foreign_with_physics=False`` and steps ``foreign_sampler`` with its
         own sampler, so a foreign sample is never delivered before the runtime's clock reaches
         its time."""
-        from sim_devices.devices.force_chain import ForeignSampler
-
         self.arm.attach(bus, arrival_clock)  # (see SimArm.attach)
         self.foreign_sampler = ForeignSampler(self, bus)
-        self._foreign_with_physics = foreign_with_physics
         self._foreign_with_physics = foreign_with_physics
 
     def make_bus(self, url: str = "memq://", suffix: str = "", auth: Any = None) -> Any:
         """A Bus on the world's clock (memq:// for lockstep) with the arm attached; ``auth``:
         the rig's key (ards.auth.Authenticator; memq:// makes an ephemeral one)."""
-        from ards.lcm_bus import Bus
-
         bus = Bus(url, suffix, clock=self.clock, auth=auth)
         self.attach_bus(bus)
         return bus
@@ -309,27 +309,20 @@ class World:
         """True while the force sensor is not answering (the sensor_dropout fault)."""
         return self.faults.active("sensor_dropout", self.t if t is None else t)
 
-    def ads1115(self, **kwargs: Any) -> Any:
-        """An SMBus-like ADS1115 emulator reading the load cell under this egg (see devices.py)."""
-        from sim_devices.devices.force_chain import make_ads1115
-
+    def ads1115(self, **kwargs: Any) -> Ads1115Emulator:
+        """An SMBus-like ADS1115 emulator reading the load cell under this egg (see
+        devices/force_chain.py)."""
         return make_ads1115(self, **kwargs)
 
-    def can_node(self, bus: Any, **kwargs: Any) -> Any:
+    def can_node(self, bus: Any, **kwargs: Any) -> CanSensorNode:
         """The CAN sensor node under this egg, sending on the python-can ``bus``."""
-        from sim_devices.devices.force_chain import make_can_node
-
         return make_can_node(self, bus, **kwargs)
 
     # --- device boundary: cameras ---------------------------------------------------------
-    def stereo_camera(self, **kwargs: Any) -> Any:
-        from sim_devices.rendering.cameras import StereoCameraSource
-
+    def stereo_camera(self, **kwargs: Any) -> StereoCameraSource:
         return StereoCameraSource(self, **kwargs)
 
-    def overview_camera(self, **kwargs: Any) -> Any:
-        from sim_devices.rendering.cameras import OverviewCameraSource
-
+    def overview_camera(self, **kwargs: Any) -> OverviewCameraSource:
         return OverviewCameraSource(self, **kwargs)
 
     # --- the seam: the world's state as frozen data -----------------------------------------
@@ -341,7 +334,7 @@ class World:
         key = (g.version, g.structure_version)
         gs = self._groove_state
         if gs is None or (gs.version, gs.structure_version) != key:
-            gs = self._groove_state = g.state()
+            gs = self._groove_state = GrooveState.of(g)
         tr = self._truth
         return WorldState(
             pose=Pose(

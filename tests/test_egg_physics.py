@@ -10,8 +10,8 @@ import pytest
 
 from sim_devices.physics.egg import EggGeometry, EggParams
 from sim_devices.scenarios.catalog import build_scenario
-from sim_devices.scenarios.scripted import circle_path, drill_pass, press
 from sim_devices.scoring import scorer
+from sim_devices.scripted import circle_path, drill_pass, press
 from sim_devices.world import World
 
 PALPATION_POINTS = [(3.3 * math.cos(a), 3.3 * math.sin(a)) for a in (0.4, 2.0, 3.6, 5.2)]

@@ -7,8 +7,8 @@ import numpy as np
 
 from sim_devices.params import RING_BINS
 from sim_devices.rendering.render_mirror import Snapshots, apply
-from sim_devices.scenarios.scripted import Driver
 from sim_devices.scoring import scorer
+from sim_devices.scripted import Driver
 from sim_devices.world import World
 
 

@@ -10,8 +10,8 @@ import pytest
 from sim_devices.devices.arm import MODE_VELOCITY
 from sim_devices.mscs import true_depth_rectified
 from sim_devices.rendering import cameras
-from sim_devices.scenarios.scripted import Driver
 from sim_devices.scoring import scorer
+from sim_devices.scripted import Driver
 from sim_devices.world import World
 
 vision = pytest.importorskip("ards.vision", reason="the C++ vision core (ards._host) is not built")
@@ -264,7 +264,7 @@ def test_attached_flap_stays_non_detachable_at_the_force_limit(tmp_path) -> None
 
 @pytest.mark.slow
 def test_a_crack_while_drilling_shows_as_deflection(tmp_path) -> None:
-    from sim_devices.scenarios.scripted import circle_path, drill_pass
+    from sim_devices.scripted import circle_path, drill_pass
 
     world = World("crack", 3)
     cam = world.stereo_camera()

@@ -13,8 +13,8 @@ from ards.services.vision import VisionStats
 from sim_devices.devices.arm import FAULT_DRIVE, MODE_MOVE_TO, MODE_VELOCITY
 from sim_devices.devices.force_chain import make_ads1115, make_force_output
 from sim_devices.scenarios.faults import FAULT_NAMES, FaultSpec, parse_fault
-from sim_devices.scenarios.scripted import Driver
 from sim_devices.scoring import scorer
+from sim_devices.scripted import Driver
 from sim_devices.world import World
 
 ADS_ADDR = 0x48

@@ -18,8 +18,8 @@ from ards.sampler.core import Sampler
 from sim_devices.devices.ads1115 import Ads1115Emulator
 from sim_devices.devices.arm import MODE_MOVE_TO
 from sim_devices.devices.force_chain import make_loadcell
-from sim_devices.scenarios.scripted import Driver
 from sim_devices.scoring import scorer
+from sim_devices.scripted import Driver
 from sim_devices.world import World
 
 

@@ -35,6 +35,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from ards import channels
 from ards.arm_guard import ArmGuard
 from ards_msgs.arm_command_t import arm_command_t
 from ards_msgs.arm_state_t import arm_state_t
@@ -97,8 +98,6 @@ class SimArm:
         host's clock (``time.monotonic``, the world's time base), as the arm's own clock is the
         physics step's time, up to a step behind, and a world that catches up after a stall
         would see the messages it had not yet read as a silence; default: the arm's clock."""
-        from ards import channels
-
         self._bus = bus
         self._arrival_clock = arrival_clock or self._clock
         self._state_channel = channels.ARM_STATE

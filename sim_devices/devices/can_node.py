@@ -23,6 +23,7 @@ import argparse
 import ctypes
 import json
 import math
+import os
 import signal
 import sys
 import time
@@ -31,6 +32,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import can
+from ards.sampler.can_bus import open_can_bus
+
+from sim_devices.devices.force_waveform import staircase_force_n
+from sim_devices.devices.loadcell import LoadCell
 
 FAULT_KINDS = ("silent", "reset", "adc")
 
@@ -303,9 +308,6 @@ class CanSensorNode:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from sim_devices.devices.force_waveform import staircase_force_n
-    from sim_devices.devices.loadcell import LoadCell
-
     p = argparse.ArgumentParser(
         prog="python -m sim_devices.devices.can_node",
         description="Emulated CAN load-cell node running the firmware_proto node logic; its "
@@ -330,8 +332,6 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = p.parse_args(argv)
     if args.realtime_priority:
-        import os
-
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
         except OSError as exc:
@@ -340,9 +340,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"can_node: --node {args.node}: 1..127", file=sys.stderr)
         return 2
     try:
-        from ards.sampler.can_bus import open_can_bus  # isolates udp_multicast groups
-
-        bus = open_can_bus(
+        bus = open_can_bus(  # isolates udp_multicast groups
             args.interface, args.channel, **({"port": args.port} if args.port else {})
         )
     except Exception as exc:

@@ -15,15 +15,27 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
+from ards import channels
 
-from sim_devices.devices.ads1115 import FULL_SCALE_V
-from sim_devices.devices.loadcell import DEFAULT_OFFSET_V, DEFAULT_SENSITIVITY_V_PER_N
+from sim_devices.devices.ads1115 import FULL_SCALE_V, Ads1115Emulator
+from sim_devices.devices.can_node import CanSensorNode
+from sim_devices.devices.loadcell import DEFAULT_OFFSET_V, DEFAULT_SENSITIVITY_V_PER_N, LoadCell
+from sim_devices.state import WorldView
 
-if TYPE_CHECKING:
-    from sim_devices.world import World
+
+class ForceChainWorld(WorldView, Protocol):
+    """What the force chain reads of a world: the force on the load cell, its clock, and a
+    hook for faults injected while a run is under way (``World`` is one)."""
+
+    fault_listeners: list[Any]
+
+    def force_input_n(self, t: float | None = None) -> float: ...
+
+    def clock(self) -> float: ...
+
 
 LOADCELL_DEFAULTS: dict[str, float] = {
     "noise_v_rms": 0.001,
@@ -32,9 +44,7 @@ LOADCELL_DEFAULTS: dict[str, float] = {
 }
 
 
-def make_loadcell(world: World, **kwargs: Any) -> Any:
-    from sim_devices.devices.loadcell import LoadCell
-
+def make_loadcell(world: ForceChainWorld, **kwargs: Any) -> Any:
     opts: dict[str, Any] = dict(LOADCELL_DEFAULTS)
     opts.update(kwargs)
     opts.setdefault("seed", world.seed)
@@ -48,7 +58,7 @@ class SensorOutput:
     and drift go on as they would (and a run without faults reads exactly what it did before
     this stage existed)."""
 
-    def __init__(self, world: World, cell: Any) -> None:
+    def __init__(self, world: ForceChainWorld, cell: Any) -> None:
         self.world = world
         self.loadcell = cell
         self.sensitivity_v_per_n = cell.sensitivity_v_per_n
@@ -75,7 +85,7 @@ class SensorOutput:
         return v
 
 
-def make_force_output(world: World, **loadcell_kwargs: Any) -> SensorOutput:
+def make_force_output(world: ForceChainWorld, **loadcell_kwargs: Any) -> SensorOutput:
     """The load cell under ``world``'s egg and its output stage: what an ADC input reads."""
     return SensorOutput(world, make_loadcell(world, **loadcell_kwargs))
 
@@ -86,7 +96,7 @@ def default_osc_error(seed: int) -> float:
 
 
 def make_ads1115(
-    world: World,
+    world: ForceChainWorld,
     osc_error: float | None = None,
     *,
     clock: Callable[[], float] | None = None,
@@ -96,8 +106,6 @@ def make_ads1115(
     """An ``Ads1115Emulator`` (SMBus-like) wired to the load cell under ``world``'s egg; the
     world's ``sensor_dropout`` faults, scheduled or injected later, make it NAK. ``clock``: the
     chip's time (default the world's); ``sleep``: how it waits (default real sleeping)."""
-    from sim_devices.devices.ads1115 import Ads1115Emulator
-
     output = make_force_output(world, **loadcell_kwargs)
     if osc_error is None:
         osc_error = default_osc_error(world.seed)
@@ -115,12 +123,10 @@ def make_ads1115(
     return chip
 
 
-def make_can_node(world: World, bus: Any, **kwargs: Any) -> Any:
+def make_can_node(world: ForceChainWorld, bus: Any, **kwargs: Any) -> Any:
     """The CAN sensor node (``sim_devices.devices.can_node.CanSensorNode``) under ``world``'s egg,
     sending on the python-can ``bus``; step it with ``node.step()`` after each world step. The
     world's ``sensor_dropout`` faults silence it."""
-    from sim_devices.devices.can_node import CanSensorNode
-
     output = make_force_output(world)
     # A real-time rig passes its wall clock: the node's conversions then keep their own pace
     # rather than the world's 10 ms physics steps (the load cell reads the force at that time).
@@ -145,9 +151,7 @@ class ForeignSampler:
 
     RATE_HZ = 128.0
 
-    def __init__(self, world: World, bus: Any) -> None:
-        from ards import channels
-
+    def __init__(self, world: ForceChainWorld, bus: Any) -> None:
         self.world = world
         self.bus = bus
         self._channel = channels.FORCE

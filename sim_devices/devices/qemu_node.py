@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from ards import proto
+from ards.sampler.uart_source import SerialLink
 
 REPO = Path(__file__).resolve().parent.parent
 BOARD_DIR = REPO / "firmware_proto" / "board" / "mps2_an385"
@@ -76,8 +77,6 @@ class NodeClient:
     """The host side of the link by hand (tests, the bench): one command, then its ACK."""
 
     def __init__(self, pty: str) -> None:
-        from ards.sampler.uart_source import SerialLink
-
         self.link = SerialLink(pty)
         self.link.open()
         self.token = 0
@@ -147,7 +146,7 @@ class QemuNode:
         ]  # fmt: skip
 
     def start(self, timeout_s: float = 10.0) -> QemuNode:
-        from qemu.qmp.legacy import QEMUMonitorProtocol
+        from qemu.qmp.legacy import QEMUMonitorProtocol  # the dev extra: only tests start QEMU
 
         self.workdir.mkdir(parents=True, exist_ok=True)
         for p in (self.uart_log, self.debug_log, self.qmp_path):

@@ -15,10 +15,21 @@ import numpy as np
 
 from sim_devices.params import RING_BINS
 from sim_devices.physics.egg import EggGeometry
-from sim_devices.state import GrooveState, completion_of, frozen_copy, frozen_view, remaining_bone
 
 RADIAL_STEP_MM = 0.04
 RADIAL_HALF_WIDTH_MM = 0.6  # the grid covers the path +- this
+
+
+def remaining_bone(thickness: np.ndarray, floor: np.ndarray, fractured: np.ndarray) -> np.ndarray:
+    """Bone left across the groove per bin (mm); 0 where cut through or fractured."""
+    h = np.maximum(thickness - floor, 0.0)
+    h[fractured] = 0.0
+    return h
+
+
+def completion_of(floor: np.ndarray, thickness: np.ndarray) -> np.ndarray:
+    """Drilled fraction of the local thickness per bin, 0..1."""
+    return np.minimum(floor / thickness, 1.0)
 
 
 class Groove:
@@ -55,34 +66,6 @@ class Groove:
 
     def profile_at(self, bins: np.ndarray) -> np.ndarray:
         return self.depth[bins]
-
-    def state(self) -> GrooveState:
-        """The groove as frozen data (copies: drilling goes on changing this groove)."""
-        return GrooveState(
-            depth=frozen_copy(self.depth),
-            floor=frozen_copy(self.floor),
-            fractured=frozen_copy(self.fractured),
-            hinged=frozen_copy(self.hinged),
-            membrane_cut=frozen_copy(self.membrane_cut),
-            thickness=frozen_view(self.thickness),
-            u=frozen_view(self.u),
-            r=self.r,
-            dtheta=self.dtheta,
-            version=self.version,
-            structure_version=self.structure_version,
-        )
-
-    @classmethod
-    def from_state(cls, geometry: EggGeometry, state: GrooveState) -> Groove:
-        """A groove of its own on ``geometry`` in the drilled state ``state`` (to try things on)."""
-        g = cls(geometry)
-        g.depth = np.array(state.depth, copy=True)
-        g.floor = np.array(state.floor, copy=True)
-        g.fractured = np.array(state.fractured, copy=True)
-        g.hinged = np.array(state.hinged, copy=True)
-        g.membrane_cut = np.array(state.membrane_cut, copy=True)
-        g.version, g.structure_version = state.version, state.structure_version
-        return g
 
     # --- state changes --------------------------------------------------------------------
     def set_centreline_depth(self, centre_depth: np.ndarray, burr_radius_mm: float) -> None:

@@ -24,17 +24,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cv2
 import numpy as np
 
-from sim_devices.mscs import union_regions
+from sim_devices.mscs import (
+    DrillBit,
+    StereoRenderer,
+    TaskGrid,
+    shell_texture,
+    simulated_calibration,
+    union_regions,
+)
+from sim_devices.overview import OverviewRenderer
 from sim_devices.params import RING_BINS
-from sim_devices.state import GrooveState
-
-if TYPE_CHECKING:
-    from sim_devices.world import World
+from sim_devices.state import GrooveState, WorldView
 
 GROOVE_SHALLOW_BGR = np.array([205.0, 208.0, 212.0], np.float32)  # cut bone, chalky
 GROOVE_DEEP_BGR = np.array([138.0, 132.0, 150.0], np.float32)  # membrane through thin bone
@@ -66,7 +71,7 @@ class OverviewFrame:
 
 
 class _Pacing:
-    def __init__(self, world: World, fps: float) -> None:
+    def __init__(self, world: WorldView, fps: float) -> None:
         self.world = world
         self.period = 1.0 / fps
         self.next_t = -math.inf
@@ -114,9 +119,7 @@ def _clip(region: tuple[slice, slice] | None, to: tuple[slice, slice]) -> tuple[
 class StereoScene:
     """Height and colour maps of the world on the MSCS task grid, updated incrementally."""
 
-    def __init__(self, world: World, grid: Any, seed: int) -> None:
-        from sim_devices.mscs import shell_texture
-
+    def __init__(self, world: WorldView, grid: Any, seed: int) -> None:
         self.world = world
         self.grid = grid
         x, y = grid.coords()
@@ -249,7 +252,7 @@ class StereoCameraSource:
 
     def __init__(
         self,
-        world: World,
+        world: WorldView,
         *,
         fps: float = 20.0,
         calibration: Any = None,
@@ -265,8 +268,6 @@ class StereoCameraSource:
         crop (5.5 mm half side by default, plus the disparity margin), so this saves ~3/4 of the
         render without changing what it sees. None renders every pixel of every frame; a rig
         whose detector crop is larger must raise it."""
-        from sim_devices.mscs import DrillBit, StereoRenderer, TaskGrid, simulated_calibration
-
         self.world = world
         self.calibration = calibration or simulated_calibration()
         self.grid = grid or TaskGrid.covering(self.calibration)
@@ -275,7 +276,6 @@ class StereoCameraSource:
         self.renderer = StereoRenderer(
             self.calibration, self.grid, self.scene.base_height, seed=seed
         )
-        self._DrillBit = DrillBit
         self._animate: tuple[slice, slice] | None = None
         self._rendered_once = False
         if animate_half_mm is not None:
@@ -305,7 +305,7 @@ class StereoCameraSource:
     def render_now(self) -> tuple[np.ndarray, np.ndarray]:
         height, colour = self.scene.update()
         tip = self.world.state().pose.tip_mm
-        drill = self._DrillBit(tip_mm=tip, radius_mm=self.drill_radius_mm)
+        drill = DrillBit(tip_mm=tip, radius_mm=self.drill_radius_mm)
         # After the first frame: trace anew only what the scene changed inside the animated
         # square, and give the whole square this frame's gain and noise.
         changed = refresh = None
@@ -343,9 +343,7 @@ class StereoCameraSource:
 class OverviewCameraSource:
     """The 4K overview camera: ``sim_devices.overview`` fed with the groove's completion."""
 
-    def __init__(self, world: World, *, fps: float = 30.0, renderer: Any = None) -> None:
-        from sim_devices.overview import OverviewRenderer
-
+    def __init__(self, world: WorldView, *, fps: float = 30.0, renderer: Any = None) -> None:
         self.world = world
         self.renderer = renderer or OverviewRenderer.random_egg(world.seed)
         self._pace = _Pacing(world, fps)

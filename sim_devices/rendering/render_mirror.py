@@ -1,29 +1,23 @@
-"""Render the simulated cameras in a process of their own, from snapshots of the world.
+"""A mirror world for rendering in another process, kept on its world by snapshots.
 
-The simulated rig runs its physics, arm and CAN node in real time; a 50 ms stereo render in the
-same process would hold the GIL and delay the force stream past the supervisor's 23 ms watchdog.
-So the world process sends a small snapshot of what the cameras see (time, arm tip, flap
-displacement, clamp force, groove state) to a renderer process, which keeps a *mirror* world
-built from the same scenario and seed (same egg, same textures), copies the snapshot into it and
-renders through the ordinary camera sources into shared memory. A snapshot is made of the
-world's own frozen state (``World.state()``) and goes into the mirror by ``World.show``.
+Rendering in the world's own process would hold it up (a 50 ms stereo render; the rig's force
+stream, the lockstep trial's step), so a renderer process keeps a *mirror* world built from the
+same scenario, seed and config (same egg, same textures). The world side takes a ``Snapshot``
+of what the cameras see (its pose, the groove when it changed, new faults) from the world's
+frozen state (``World.state()``); the mirror side ``apply``s it, which shows the mirror that
+state (``World.show``), and reads its ordinary camera sources. Users: the lockstep vision
+process (ards.runtime.vision_pipeline) and the simulated rig's camera process
+(sim_devices.rig.render_process).
 """
 
 from __future__ import annotations
 
-import contextlib
-import multiprocessing as mp
-import threading
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sim_devices.scenarios.faults import FaultSchedule, FaultSpec
-from sim_devices.state import GrooveRows, GrooveState, Pose
-
-if TYPE_CHECKING:
-    from sim_devices.world import World
+from sim_devices.state import GrooveRows, GrooveState, Pose, WorldView
 
 
 @dataclass(frozen=True)
@@ -51,7 +45,7 @@ class Snapshots:
         self._rows_only = rows_only
         self._sent_depth: np.ndarray | None = None
 
-    def take(self, world: World) -> Snapshot:
+    def take(self, world: WorldView) -> Snapshot:
         state = world.state()
         g = state.groove
         version = (g.version, g.structure_version)
@@ -82,7 +76,7 @@ class Snapshots:
         return Snapshot(state.pose, groove_rows=delta, faults=faults)
 
 
-def apply(world: World, snap: Snapshot) -> None:
+def apply(world: WorldView, snap: Snapshot) -> None:
     """Put a snapshot into a mirror world (built from the same scenario, seed and config)."""
     if snap.faults is not None:
         world.faults = FaultSchedule(list(snap.faults))
@@ -93,131 +87,3 @@ def apply(world: World, snap: Snapshot) -> None:
     if snap.groove_rows is not None:
         groove = snap.groove_rows.applied_to(groove)
     world.show(replace(state, pose=snap.pose, groove=groove))
-
-
-def render_worker(
-    conn: Any,
-    scenario: str,
-    seed: int,
-    config: Any,
-    faults: list[Any],
-    stereo_shm: str | None,
-    overview_shm: str | None,
-    overview_hz: float,
-) -> None:
-    from ards.realtime import set_normal
-
-    from sim_devices.rig.camera_pump import CameraPump
-    from sim_devices.world import World
-
-    set_normal()  # a spawned child inherits the world's SCHED_FIFO: rendering must not have it
-    world = World(scenario, seed, config=config)
-    world.faults = FaultSchedule(list(faults))  # the same faults (camera_freeze) as the world
-    pumps = []
-    if stereo_shm:
-        pumps.append(CameraPump(world.stereo_camera(fps=20.0), stereo_shm, stereo=True))
-    if overview_shm:
-        pumps.append(CameraPump(world.overview_camera(fps=overview_hz), overview_shm, stereo=False))
-    try:
-        while True:
-            snap = conn.recv()
-            while conn.poll():  # only the newest snapshot matters
-                newer = conn.recv()
-                if newer is None:
-                    return
-                if snap is not None and snap.groove is not None and newer.groove is None:
-                    newer = replace(newer, groove=snap.groove)
-                snap = newer
-            if snap is None:
-                return
-            apply(world, snap)
-            for p in pumps:
-                p.pump()
-    except (EOFError, KeyboardInterrupt):
-        pass
-    finally:
-        for p in pumps:
-            p.close()
-
-
-class RenderProcess:
-    """The world side: starts the renderer and feeds it snapshots at ``snapshot_hz``."""
-
-    def __init__(
-        self,
-        world: Any,
-        *,
-        stereo_shm: str | None,
-        overview_shm: str | None,
-        overview_hz: float = 1.0,
-        snapshot_hz: float = 40.0,
-    ) -> None:
-        self.world = world
-        self.period = 1.0 / snapshot_hz
-        self._next = -1e18
-        self._snapshots = Snapshots()
-        ctx = mp.get_context("spawn")  # a clean interpreter: no LCM threads or FIFO inherited
-        self.conn, child = ctx.Pipe()
-        faults = list(world.faults.specs)
-        self.proc = ctx.Process(
-            target=render_worker,
-            args=(
-                child,
-                world.scenario.name,
-                world.seed,
-                world.config,
-                faults,
-                stereo_shm,
-                overview_shm,
-                overview_hz,
-            ),
-            name="sim-cameras",
-            daemon=True,
-        )
-        self.proc.start()
-        # A sender thread: a 0.5 MB snapshot can block on the pipe while the renderer is busy,
-        # and the world's loop (arm, CAN node) must never wait for it.
-        self._latest: Snapshot | None = None
-        self._pending_groove: GrooveState | None = None
-        self._wake = threading.Condition()
-        self._closing = False
-        self._sender = threading.Thread(target=self._send_loop, name="snapshots", daemon=True)
-        self._sender.start()
-
-    def pump(self) -> None:
-        w = self.world
-        if w.t < self._next:
-            return
-        self._next = w.t + self.period
-        snap = self._snapshots.take(w)
-        with self._wake:
-            if snap.groove is not None:
-                self._pending_groove = snap.groove
-            self._latest = snap
-            self._wake.notify()
-
-    def _send_loop(self) -> None:
-        while True:
-            with self._wake:
-                while self._latest is None and not self._closing:
-                    self._wake.wait()
-                if self._latest is None:
-                    return
-                snap, self._latest = self._latest, None
-                if self._pending_groove is not None:  # a skipped snapshot's groove still counts
-                    snap, self._pending_groove = replace(snap, groove=self._pending_groove), None
-            try:
-                self.conn.send(snap)
-            except (BrokenPipeError, OSError):
-                return
-
-    def close(self) -> None:
-        with self._wake:
-            self._closing = True
-            self._wake.notify()
-        self._sender.join(timeout=5.0)
-        with contextlib.suppress(BrokenPipeError, OSError):
-            self.conn.send(None)
-        self.proc.join(timeout=5.0)
-        if self.proc.is_alive():
-            self.proc.terminate()

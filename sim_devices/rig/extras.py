@@ -10,13 +10,17 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+
+from sim_devices.devices.force_chain import make_loadcell
+from sim_devices.rig.render_process import RenderProcess
+from sim_devices.scoring.scorer import score
+from sim_devices.world import World
 
 
 class SimRigExtras:
     def __init__(
         self,
-        world: Any,
+        world: World,
         *,
         stereo_shm: str | None = None,
         overview_shm: str | None = None,
@@ -26,20 +30,16 @@ class SimRigExtras:
     ) -> None:
         self.world = world
         self.score_out = score_out
-        self.renderer = None
+        self.renderer: RenderProcess | None = None
         if files_dir:
             self.write_files(Path(files_dir))
         if stereo_shm or overview_shm:
-            from sim_devices.rendering.render_mirror import RenderProcess
-
             # 4K renders are costly; the supervisor needs one per drilling cycle, not 30 Hz.
             self.renderer = RenderProcess(
                 world, stereo_shm=stereo_shm, overview_shm=overview_shm, overview_hz=overview_hz
             )
 
     def write_files(self, out: Path) -> None:
-        from sim_devices.devices.force_chain import make_loadcell
-
         out.mkdir(parents=True, exist_ok=True)
         self.world.stereo_camera().write_calibration(out / "mscs.yaml")
         self.world.overview_camera().write_calibration(out / "overview.json")
@@ -57,6 +57,4 @@ class SimRigExtras:
         if self.renderer is not None:
             self.renderer.close()
         if self.score_out:
-            from sim_devices.scoring.scorer import score
-
             Path(self.score_out).write_text(json.dumps(score(self.world).to_dict(), indent=2))

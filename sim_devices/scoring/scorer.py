@@ -24,20 +24,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from sim_devices.params import RING_BINS, WorldConfig
 from sim_devices.physics.egg import EggParams
 from sim_devices.physics.flap import FlapModel
-from sim_devices.physics.groove import Groove
-from sim_devices.state import WorldState
+from sim_devices.state import WorldState, WorldView
 
 SLIVER_MM = 0.005  # remaining bone thinner than this does not hold the flap
 
-if TYPE_CHECKING:
-    from sim_devices.world import World
 
 NUM_POINTS = 32
 
@@ -78,35 +75,35 @@ class TrialScore:
         return asdict(self)
 
 
-def remaining_mm(world: World) -> np.ndarray:
+def remaining_mm(world: WorldView) -> np.ndarray:
     """Bone left across the groove per bin (1024 bins, mm)."""
     return world.state().groove.remaining()
 
 
-def completion(world: World) -> np.ndarray:
+def completion(world: WorldView) -> np.ndarray:
     return world.state().groove.completion()
 
 
-def flap_deflection_mm(world: World) -> float:
+def flap_deflection_mm(world: WorldView) -> float:
     """Mean downward deflection of the flap relative to the shell outside (what dD measures)."""
     return float(world.state().pose.flap_q[0])
 
 
-def flap_deflection_at(world: World, x: float, y: float) -> float:
+def flap_deflection_at(world: WorldView, x: float, y: float) -> float:
     q = world.state().pose.flap_q
     return float(q[0] + q[1] * x + q[2] * y)
 
 
-def surface_z(world: World, x: Any, y: Any) -> Any:
+def surface_z(world: WorldView, x: Any, y: Any) -> Any:
     """True height (mm) of the undrilled outer surface."""
     return world.state().geometry.surface_z(x, y)
 
 
-def membrane_cut_mm(world: World) -> np.ndarray:
+def membrane_cut_mm(world: WorldView) -> np.ndarray:
     return np.array(world.state().groove.membrane_cut, copy=True)
 
 
-def bridges(world: World) -> list[Bridge]:
+def bridges(world: WorldView) -> list[Bridge]:
     return _bridges(world.state())
 
 
@@ -142,7 +139,7 @@ def holds(remaining_mm: np.ndarray) -> np.ndarray:
     return remaining_mm > SLIVER_MM
 
 
-def forcibly_removable(world: World) -> bool:
+def forcibly_removable(world: WorldView) -> bool:
     """Would tweezers free the flap? Tried on a flap model of its own (the world unchanged)."""
     return _forcibly_removable(world.state(), world.scenario.egg, world.config)
 
@@ -150,7 +147,7 @@ def forcibly_removable(world: World) -> bool:
 def _forcibly_removable(state: WorldState, egg: EggParams, config: WorldConfig) -> bool:
     if not holds(state.groove.remaining()).any():
         return True
-    g = Groove.from_state(state.geometry, state.groove)
+    g = state.groove.to_groove(state.geometry)
     flap = FlapModel(
         g, config.flap, egg.membrane_heave_n_mm, egg.membrane_tilt_ratio, egg.strength_mpa
     )
@@ -164,7 +161,7 @@ def _forcibly_removable(state: WorldState, egg: EggParams, config: WorldConfig) 
     return False
 
 
-def score(world: World) -> TrialScore:
+def score(world: WorldView) -> TrialScore:
     state = world.state()
     g = state.groove
     cfg = world.config.flap
