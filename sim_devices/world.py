@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -43,22 +43,8 @@ from sim_devices.scenarios.catalog import Scenario, build_scenario
 from sim_devices.scenarios.faults import FaultSchedule, FaultSpec
 from sim_devices.state import GrooveState, Pose, Truth, WorldEvent, WorldState, frozen_copy
 
-MAX_EVENTS = 500
-ARM_FAULTS = (
-    "arm_fault",
-    "arm_state_frozen",
-)  # faults the world applies to the sim arm  # a long trial's fracture events are merged past this
-
-
-@dataclass
-class _Truth:
-    events: list[WorldEvent] = field(default_factory=list)
-    events_dropped: int = 0
-    cracked: bool = False
-    crushed: bool = False
-    membrane_torn: bool = False
-    max_force_n: float = 0.0
-    palpation_failures: int = 0
+MAX_EVENTS = 500  # a long trial's fracture events are merged past this
+ARM_FAULTS = ("arm_fault", "arm_state_frozen")  # faults the world applies to the sim arm
 
 
 class World:
@@ -97,7 +83,8 @@ class World:
             p.strength_mpa,
         )
         self._contact = DrillContact(self._geo, self._groove, self._flap, p, self.config.drill)
-        self._truth = _Truth()
+        self._truth = Truth()  # replaced as it changes; the events kept apart
+        self._events: list[WorldEvent] = []
         self._q = np.zeros(3)  # flap displacement now (for cameras)
         self._last = ContactResult()
         self._f_prev = (0.0, 0.0)  # (t, force) at the previous physics step
@@ -207,11 +194,11 @@ class World:
         if res.region == REGION_NONE:
             self._q = self._flap.q_set.copy()
             return
-        tr = self._truth
-        tr.max_force_n = max(tr.max_force_n, res.force_n)
-        if res.force_n > self.config.drill.overload_n and not tr.crushed:
-            tr.crushed = True
-            tr.events.append(
+        if res.force_n > self._truth.max_force_n:
+            self._note(max_force_n=res.force_n)
+        if res.force_n > self.config.drill.overload_n and not self._truth.crushed:
+            self._note(crushed=True)
+            self._events.append(
                 WorldEvent(self.t, "overload", f"{res.force_n:.2f} N crushed the shell")
             )
         if res.flap_load_n > 1e-4:
@@ -225,20 +212,22 @@ class World:
             if failures:
                 res.force_n = force
                 self._f_now = (self.t, force)
-                tr.palpation_failures += failures
-                if len(tr.events) < MAX_EVENTS:
-                    tr.events.append(
+                self._note(palpation_failures=self._truth.palpation_failures + failures)
+                if len(self._events) < MAX_EVENTS:
+                    self._events.append(
                         WorldEvent(
                             self.t, "fracture", f"{failures} ligament bins failed under load"
                         )
                     )
                 else:
-                    tr.events_dropped += 1
+                    self._note(events_dropped=self._truth.events_dropped + 1)
             self._q = q
             edge = abs(q[0]) + math.hypot(q[1], q[2]) * self._flap.radius
-            if edge > self.config.flap.membrane_tear_mm and not tr.membrane_torn:
-                tr.membrane_torn = True
-                tr.events.append(WorldEvent(self.t, "membrane_tear", f"flap edge at {edge:.2f} mm"))
+            if edge > self.config.flap.membrane_tear_mm and not self._truth.membrane_torn:
+                self._note(membrane_torn=True)
+                self._events.append(
+                    WorldEvent(self.t, "membrane_tear", f"flap edge at {edge:.2f} mm")
+                )
         else:
             self._q = self._flap.q_set.copy()
         if res.cutting:
@@ -271,8 +260,8 @@ class World:
         self._flap.q_set = self._flap.q_set + np.array(
             [drop / 2, drop / (2 * a) * math.cos(angle), drop / (2 * a) * math.sin(angle)]
         )
-        self._truth.cracked = True
-        self._truth.events.append(
+        self._note(cracked=True)
+        self._events.append(
             WorldEvent(
                 self.t,
                 "crack",
@@ -335,7 +324,6 @@ class World:
         gs = self._groove_state
         if gs is None or (gs.version, gs.structure_version) != key:
             gs = self._groove_state = GrooveState.of(g)
-        tr = self._truth
         return WorldState(
             pose=Pose(
                 t=self.t,
@@ -346,17 +334,16 @@ class World:
             ),
             groove=gs,
             geometry=self._geo,
-            truth=Truth(
-                events=tuple(tr.events),
-                events_dropped=tr.events_dropped,
-                cracked=tr.cracked,
-                crushed=tr.crushed,
-                membrane_torn=tr.membrane_torn,
-                max_force_n=tr.max_force_n,
-                palpation_failures=tr.palpation_failures,
+            truth=replace(
+                self._truth,
+                events=tuple(self._events),
                 off_path_cut_s=self._contact.off_path_cut_s,
             ),
         )
+
+    def _note(self, **changes: Any) -> None:
+        """Ground truth changed (a crack, the peak force, ...)."""
+        self._truth = replace(self._truth, **changes)
 
     def show(self, state: WorldState) -> None:
         """Report ``state`` (another world's, sent by the render mirror) until the next step:
