@@ -19,6 +19,7 @@ from ards.runtime.lockstep import LockstepConfig
 from ards.runtime.trial import known_scenarios, run_trial
 
 WALL_KEYS = {"wall_time_s"}
+EXTRA_WALL_KEYS = {"phase_wall_s"}  # per-phase wall times in the summary's ``extra``
 
 
 def fingerprint(scenario: str, seed: int, max_sim_time_s: float) -> dict:
@@ -32,6 +33,8 @@ def fingerprint(scenario: str, seed: int, max_sim_time_s: float) -> dict:
         )
         summary = json.loads((Path(tmp) / "summary.json").read_text())
     kept = {k: v for k, v in summary.items() if k not in WALL_KEYS}
+    if isinstance(kept.get("extra"), dict):  # wall time differs run to run: not the trial
+        kept["extra"] = {k: v for k, v in kept["extra"].items() if k not in EXTRA_WALL_KEYS}
     digest = hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
     return {
         "scenario": scenario,
