@@ -12,52 +12,39 @@ exposes device-boundary objects only:
   ``world.can_node(...)``);
 * ``world.stereo_camera()`` and ``world.overview_camera()``: camera sources.
 
-Ground truth (remaining bone, membrane damage, detachability) is read only through
-``sim_devices.scorer``.
+Its state goes out as frozen data, ``world.state()`` (a ``sim_devices.state.WorldState``):
+the cameras render it, the render mirror sends it to another process (where ``show(state)``
+puts it into a mirror world), and the scorer reads ground truth from it. Nothing outside this
+module touches the world's fields. Ground truth (remaining bone, membrane damage,
+detachability) is read only through ``sim_devices.scoring.scorer``.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from ards.lcm_bus import Bus
 
-from sim_devices.arm import SimArm
-from sim_devices.drilling import REGION_NONE, ContactResult, DrillContact
-from sim_devices.egg import EggGeometry
-from sim_devices.faults import FaultSchedule, FaultSpec
-from sim_devices.flap import FlapModel
-from sim_devices.groove import Groove
+from sim_devices.devices.ads1115 import Ads1115Emulator
+from sim_devices.devices.arm import SimArm
+from sim_devices.devices.can_node import CanSensorNode
+from sim_devices.devices.force_chain import ForeignSampler, make_ads1115, make_can_node
 from sim_devices.params import WorldConfig
-from sim_devices.scenarios import Scenario, build_scenario
+from sim_devices.physics.drilling import REGION_NONE, ContactResult, DrillContact
+from sim_devices.physics.egg import EggGeometry
+from sim_devices.physics.flap import FlapModel
+from sim_devices.physics.groove import Groove
+from sim_devices.rendering.cameras import OverviewCameraSource, StereoCameraSource
+from sim_devices.scenarios.catalog import Scenario, build_scenario
+from sim_devices.scenarios.faults import FaultSchedule, FaultSpec
+from sim_devices.state import GrooveState, Pose, Truth, WorldEvent, WorldState, frozen_copy
 
-
-@dataclass
-class WorldEvent:
-    t: float
-    kind: str  # crack, overload, membrane_tear, fracture
-    detail: str
-
-
-MAX_EVENTS = 500
-ARM_FAULTS = (
-    "arm_fault",
-    "arm_state_frozen",
-)  # faults the world applies to the sim arm  # a long trial's fracture events are merged past this
-
-
-@dataclass
-class _Truth:
-    events: list[WorldEvent] = field(default_factory=list)
-    events_dropped: int = 0
-    cracked: bool = False
-    crushed: bool = False
-    membrane_torn: bool = False
-    max_force_n: float = 0.0
-    palpation_failures: int = 0
+MAX_EVENTS = 500  # a long trial's fracture events are merged past this
+ARM_FAULTS = ("arm_fault", "arm_state_frozen")  # faults the world applies to the sim arm
 
 
 class World:
@@ -96,7 +83,8 @@ class World:
             p.strength_mpa,
         )
         self._contact = DrillContact(self._geo, self._groove, self._flap, p, self.config.drill)
-        self._truth = _Truth()
+        self._truth = Truth()  # replaced as it changes; the events kept apart
+        self._events: list[WorldEvent] = []
         self._q = np.zeros(3)  # flap displacement now (for cameras)
         self._last = ContactResult()
         self._f_prev = (0.0, 0.0)  # (t, force) at the previous physics step
@@ -111,12 +99,19 @@ class World:
         # Called after every physics step with (t, true contact force): for benchmarks that
         # measure what a fault did (the fault matrix); the rig never reads them.
         self.step_observers: list[Any] = []
+        self._groove_state: GrooveState | None = None  # cached per groove version
+        self._shown: WorldState | None = None  # a mirror's state, until the next step
         if bus is not None:
             self.attach_bus(bus)
 
     # --- time -----------------------------------------------------------------------------
     def clock(self) -> float:
         return self.t
+
+    @property
+    def steps(self) -> int:
+        """Physics steps taken (the clock is start_time + steps / physics_hz)."""
+        return self._steps
 
     def attach_bus(
         self,
@@ -130,18 +125,13 @@ class World:
         (lockstep) passes ``foreign_with_physics=False`` and steps ``foreign_sampler`` with its
         own sampler, so a foreign sample is never delivered before the runtime's clock reaches
         its time."""
-        from sim_devices.devices import ForeignSampler
-
         self.arm.attach(bus, arrival_clock)  # (see SimArm.attach)
         self.foreign_sampler = ForeignSampler(self, bus)
-        self._foreign_with_physics = foreign_with_physics
         self._foreign_with_physics = foreign_with_physics
 
     def make_bus(self, url: str = "memq://", suffix: str = "", auth: Any = None) -> Any:
         """A Bus on the world's clock (memq:// for lockstep) with the arm attached; ``auth``:
         the rig's key (ards.auth.Authenticator; memq:// makes an ephemeral one)."""
-        from ards.lcm_bus import Bus
-
         bus = Bus(url, suffix, clock=self.clock, auth=auth)
         self.attach_bus(bus)
         return bus
@@ -171,6 +161,7 @@ class World:
 
     # --- physics --------------------------------------------------------------------------
     def _substep(self, h: float) -> None:
+        self._shown = None
         self._steps += 1
         self.t = self._t0 + self._steps * h
         for idx, spec in enumerate(self.faults.specs):
@@ -203,11 +194,11 @@ class World:
         if res.region == REGION_NONE:
             self._q = self._flap.q_set.copy()
             return
-        tr = self._truth
-        tr.max_force_n = max(tr.max_force_n, res.force_n)
-        if res.force_n > self.config.drill.overload_n and not tr.crushed:
-            tr.crushed = True
-            tr.events.append(
+        if res.force_n > self._truth.max_force_n:
+            self._note(max_force_n=res.force_n)
+        if res.force_n > self.config.drill.overload_n and not self._truth.crushed:
+            self._note(crushed=True)
+            self._events.append(
                 WorldEvent(self.t, "overload", f"{res.force_n:.2f} N crushed the shell")
             )
         if res.flap_load_n > 1e-4:
@@ -221,20 +212,22 @@ class World:
             if failures:
                 res.force_n = force
                 self._f_now = (self.t, force)
-                tr.palpation_failures += failures
-                if len(tr.events) < MAX_EVENTS:
-                    tr.events.append(
+                self._note(palpation_failures=self._truth.palpation_failures + failures)
+                if len(self._events) < MAX_EVENTS:
+                    self._events.append(
                         WorldEvent(
                             self.t, "fracture", f"{failures} ligament bins failed under load"
                         )
                     )
                 else:
-                    tr.events_dropped += 1
+                    self._note(events_dropped=self._truth.events_dropped + 1)
             self._q = q
             edge = abs(q[0]) + math.hypot(q[1], q[2]) * self._flap.radius
-            if edge > self.config.flap.membrane_tear_mm and not tr.membrane_torn:
-                tr.membrane_torn = True
-                tr.events.append(WorldEvent(self.t, "membrane_tear", f"flap edge at {edge:.2f} mm"))
+            if edge > self.config.flap.membrane_tear_mm and not self._truth.membrane_torn:
+                self._note(membrane_torn=True)
+                self._events.append(
+                    WorldEvent(self.t, "membrane_tear", f"flap edge at {edge:.2f} mm")
+                )
         else:
             self._q = self._flap.q_set.copy()
         if res.cutting:
@@ -267,8 +260,8 @@ class World:
         self._flap.q_set = self._flap.q_set + np.array(
             [drop / 2, drop / (2 * a) * math.cos(angle), drop / (2 * a) * math.sin(angle)]
         )
-        self._truth.cracked = True
-        self._truth.events.append(
+        self._note(cracked=True)
+        self._events.append(
             WorldEvent(
                 self.t,
                 "crack",
@@ -305,33 +298,55 @@ class World:
         """True while the force sensor is not answering (the sensor_dropout fault)."""
         return self.faults.active("sensor_dropout", self.t if t is None else t)
 
-    def ads1115(self, **kwargs: Any) -> Any:
-        """An SMBus-like ADS1115 emulator reading the load cell under this egg (see devices.py)."""
-        from sim_devices.devices import make_ads1115
-
+    def ads1115(self, **kwargs: Any) -> Ads1115Emulator:
+        """An SMBus-like ADS1115 emulator reading the load cell under this egg (see
+        devices/force_chain.py)."""
         return make_ads1115(self, **kwargs)
 
-    def can_node(self, bus: Any, **kwargs: Any) -> Any:
+    def can_node(self, bus: Any, **kwargs: Any) -> CanSensorNode:
         """The CAN sensor node under this egg, sending on the python-can ``bus``."""
-        from sim_devices.devices import make_can_node
-
         return make_can_node(self, bus, **kwargs)
 
     # --- device boundary: cameras ---------------------------------------------------------
-    def stereo_camera(self, **kwargs: Any) -> Any:
-        from sim_devices.cameras import StereoCameraSource
-
+    def stereo_camera(self, **kwargs: Any) -> StereoCameraSource:
         return StereoCameraSource(self, **kwargs)
 
-    def overview_camera(self, **kwargs: Any) -> Any:
-        from sim_devices.cameras import OverviewCameraSource
-
+    def overview_camera(self, **kwargs: Any) -> OverviewCameraSource:
         return OverviewCameraSource(self, **kwargs)
 
-    # --- for the renderers (sim_devices only) ---------------------------------------------
-    def _flap_q(self) -> np.ndarray:
-        return self._q
+    # --- the seam: the world's state as frozen data -----------------------------------------
+    def state(self) -> WorldState:
+        """What the world holds now (see sim_devices.state); a shown state until the next step."""
+        if self._shown is not None:
+            return self._shown
+        g = self._groove
+        key = (g.version, g.structure_version)
+        gs = self._groove_state
+        if gs is None or (gs.version, gs.structure_version) != key:
+            gs = self._groove_state = GrooveState.of(g)
+        return WorldState(
+            pose=Pose(
+                t=self.t,
+                tip_mm=self.arm.tip(),
+                flap_q=frozen_copy(self._q),
+                contact_force_n=self._f_now[1],
+                clamp_shift_mm=self._f_now[1] / self.scenario.egg.clamp_n_mm,
+            ),
+            groove=gs,
+            geometry=self._geo,
+            truth=replace(
+                self._truth,
+                events=tuple(self._events),
+                off_path_cut_s=self._contact.off_path_cut_s,
+            ),
+        )
 
-    def _clamp_shift_mm(self) -> float:
-        """How far the whole egg sits lower on its clamp under the current contact force."""
-        return self._f_now[1] / self.scenario.egg.clamp_n_mm
+    def _note(self, **changes: Any) -> None:
+        """Ground truth changed (a crack, the peak force, ...)."""
+        self._truth = replace(self._truth, **changes)
+
+    def show(self, state: WorldState) -> None:
+        """Report ``state`` (another world's, sent by the render mirror) until the next step:
+        a mirror world's cameras render it. Its clock goes to the state's time."""
+        self._shown = state
+        self.t = state.pose.t

@@ -13,7 +13,7 @@ never lost. Faults (``inject``): ``"silent"`` (nothing is transmitted), ``"reset
 reboots: offline for the duration, then boots with its sequence restarting), ``"adc"`` (ADC
 read errors).
 
-Run it as a process: ``python -m sim_devices.can_node --interface udp_multicast --channel
+Run it as a process: ``python -m sim_devices.devices.can_node --interface udp_multicast --channel
 239.255.1.2 --duration 5 --json`` (``--help`` for the rest).
 """
 
@@ -23,6 +23,7 @@ import argparse
 import ctypes
 import json
 import math
+import os
 import signal
 import sys
 import time
@@ -31,6 +32,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import can
+from ards.sampler.can_bus import open_can_bus
+
+from sim_devices.devices.force_waveform import staircase_force_n
+from sim_devices.devices.loadcell import LoadCell
 
 FAULT_KINDS = ("silent", "reset", "adc")
 
@@ -303,13 +308,10 @@ class CanSensorNode:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from sim_devices.force_waveform import staircase_force_n
-    from sim_devices.loadcell import LoadCell
-
     p = argparse.ArgumentParser(
-        prog="python -m sim_devices.can_node",
+        prog="python -m sim_devices.devices.can_node",
         description="Emulated CAN load-cell node running the firmware_proto node logic; its "
-        "input is the staircase of sim_devices.force_waveform through a load cell.",
+        "input is the staircase of sim_devices.devices.force_waveform through a load cell.",
     )
     p.add_argument("--interface", default="udp_multicast", help="python-can interface")
     p.add_argument("--channel", default="239.255.42.1", help="python-can channel / group")
@@ -330,8 +332,6 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = p.parse_args(argv)
     if args.realtime_priority:
-        import os
-
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
         except OSError as exc:
@@ -340,9 +340,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"can_node: --node {args.node}: 1..127", file=sys.stderr)
         return 2
     try:
-        from ards.sampler.can_bus import open_can_bus  # isolates udp_multicast groups
-
-        bus = open_can_bus(
+        bus = open_can_bus(  # isolates udp_multicast groups
             args.interface, args.channel, **({"port": args.port} if args.port else {})
         )
     except Exception as exc:

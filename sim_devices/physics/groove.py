@@ -13,11 +13,23 @@ import math
 
 import numpy as np
 
-from sim_devices.egg import EggGeometry
 from sim_devices.params import RING_BINS
+from sim_devices.physics.egg import EggGeometry
 
 RADIAL_STEP_MM = 0.04
 RADIAL_HALF_WIDTH_MM = 0.6  # the grid covers the path +- this
+
+
+def remaining_bone(thickness: np.ndarray, floor: np.ndarray, fractured: np.ndarray) -> np.ndarray:
+    """Bone left across the groove per bin (mm); 0 where cut through or fractured."""
+    h = np.maximum(thickness - floor, 0.0)
+    h[fractured] = 0.0
+    return h
+
+
+def completion_of(floor: np.ndarray, thickness: np.ndarray) -> np.ndarray:
+    """Drilled fraction of the local thickness per bin, 0..1."""
+    return np.minimum(floor / thickness, 1.0)
 
 
 class Groove:
@@ -46,13 +58,11 @@ class Groove:
     # --- state queries -------------------------------------------------------------------
     def remaining(self) -> np.ndarray:
         """Bone left across the groove per bin (mm); 0 where cut through or fractured."""
-        h = np.maximum(self.thickness - self.floor, 0.0)
-        h[self.fractured] = 0.0
-        return h
+        return remaining_bone(self.thickness, self.floor, self.fractured)
 
     def completion(self) -> np.ndarray:
         """Drilled fraction of the local thickness per bin, 0..1."""
-        return np.minimum(self.floor / self.thickness, 1.0)
+        return completion_of(self.floor, self.thickness)
 
     def profile_at(self, bins: np.ndarray) -> np.ndarray:
         return self.depth[bins]

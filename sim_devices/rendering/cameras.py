@@ -7,7 +7,8 @@ that has not exposed a new frame yet. Under ``stereo_repeat`` the stereo camera 
 images again under a new seq and utime. Under the ``camera_freeze`` fault both return their last
 frame again (same seq and utime), as a stalled driver does.
 
-The stereo scene is built on the MSCS renderer's task grid (sim_devices.mscs): height = the
+Both read the world only through its frozen state (``world.state()``, sim_devices.state).
+The stereo scene is built on the MSCS renderer's task grid (sim_devices.rendering.stereo): height = the
 egg's outer surface - groove depth - flap deflection (inside the path) - the egg's sinking on
 its clamp; colour = a shell texture whose groove turns from chalky white (cut bone) to grey
 membrane with depth (low saturation, which the detector's HSV segmentation keys on), darker
@@ -23,16 +24,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cv2
 import numpy as np
 
 from sim_devices.params import RING_BINS
-from sim_devices.rendering.stereo import union_regions
-
-if TYPE_CHECKING:
-    from sim_devices.world import World
+from sim_devices.rendering.drill import DrillBit
+from sim_devices.rendering.mscs_rig import simulated_calibration
+from sim_devices.rendering.overview_renderer import OverviewRenderer
+from sim_devices.rendering.stereo import StereoRenderer, union_regions
+from sim_devices.rendering.task_grid import TaskGrid
+from sim_devices.rendering.textures import shell_texture
+from sim_devices.state import GrooveState, WorldView
 
 GROOVE_SHALLOW_BGR = np.array([205.0, 208.0, 212.0], np.float32)  # cut bone, chalky
 GROOVE_DEEP_BGR = np.array([138.0, 132.0, 150.0], np.float32)  # membrane through thin bone
@@ -64,7 +68,7 @@ class OverviewFrame:
 
 
 class _Pacing:
-    def __init__(self, world: World, fps: float) -> None:
+    def __init__(self, world: WorldView, fps: float) -> None:
         self.world = world
         self.period = 1.0 / fps
         self.next_t = -math.inf
@@ -112,13 +116,12 @@ def _clip(region: tuple[slice, slice] | None, to: tuple[slice, slice]) -> tuple[
 class StereoScene:
     """Height and colour maps of the world on the MSCS task grid, updated incrementally."""
 
-    def __init__(self, world: World, grid: Any, seed: int) -> None:
-        from sim_devices.rendering.textures import shell_texture
-
+    def __init__(self, world: WorldView, grid: Any, seed: int) -> None:
         self.world = world
         self.grid = grid
         x, y = grid.coords()
-        geo = world._geo
+        state = world.state()
+        geo = state.geometry
         self.base_height = np.asarray(geo.surface_z(x, y), np.float32)
         self.base_colour = shell_texture(grid, seed=seed)
         self.height = self.base_height.copy()
@@ -135,7 +138,7 @@ class StereoScene:
         ry = y[r0:r1, :]
         rx, ry = np.broadcast_arrays(rx, ry)
         rr = np.hypot(rx, ry)
-        g = world._groove
+        g = state.groove
         self.inside = rr < g.r  # moves with the flap (the groove's inner half too)
         self._flap_reach_mm = float(g.r)  # how far a flap cell lies from the tilt axes, at most
         self.rx = rx[self.inside].astype(np.float32)
@@ -170,9 +173,8 @@ class StereoScene:
         self.changed: tuple[slice, slice] | None = (slice(None), slice(None))
         self._untaken: tuple[slice, slice] | None = self.changed
 
-    def _band_depth(self) -> np.ndarray:
+    def _band_depth(self, g: GrooveState) -> np.ndarray:
         """The groove's depth at each band cell (float32), recomputed only when it changed."""
-        g = self.world._groove
         if self._depth is None or self._depth[0] != g.version:
             d = g.depth
             i, j, f = self.band_bin, self.band_j, self.band_f
@@ -180,21 +182,21 @@ class StereoScene:
         return self._depth[1]
 
     def update(self) -> tuple[np.ndarray, np.ndarray]:
-        w = self.world
-        g = w._groove
+        state = self.world.state()
+        g = state.groove
         changed: list[tuple[slice, slice]] = []
-        shift = w._clamp_shift_mm()
+        shift = state.pose.clamp_shift_mm
         if abs(shift - self._shift) > MOVE_STEP_MM:
             self._shift = shift
             cv2.subtract(self.base_height, float(shift), dst=self.height)
             changed.append((slice(None), slice(None)))  # the whole egg sank or rose
         last_depth = None if self._depth is None else self._depth[1]
-        depth = self._band_depth()
+        depth = self._band_depth(g)
         if depth is not last_depth:
             moved = np.flatnonzero(depth != last_depth) if last_depth is not None else slice(None)
             if last_depth is None or moved.size:
                 changed.append(_box(self.band_rows[moved], self.band_cols[moved]))
-        q = w._flap_q()
+        q = state.pose.flap_q
         dq = np.abs(np.asarray(q, dtype=float) - self._q)
         if dq[0] + (dq[1] + dq[2]) * self._flap_reach_mm > MOVE_STEP_MM:
             self._q = np.array(q, dtype=float)
@@ -217,7 +219,7 @@ class StereoScene:
                 bins, g.floor, self._colour_floor if self._colour_floor is not None else g.floor
             )
             self._colour_structure = g.structure_version
-            changed.append(self._paint(depth, bins))
+            changed.append(self._paint(g, depth, bins))
         self.changed = union_regions(changed)
         self._untaken = union_regions([self.changed, self._untaken])
         return self.height, self.colour
@@ -227,9 +229,8 @@ class StereoScene:
         region, self._untaken = self._untaken, None
         return region
 
-    def _paint(self, depth: np.ndarray, bins: np.ndarray) -> tuple[slice, slice]:
+    def _paint(self, g: GrooveState, depth: np.ndarray, bins: np.ndarray) -> tuple[slice, slice]:
         """Repaint the groove's cells in the bins that changed; returns the region painted."""
-        g = self.world._groove
         sel = np.flatnonzero(bins[self.band_bin])
         b = self.band_bin[sel]
         d = depth[sel]
@@ -244,11 +245,11 @@ class StereoScene:
 
 
 class StereoCameraSource:
-    """The simulated MSCS pair: renders the world through ``sim_devices.mscs``."""
+    """The simulated MSCS pair: renders the world through ``sim_devices.rendering.stereo``."""
 
     def __init__(
         self,
-        world: World,
+        world: WorldView,
         *,
         fps: float = 20.0,
         calibration: Any = None,
@@ -264,11 +265,6 @@ class StereoCameraSource:
         crop (5.5 mm half side by default, plus the disparity margin), so this saves ~3/4 of the
         render without changing what it sees. None renders every pixel of every frame; a rig
         whose detector crop is larger must raise it."""
-        from sim_devices.rendering.drill import DrillBit
-        from sim_devices.rendering.mscs_rig import simulated_calibration
-        from sim_devices.rendering.stereo import StereoRenderer
-        from sim_devices.rendering.task_grid import TaskGrid
-
         self.world = world
         self.calibration = calibration or simulated_calibration()
         self.grid = grid or TaskGrid.covering(self.calibration)
@@ -277,7 +273,6 @@ class StereoCameraSource:
         self.renderer = StereoRenderer(
             self.calibration, self.grid, self.scene.base_height, seed=seed
         )
-        self._DrillBit = DrillBit
         self._animate: tuple[slice, slice] | None = None
         self._rendered_once = False
         if animate_half_mm is not None:
@@ -306,8 +301,8 @@ class StereoCameraSource:
 
     def render_now(self) -> tuple[np.ndarray, np.ndarray]:
         height, colour = self.scene.update()
-        tip = self.world.arm.tip()
-        drill = self._DrillBit(tip_mm=tip, radius_mm=self.drill_radius_mm)
+        tip = self.world.state().pose.tip_mm
+        drill = DrillBit(tip_mm=tip, radius_mm=self.drill_radius_mm)
         # After the first frame: trace anew only what the scene changed inside the animated
         # square, and give the whole square this frame's gain and noise.
         changed = refresh = None
@@ -343,11 +338,9 @@ class StereoCameraSource:
 
 
 class OverviewCameraSource:
-    """The 4K overview camera: ``sim_devices.overview`` fed with the groove's completion."""
+    """The 4K overview camera: ``sim_devices.rendering.overview_renderer`` fed with the groove's completion."""
 
-    def __init__(self, world: World, *, fps: float = 30.0, renderer: Any = None) -> None:
-        from sim_devices.rendering.overview_renderer import OverviewRenderer
-
+    def __init__(self, world: WorldView, *, fps: float = 30.0, renderer: Any = None) -> None:
         self.world = world
         self.renderer = renderer or OverviewRenderer.random_egg(world.seed)
         self._pace = _Pacing(world, fps)
@@ -361,11 +354,12 @@ class OverviewCameraSource:
         return self.renderer.calib.save(path)
 
     def render_now(self) -> np.ndarray:
-        g = self.world._groove
+        state = self.world.state()
+        g = state.groove
         # The renderer samples at 2 pi i / M; our bins are centred half a bin later.
         comp = 0.5 * (g.completion() + np.roll(g.completion(), 1))
         thick = 0.5 * (g.thickness + np.roll(g.thickness, 1))
-        tip = np.asarray(self.world.arm.tip())
+        tip = np.asarray(state.pose.tip_mm)
         return self.renderer.render(comp, thickness_mm=thick, drill_tip_mm=tip)
 
     def read(self) -> OverviewFrame | None:

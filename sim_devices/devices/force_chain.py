@@ -1,11 +1,11 @@
 """The force chain under the simulated egg: load cell -> ADS1115 emulator or CAN sensor node.
 
 The world gives the force on the load cell (``World.force_input_n``: contact force, cutting
-ripple, knocks); the load cell turns it into volts (sim_devices.loadcell), its output stage
+ripple, knocks); the load cell turns it into volts (sim_devices.devices.loadcell), its output stage
 applies the faults that act after the cell (``SensorOutput``: stuck, rail, drift, gain), and the
-ADC turns that into registers (sim_devices.ads1115) or the sensor node into CAN frames
-(sim_devices.can_node). The world's ``sensor_dropout`` faults become ADS1115 NAKs (every transfer
-raises OSError EREMOTEIO) or a silent node, also when injected while a run is under way.
+ADC turns that into registers (sim_devices.devices.ads1115) or the sensor node into CAN frames
+(sim_devices.devices.can_node). The world's ``sensor_dropout`` faults become ADS1115 NAKs (every
+transfer raises OSError EREMOTEIO) or a silent node, also when injected while a run is under way.
 
 Load-cell defaults here (per egg seed): 0.5 V/N, 1 mV rms noise (2 mN), 5 uV/s thermal drift
 (10 uN/s) plus a 20 uV/sqrt(s) random walk; the ADS1115's oscillator is off by U(-8 %, +8 %).
@@ -15,15 +15,27 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
+from ards import channels
 
-from sim_devices.ads1115 import FULL_SCALE_V
-from sim_devices.loadcell import DEFAULT_OFFSET_V, DEFAULT_SENSITIVITY_V_PER_N
+from sim_devices.devices.ads1115 import FULL_SCALE_V, Ads1115Emulator
+from sim_devices.devices.can_node import CanSensorNode
+from sim_devices.devices.loadcell import DEFAULT_OFFSET_V, DEFAULT_SENSITIVITY_V_PER_N, LoadCell
+from sim_devices.state import WorldView
 
-if TYPE_CHECKING:
-    from sim_devices.world import World
+
+class ForceChainWorld(WorldView, Protocol):
+    """What the force chain reads of a world: the force on the load cell, its clock, and a
+    hook for faults injected while a run is under way (``World`` is one)."""
+
+    fault_listeners: list[Any]
+
+    def force_input_n(self, t: float | None = None) -> float: ...
+
+    def clock(self) -> float: ...
+
 
 # The shunt-calibration resistor's step as its certificate states it (as if 0.5 N were added):
 # larger than any press force, so a gain that is 5 % off moves the reading 25 mN (12 x the noise).
@@ -36,9 +48,7 @@ LOADCELL_DEFAULTS: dict[str, float] = {
 }
 
 
-def make_loadcell(world: World, **kwargs: Any) -> Any:
-    from sim_devices.loadcell import LoadCell
-
+def make_loadcell(world: ForceChainWorld, **kwargs: Any) -> Any:
     opts: dict[str, Any] = dict(LOADCELL_DEFAULTS)
     opts.update(kwargs)
     opts.setdefault("seed", world.seed)
@@ -52,7 +62,7 @@ class SensorOutput:
     and drift go on as they would (and a run without faults reads exactly what it did before
     this stage existed)."""
 
-    def __init__(self, world: World, cell: Any) -> None:
+    def __init__(self, world: ForceChainWorld, cell: Any) -> None:
         self.world = world
         self.loadcell = cell
         self.sensitivity_v_per_n = cell.sensitivity_v_per_n
@@ -97,7 +107,7 @@ class SimShuntLine:
         self.output.shunt_in = bool(on)
 
 
-def make_force_output(world: World, **loadcell_kwargs: Any) -> SensorOutput:
+def make_force_output(world: ForceChainWorld, **loadcell_kwargs: Any) -> SensorOutput:
     """The load cell under ``world``'s egg and its output stage: what an ADC input reads."""
     return SensorOutput(world, make_loadcell(world, **loadcell_kwargs))
 
@@ -108,7 +118,7 @@ def default_osc_error(seed: int) -> float:
 
 
 def make_ads1115(
-    world: World,
+    world: ForceChainWorld,
     osc_error: float | None = None,
     *,
     clock: Callable[[], float] | None = None,
@@ -118,8 +128,6 @@ def make_ads1115(
     """An ``Ads1115Emulator`` (SMBus-like) wired to the load cell under ``world``'s egg; the
     world's ``sensor_dropout`` faults, scheduled or injected later, make it NAK. ``clock``: the
     chip's time (default the world's); ``sleep``: how it waits (default real sleeping)."""
-    from sim_devices.ads1115 import Ads1115Emulator
-
     output = make_force_output(world, **loadcell_kwargs)
     if osc_error is None:
         osc_error = default_osc_error(world.seed)
@@ -137,12 +145,10 @@ def make_ads1115(
     return chip
 
 
-def make_can_node(world: World, bus: Any, **kwargs: Any) -> Any:
-    """The CAN sensor node (``sim_devices.can_node.CanSensorNode``) under ``world``'s egg, sending
-    on the python-can ``bus``; step it with ``node.step()`` after each world step. The world's
-    ``sensor_dropout`` faults silence it."""
-    from sim_devices.can_node import CanSensorNode
-
+def make_can_node(world: ForceChainWorld, bus: Any, **kwargs: Any) -> Any:
+    """The CAN sensor node (``sim_devices.devices.can_node.CanSensorNode``) under ``world``'s egg,
+    sending on the python-can ``bus``; step it with ``node.step()`` after each world step. The
+    world's ``sensor_dropout`` faults silence it."""
     output = make_force_output(world)
     # A real-time rig passes its wall clock: the node's conversions then keep their own pace
     # rather than the world's 10 ms physics steps (the load cell reads the force at that time).
@@ -167,9 +173,7 @@ class ForeignSampler:
 
     RATE_HZ = 128.0
 
-    def __init__(self, world: World, bus: Any) -> None:
-        from ards import channels
-
+    def __init__(self, world: ForceChainWorld, bus: Any) -> None:
         self.world = world
         self.bus = bus
         self._channel = channels.FORCE
