@@ -13,8 +13,8 @@ from ards.lcm_bus import Bus
 from ards.sampler import Ads1115Source, Sampler, SamplerConfig
 from ards.sampler.shunt import SWITCHING_SAMPLES
 
-from sim_devices.devices import make_ads1115
-from sim_devices.faults import FaultSpec
+from sim_devices.devices.force_chain import make_ads1115
+from sim_devices.scenarios.faults import FaultSpec
 from sim_devices.world import World
 
 ForceSample = channels.message_class("force_sample_t")
