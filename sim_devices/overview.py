@@ -31,13 +31,10 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from ards.completion.calibration import (
-    PATH_RADIUS_MM,
-    OverviewCalibration,
-    sample_angles,
-    sample_points_px,
-)
+from ards.completion.calibration import OverviewCalibration, sample_points_px
 from ards.completion.dataset import DatasetWriter
+from ards.drill_path import RADIUS_MM as PATH_RADIUS_MM
+from ards.drill_path import sample_angles
 
 IMAGE_SIZE = (3840, 2160)  # width, height
 PIXELS_PER_MM = 110.0  # 4K over a ~35 mm field, as with a 75 mm macro lens at ~500 mm

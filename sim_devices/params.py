@@ -14,7 +14,6 @@ from ards.config import ConfigError
 # Angular resolution of the groove state: 1024 bins on the r = 4 mm path are 24.5 um apart,
 # twenty per 0.5 mm burr diameter.
 RING_BINS = 1024
-PATH_RADIUS_MM = 4.0
 
 
 @dataclass

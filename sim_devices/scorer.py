@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from ards.drill_path import NUM_POINTS
 
 from sim_devices.params import RING_BINS
 
@@ -34,8 +35,6 @@ SLIVER_MM = 0.005  # remaining bone thinner than this does not hold the flap
 
 if TYPE_CHECKING:
     from sim_devices.world import World
-
-NUM_POINTS = 32
 
 
 @dataclass

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from ards.drill_path import RADIUS_MM, sample_points
 
 from sim_devices.arm import MODE_MOVE_TO, MODE_STOP, MODE_VELOCITY, make_command
 from sim_devices.world import World
@@ -94,11 +95,9 @@ def press(
     return trace
 
 
-def circle_path(z_of_angle: np.ndarray, radius: float = 4.0) -> np.ndarray:
-    """(N, 3) points on the drilling circle at the given z per point (angles 2 pi i / N)."""
-    n = len(z_of_angle)
-    a = np.arange(n) * 2 * math.pi / n
-    return np.column_stack([radius * np.cos(a), radius * np.sin(a), z_of_angle])
+def circle_path(z_of_angle: np.ndarray, radius: float = RADIUS_MM) -> np.ndarray:
+    """(N, 3) points on the drilling circle at the given z per point (ards.drill_path's)."""
+    return np.column_stack([sample_points(radius, len(z_of_angle)), z_of_angle])
 
 
 def drill_pass(

@@ -11,11 +11,11 @@ import pytest
 from ards.completion.calibration import (
     CalibrationError,
     OverviewCalibration,
-    sample_points_mm,
     sample_points_px,
 )
 from ards.completion.dataset import read_dataset
 from ards.completion.patches import extract_patches
+from ards.drill_path import sample_points
 
 from sim_devices.overview import (
     COMPLETION_KINDS,
@@ -45,7 +45,7 @@ def test_default_camera_axes_and_scale() -> None:
 
 
 def test_sample_points_start_at_plus_x_and_run_counter_clockwise() -> None:
-    mm = sample_points_mm()
+    mm = sample_points()
     assert mm.shape == (32, 2)
     assert np.allclose(mm[0], [4.0, 0.0]) and np.allclose(mm[8], [0.0, 4.0], atol=1e-12)
     px = sample_points_px(default_camera())

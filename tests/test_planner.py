@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from ards.config import ConfigError, from_mapping
+from ards.drill_path import sample_angles
 from ards.planner import (
     ClosedConstrainedSpline,
     DamperConfig,
@@ -15,9 +16,6 @@ from ards.planner import (
     TrajectoryPlanner,
     descend,
     modes,
-    point_index_at,
-    sample_angles,
-    sample_points,
 )
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -32,16 +30,6 @@ values_32 = st.lists(
 
 def dense(n: int = 4000) -> np.ndarray:
     return np.linspace(0.0, TAU, n, endpoint=False)
-
-
-def test_sample_points_start_at_plus_x_counter_clockwise() -> None:
-    x, y = sample_points(4.0, N)
-    assert (x[0], y[0]) == pytest.approx((4.0, 0.0))
-    assert (x[8], y[8]) == pytest.approx((0.0, 4.0), abs=1e-12)  # a quarter turn CCW is +y
-    assert np.allclose(np.hypot(x, y), 4.0)
-    a = sample_angles(N)[5] + 1e-6
-    assert point_index_at(math.cos(a), math.sin(a), N) == 5
-    assert point_index_at(4.0, -1e-6, N) == N - 1
 
 
 @settings(max_examples=60, deadline=None)

@@ -267,7 +267,7 @@ def run_render(args: argparse.Namespace) -> int:
         raise CliError(f"cannot write {args.out}")
     if args.calibration_out:
         renderer.calib.save(args.calibration_out)
-    from ards.completion.calibration import sample_angles
+    from ards.drill_path import sample_angles
     from sim_devices.overview import periodic_interp
 
     levels = periodic_interp(comp, sample_angles()).astype(float)

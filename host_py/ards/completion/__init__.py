@@ -16,8 +16,6 @@ from __future__ import annotations
 from ards.completion.calibration import (
     CalibrationError,
     OverviewCalibration,
-    sample_angles,
-    sample_points_mm,
     sample_points_px,
 )
 from ards.completion.dataset import DatasetError, DatasetWriter, Sample, read_dataset
@@ -40,7 +38,5 @@ __all__ = [
     "extract_patches",
     "points_clear_of_tool",
     "read_dataset",
-    "sample_angles",
-    "sample_points_mm",
     "sample_points_px",
 ]

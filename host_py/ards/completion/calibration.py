@@ -16,37 +16,25 @@ File format (JSON, ``"format": "ards.overview_calibration"``, ``"version": 1``):
      "path": {"radius_mm": 4.0, "num_points": 32}}  # the drilling circle it was made for
 
 Task frame: mm, z up, origin at the centre of the drilling circle on the egg surface.
-Sample points: evenly spaced by angle, point 0 at +x, counter-clockwise seen from above.
+Sample points: ards.drill_path (evenly spaced by angle, point 0 at +x, counter-clockwise).
 """
 
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ards import drill_path
+
 FORMAT = "ards.overview_calibration"
 VERSION = 1
-PATH_RADIUS_MM = 4.0
-NUM_POINTS = 32
 
 
 class CalibrationError(ValueError):
     """An overview calibration file is missing, malformed or inconsistent (names the file)."""
-
-
-def sample_angles(num_points: int = NUM_POINTS) -> np.ndarray:
-    """Angles (rad) of the sample points: 0 at +x, counter-clockwise, evenly spaced."""
-    return np.arange(num_points) * (2.0 * math.pi / num_points)
-
-
-def sample_points_mm(radius_mm: float = PATH_RADIUS_MM, num_points: int = NUM_POINTS) -> np.ndarray:
-    """The sample points on the drilling circle in the task plane, shape (num_points, 2), mm."""
-    a = sample_angles(num_points)
-    return np.stack([radius_mm * np.cos(a), radius_mm * np.sin(a)], axis=1)
 
 
 @dataclass
@@ -58,8 +46,8 @@ class OverviewCalibration:
     dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
     rvec: np.ndarray = field(default_factory=lambda: np.zeros(3))
     tvec_mm: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 500.0]))
-    radius_mm: float = PATH_RADIUS_MM
-    num_points: int = NUM_POINTS
+    radius_mm: float = drill_path.RADIUS_MM
+    num_points: int = drill_path.NUM_POINTS
 
     @property
     def width(self) -> int:
@@ -139,8 +127,8 @@ class OverviewCalibration:
             rvec = np.asarray(data["rvec_task_to_cam"], dtype=np.float64).ravel()
             tvec = np.asarray(data["tvec_task_to_cam_mm"], dtype=np.float64).ravel()
             path = data.get("path", {})
-            radius = float(path.get("radius_mm", PATH_RADIUS_MM))
-            num = int(path.get("num_points", NUM_POINTS))
+            radius = float(path.get("radius_mm", drill_path.RADIUS_MM))
+            num = int(path.get("num_points", drill_path.NUM_POINTS))
         except KeyError as exc:
             raise fail(f"missing field {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
@@ -175,4 +163,4 @@ class OverviewCalibration:
 
 def sample_points_px(calib: OverviewCalibration) -> np.ndarray:
     """Pixel positions (num_points, 2) of the path's sample points in the overview image."""
-    return calib.project(sample_points_mm(calib.radius_mm, calib.num_points))
+    return calib.project(drill_path.sample_points(calib.radius_mm, calib.num_points))

@@ -10,20 +10,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from ards.completion.calibration import NUM_POINTS, PATH_RADIUS_MM, sample_points_mm
+from ards.drill_path import NUM_POINTS, RADIUS_MM, sample_points
 
 SHANK_RADIUS_MM = 1.17
-PATCH_HALF_DIAGONAL_MM = 0.4 * PATH_RADIUS_MM / 2 * np.sqrt(2)  # the patch spec's 0.4 r side
+PATCH_HALF_DIAGONAL_MM = 0.4 * RADIUS_MM / 2 * np.sqrt(2)  # the patch spec's 0.4 r side
 
 
 def points_clear_of_tool(
     tip_mm: np.ndarray,
-    radius_mm: float = PATH_RADIUS_MM,
+    radius_mm: float = RADIUS_MM,
     num_points: int = NUM_POINTS,
     shank_radius_mm: float = SHANK_RADIUS_MM,
 ) -> np.ndarray:
     """Boolean (num_points,): True where the point's patch lies clear of the shank in plan."""
     tip = np.asarray(tip_mm, dtype=np.float64).ravel()[:2]
-    pts = sample_points_mm(radius_mm, num_points)
+    pts = sample_points(radius_mm, num_points)
     dist = np.linalg.norm(pts - tip, axis=1)
     return dist > shank_radius_mm + PATCH_HALF_DIAGONAL_MM

@@ -2,27 +2,27 @@
 multimodal velocity damper, joined by Kruger's closed constrained spline into the drilling path.
 
 Task frame (DESIGN.md section 4): mm, z up, origin at the circle's centre on the estimated
-surface. Sample point k is at angle 2*pi*k/n, counter-clockwise from +x.
+surface. The points' geometry is ards.drill_path's.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ards import drill_path
 from ards.config import ConfigError
 from ards.planner.damper import DamperConfig, descend
-from ards.planner.spline import TAU, ClosedConstrainedSpline
+from ards.planner.spline import ClosedConstrainedSpline
 from ards.planner.thickness import ThicknessEstimateConfig, estimate_thickness
 
 
 @dataclass
 class PlannerConfig:
-    radius_mm: float = field(default=4.0, metadata={"min": 0.5})
-    num_points: int = field(default=32, metadata={"min": 4})
+    radius_mm: float = field(default=drill_path.RADIUS_MM, metadata={"min": 0.5})
+    num_points: int = field(default=drill_path.NUM_POINTS, metadata={"min": 4})
     # Dense path resolution: points per interval between two sample points.
     path_points_per_segment: int = field(default=8, metadata={"min": 1})
     # The floor under each point: its estimated surface minus (estimated thickness + through
@@ -61,21 +61,6 @@ class PlannerConfig:
         return self.thickness_max_mm + self.floor_margin_mm
 
 
-def sample_angles(n: int) -> NDArray[np.float64]:
-    return TAU * np.arange(n) / n
-
-
-def sample_points(radius_mm: float, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    a = sample_angles(n)
-    return radius_mm * np.cos(a), radius_mm * np.sin(a)
-
-
-def point_index_at(x: float, y: float, n: int) -> int:
-    """The sample point at or before the angle of (x, y) (counter-clockwise)."""
-    theta = math.atan2(y, x) % TAU
-    return int(theta / (TAU / n)) % n
-
-
 @dataclass(frozen=True)
 class Path:
     cycle: int
@@ -98,8 +83,8 @@ class TrajectoryPlanner:
         if surface.shape != (cfg.num_points,) or not np.all(np.isfinite(surface)):
             raise ValueError(f"need {cfg.num_points} finite surface heights, got {surface.shape}")
         self.cfg = cfg
-        self.angles = sample_angles(cfg.num_points)
-        self.x, self.y = sample_points(cfg.radius_mm, cfg.num_points)
+        self.angles = drill_path.sample_angles(cfg.num_points)
+        self.x, self.y = drill_path.sample_points(cfg.radius_mm, cfg.num_points).T
         self.surface = surface.copy()
         # floor: the deepest any point may go (the guard's limit); floor_safe: how deep a point
         # may go without the drill feeling bone there in its last pass. The same on a fresh egg.
@@ -191,7 +176,7 @@ class TrajectoryPlanner:
 
     def path(self) -> Path:
         n = self.cfg.num_points * self.cfg.path_points_per_segment
-        a = TAU * np.arange(n) / n
+        a = drill_path.sample_angles(n)
         z = self.spline()(a)
         r = self.cfg.radius_mm
         return Path(self.cycle, a, r * np.cos(a), r * np.sin(a), z)
@@ -203,5 +188,5 @@ class TrajectoryPlanner:
         point's z is at or above its floor, so the path is at or above this everywhere.
         """
         n = self.cfg.num_points
-        i = point_index_at(x, y, n)
+        i = drill_path.segment_index(x, y, n)
         return float(min(self.floor[i], self.floor[(i + 1) % n]))

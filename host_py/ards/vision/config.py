@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ards import drill_path
 from ards.config import ConfigError, load_toml
 
 DEFAULT_CONFIG_PATH = Path(__file__).with_name("detector.toml")
@@ -23,7 +24,7 @@ class PathConfig:
 
     mode: str = field(default="task", metadata={"choices": ("task", "image")})
     centre_task_mm: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    radius_mm: float = field(default=4.0, metadata={"min": 0.1})
+    radius_mm: float = field(default=drill_path.RADIUS_MM, metadata={"min": 0.1})
     centre_px: list[float] = field(default_factory=lambda: [480.0, 270.0])
     radius_px: float = field(default=130.0, metadata={"min": 1.0})
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ards.planner import sample_angles
+from ards.drill_path import sample_angles
 
 
 @dataclass(frozen=True)

@@ -41,8 +41,9 @@ import numpy as np
 
 from ards import channels, validate
 from ards.channels import message_class
+from ards.drill_path import nearest_point_index, sample_points
 from ards.lcm_bus import Bus
-from ards.planner import Path, TrajectoryPlanner, sample_points
+from ards.planner import Path, TrajectoryPlanner
 from ards.workflow.arm import ArmLink, FloorViolation
 from ards.workflow.config import WorkflowConfig
 from ards.workflow.machine import (
@@ -248,7 +249,7 @@ class Supervisor:
         if self._pass_sum is not None and self.arm.state is not None:
             x, y, _ = self.arm.tip
             n = self._pass_sum.size
-            i = round(math.atan2(y, x) % (2 * math.pi) / (2 * math.pi / n)) % n
+            i = nearest_point_index(x, y, n)
             self._pass_sum[i] += self.force_n - self._air_zero
             self._pass_count[i] += 1
         if not self._step_paced:
@@ -594,7 +595,7 @@ class Supervisor:
                 f"{t.max_residual_mm:.3f} mm: the surface is not what the fit assumes"
             )
         self.surface = surface
-        px, py = sample_points(self.cfg.planner.radius_mm, self.cfg.planner.num_points)
+        px, py = sample_points(self.cfg.planner.radius_mm, self.cfg.planner.num_points).T
         planner = TrajectoryPlanner(self.cfg.planner, surface(px, py))
         self.planner = planner
         self.arm.floor = planner.floor_at
