@@ -16,6 +16,15 @@ target_compile_options(ards_fw_shared PRIVATE ${ARDS_WARNING_FLAGS})
 set_target_properties(ards_fw_shared PROPERTIES OUTPUT_NAME ards_fw C_STANDARD 99 C_STANDARD_REQUIRED ON
                                                 C_EXTENSIONS OFF)
 
+# PROTO_VERSION is read from the C header, its one source (ards.proto takes it from here).
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/include/ards_fw/proto.h" _version_line
+     REGEX "^#define ARDS_PROTO_VERSION [0-9]+u?$")
+string(REGEX REPLACE "^#define ARDS_PROTO_VERSION ([0-9]+)u?$" "\\1" ARDS_PROTO_VERSION "${_version_line}")
+if(NOT ARDS_PROTO_VERSION MATCHES "^[0-9]+$")
+  message(FATAL_ERROR "firmware_proto/include/ards_fw/proto.h: no '#define ARDS_PROTO_VERSION <n>u' line")
+endif()
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS include/ards_fw/proto.h)
+
 # The Python package ards_fw: the shared library and a locator. A CMake-only top-level package,
 # because the editable (redirect) install resolves sim_devices/ to the source tree.
 set(_fw_py "${CMAKE_CURRENT_BINARY_DIR}/py/ards_fw")
@@ -26,15 +35,18 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+from typing import Final
 
-PROTO_VERSION = 1
+# From firmware_proto/include/ards_fw/proto.h (ARDS_PROTO_VERSION), at build time.
+PROTO_VERSION: Final = ${ARDS_PROTO_VERSION}
 
 
 def library_path() -> Path:
     \"\"\"Path of the shared library libards_fw installed with this package.\"\"\"
     return Path(str(resources.files(__name__).joinpath(\"libards_fw.so\")))
 ")
-install(FILES "${_fw_py}/__init__.py" DESTINATION "${ARDS_PY_INSTALL_DIR}/ards_fw")
+file(WRITE "${_fw_py}/py.typed" "")
+install(FILES "${_fw_py}/__init__.py" "${_fw_py}/py.typed" DESTINATION "${ARDS_PY_INSTALL_DIR}/ards_fw")
 install(TARGETS ards_fw_shared LIBRARY DESTINATION "${ARDS_PY_INSTALL_DIR}/ards_fw")
 
 if(ARDS_BUILD_TESTS)

@@ -39,47 +39,28 @@ foreach(_t IN LISTS ARDS_LCM_TYPES)
   list(APPEND _py_files "${_gen}/py/ards_msgs/${_t}.py")
 endforeach()
 
-# The registry must name only listed types.
-file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/channels.csv" _rows REGEX "^[A-Z]")
-set(_entries "")
-foreach(_row IN LISTS _rows)
-  string(REPLACE "," ";" _cols "${_row}")
-  list(LENGTH _cols _n)
-  if(NOT _n EQUAL 5)
-    message(FATAL_ERROR "lcm_types/channels.csv: row '${_row}' needs 5 columns: channel,type,rate_hz,logged,auth")
-  endif()
-  list(GET _cols 0 _ch)
-  list(GET _cols 1 _ty)
-  list(GET _cols 2 _rate)
-  list(GET _cols 3 _logged)
-  list(GET _cols 4 _auth)
-  if(NOT _ty IN_LIST ARDS_LCM_TYPES)
-    message(FATAL_ERROR "lcm_types/channels.csv: channel ${_ch} names type '${_ty}', which is not an lcm type here.")
-  endif()
-  if(_logged)
-    set(_logged_cpp true)
-  else()
-    set(_logged_cpp false)
-  endif()
-  if(_auth)
-    set(_auth_cpp true)
-  else()
-    set(_auth_cpp false)
-  endif()
-  string(APPEND _entries "    ChannelInfo{\"${_ch}\", \"${_ty}\", ${_rate}, ${_logged_cpp}, ${_auth_cpp}},\n")
+# Beside lcm-gen's output, gen_python.py writes the Python stubs (*.pyi), the constants as enums
+# (ards_msgs.enums) and the channel registry of channels.csv for Python (ards_msgs.channels) and
+# C++ (channels.hpp): the one reader of channels.csv.
+set(_registry_outputs "${_gen}/cpp/ards_msgs/channels.hpp" "${_gen}/py/ards_msgs/channels.py"
+    "${_gen}/py/ards_msgs/enums.py" "${_gen}/py/ards_msgs/__init__.pyi" "${_gen}/py/ards_msgs/py.typed")
+foreach(_t IN LISTS ARDS_LCM_TYPES)
+  list(APPEND _registry_outputs "${_gen}/py/ards_msgs/${_t}.pyi")
 endforeach()
-set(ARDS_CHANNEL_ENTRIES "${_entries}")
-configure_file(channels.hpp.in "${_gen}/cpp/ards_msgs/channels.hpp" @ONLY)
-configure_file(channels.csv "${_gen}/py/ards_msgs/channels.csv" COPYONLY)
+set(_gen_python "${CMAKE_CURRENT_SOURCE_DIR}/gen_python.py")
 
 add_custom_command(
-  OUTPUT ${_cpp_headers} ${_py_files}
+  OUTPUT ${_cpp_headers} ${_py_files} ${_registry_outputs}
   COMMAND "${CMAKE_COMMAND}" -E rm -rf "${_gen}/py/ards_msgs/__pycache__"
   COMMAND lcm-gen -x --cpp-hpath "${_gen}/cpp" -p --ppath "${_gen}/py" ${_lcm_sources}
-  DEPENDS ${_lcm_sources}
-  COMMENT "lcm-gen: ards_msgs (C++ and Python)"
+  COMMAND "${Python3_EXECUTABLE}" "${_gen_python}" --package-dir "${_gen}/py/ards_msgs"
+          --channels "${CMAKE_CURRENT_SOURCE_DIR}/channels.csv"
+          --hpp-template "${CMAKE_CURRENT_SOURCE_DIR}/channels.hpp.in"
+          --hpp-out "${_gen}/cpp/ards_msgs/channels.hpp"
+  DEPENDS ${_lcm_sources} "${_gen_python}" channels.csv channels.hpp.in
+  COMMENT "lcm-gen and gen_python.py: ards_msgs (C++ and Python, stubs, enums, channel registry)"
   VERBATIM)
-add_custom_target(ards_msgs_gen ALL DEPENDS ${_cpp_headers} ${_py_files})
+add_custom_target(ards_msgs_gen ALL DEPENDS ${_cpp_headers} ${_py_files} ${_registry_outputs})
 
 add_library(ards_msgs INTERFACE)
 add_dependencies(ards_msgs ards_msgs_gen)

@@ -13,11 +13,12 @@ from ards.bridge.guard import ArmGuardConfig
 from ards.bridge.kinematics import Kinematics
 from ards.bridge.model import default_model_path, load_model, model_from_mapping
 from ards.config import ConfigError
+from ards_msgs.enums import ArmCommandMode, ArmStateFault
 
 from sim_devices.bridge_rig import BridgeRig
 
-HOLD, MOVE_TO, VELOCITY, STOP, RETRACT = 0, 1, 2, 3, 4
-FAULT_NONE, FAULT_WORKSPACE, FAULT_DRIVE, FAULT_COMMAND_TIMEOUT = 0, 1, 2, 3
+HOLD, MOVE_TO, VELOCITY, STOP, RETRACT = ArmCommandMode
+FAULT_NONE, FAULT_WORKSPACE, FAULT_DRIVE, FAULT_COMMAND_TIMEOUT, _ = ArmStateFault
 MOVE_END_UM = 5.0  # the stated accuracy at the end of a MOVE_TO
 AXIS_DEG = 0.5  # the tool axis stays this close to vertical
 

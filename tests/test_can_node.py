@@ -12,7 +12,7 @@ import pytest
 from ards import channels, proto
 from ards.lcm_bus import Bus
 from ards.sampler import CanSource, Sampler, SamplerConfig
-from ards.sampler.source import STATE_DEGRADED, STATE_FAULT, STATE_RUNNING
+from ards_msgs.enums import SamplerStatusState as State
 
 from sim_devices.can_node import CanSensorNode, load_firmware
 from sim_devices.force_waveform import staircase_force_n
@@ -81,7 +81,7 @@ def test_every_node_sample_published_once(rig: CanRig) -> None:
         t = m.utime_sample / 1e6
         levels = {staircase_force_n(t), staircase_force_n(t - 0.004)}
         assert min(abs(m.force_n - lv) for lv in levels) <= LSB_N
-    assert rig.status[-1].state == STATE_RUNNING and rig.source.errors == 0
+    assert rig.status[-1].state == State.RUNNING and rig.source.errors == 0
 
 
 def test_silent_node_degrades_faults_and_recovers(rig: CanRig) -> None:
@@ -89,15 +89,15 @@ def test_silent_node_degrades_faults_and_recovers(rig: CanRig) -> None:
     rig.run(1.0)
     rig.node.inject("silent", duration=1.6)
     rig.run(1.5)
-    assert rig.sampler.state()[0] == STATE_FAULT
+    assert rig.sampler.state()[0] == State.FAULT
     assert "no frames" in rig.sampler.state()[1]
     rig.run(2.5)
-    assert rig.sampler.state()[0] == STATE_RUNNING
+    assert rig.sampler.state()[0] == State.RUNNING
     muted = rig.node.stats.samples_muted
     assert muted == pytest.approx(1.6 * 128, abs=2)
     assert rig.sampler.counters.drops_total == muted  # the node's seq tells exactly
     assert len(rig.force) == rig.node.stats.samples_sent
-    assert any(s.state == STATE_DEGRADED for s in rig.status)
+    assert any(s.state == State.DEGRADED for s in rig.status)
 
 
 def test_node_reset_is_resynchronised(rig: CanRig) -> None:
@@ -142,7 +142,7 @@ def test_version_mismatch_is_a_fault_and_no_sample_is_taken() -> None:
     for i in range(10):
         send(proto.Sample(1, i, i * 7812, 100))
     assert source.poll() == []
-    assert source.health()[0] == STATE_FAULT and "protocol v2" in source.health()[1]
+    assert source.health()[0] == State.FAULT and "protocol v2" in source.health()[1]
     # Undecodable frames are counted, never raised.
     node_bus.send(can.Message(arbitration_id=0x181, data=b"\x01\x02", is_extended_id=False))
     source.poll()
@@ -278,7 +278,7 @@ def test_bus_errors_are_counted_and_the_bus_reopened() -> None:
     broken["on"] = False
     run(1.5)
     assert broken["opened"] >= 2, "the bus was reopened"
-    assert len(force) > n + 150 and sampler.state()[0] == STATE_RUNNING
+    assert len(force) > n + 150 and sampler.state()[0] == State.RUNNING
     seqs = [m.seq for m in force]
     assert seqs == sorted(set(seqs))
     node_bus.shutdown()

@@ -68,10 +68,5 @@ def test_registry_types_all_import() -> None:
         assert cls.decode(cls().encode()) is not None
 
 
-def test_registry_parse_rejects_bad_rows() -> None:
-    with pytest.raises(ValueError, match="needs 5 columns"):
-        channels.parse_registry("FORCE,force_sample_t,128,1\n")
-
-
 def test_lcm_module_is_the_wheel() -> None:
     assert hasattr(lcm, "EventLog")

@@ -13,7 +13,7 @@ from ards import channels
 from ards.lcm_bus import Bus
 from ards.sampler import Ads1115Source, Sampler, SamplerConfig
 from ards.sampler.factory import SimOptions, build_source, parse_faults
-from ards.sampler.source import STATE_DEGRADED, STATE_FAULT, STATE_RUNNING, STATE_STOPPED
+from ards_msgs.enums import SamplerStatusState as State
 
 from sim_devices.force_waveform import staircase_force_n, step_boundaries
 
@@ -103,7 +103,7 @@ def test_every_conversion_exactly_once_at_any_oscillator_error(osc_error: float)
     straddling = assert_force_matches_input(rig, 1 / true_rate)
     assert straddling <= 2 * (5.0 / 0.25 + 1)  # only around the 20 steps
     assert all(m.status == 0 for m in rig.force)
-    assert rig.status[-1].state == STATE_RUNNING
+    assert rig.status[-1].state == State.RUNNING
     assert rig.status[-1].rate_measured_hz == pytest.approx(true_rate, rel=2e-3)
 
 
@@ -133,7 +133,7 @@ def test_nack_is_counted_gap_flagged_and_recovered() -> None:
     seqs = [m.seq for m in rig.force]
     assert seqs[-1] - seqs[0] + 1 == len(seqs) + st.missed  # seq counts the lost ones
     states = [s.state for s in rig.status]
-    assert STATE_DEGRADED in states and states[-1] == STATE_RUNNING
+    assert State.DEGRADED in states and states[-1] == State.RUNNING
     assert rig.status[-1].errors_total > 0 and rig.status[-1].drops_total == st.missed
     degraded = [m for m in rig.force if m.status & 2]
     assert degraded and all(1001.3 <= m.utime_sample / 1e6 <= 1002.4 for m in degraded)
@@ -162,7 +162,7 @@ def test_lockup_is_cured_by_a_general_call_reset() -> None:
     gap = next(m for m in rig.force if m.status & 4)
     lost = rig.sampler.counters.drops_total
     assert lost == pytest.approx((gap.utime_sample / 1e6 - 1001.0) * 128, abs=3)  # estimated
-    assert rig.status[-1].state == STATE_RUNNING
+    assert rig.status[-1].state == State.RUNNING
 
 
 def test_chip_reset_is_reconfigured() -> None:
@@ -172,7 +172,7 @@ def test_chip_reset_is_reconfigured() -> None:
     assert rig.source.resets == 1
     assert "chip reset" in " ".join(s.message for s in rig.status)
     assert rig.chip.stats.duplicate_reads == 0
-    assert rig.status[-1].state == STATE_RUNNING
+    assert rig.status[-1].state == State.RUNNING
     assert rig.force[-1].utime_sample / 1e6 > 1002.9
 
 
@@ -203,8 +203,8 @@ def test_stuck_value_is_reported_and_clears() -> None:
     # changes again (2.5 s + 1 s).
     assert all(1001.2 < m.utime_sample / 1e6 < 1003.6 for m in flagged)
     assert any("stuck" in s.message for s in rig.status)
-    assert any(s.state == STATE_DEGRADED for s in rig.status)
-    assert rig.status[-1].state == STATE_RUNNING
+    assert any(s.state == State.DEGRADED for s in rig.status)
+    assert rig.status[-1].state == State.RUNNING
     assert rig.chip.stats.duplicate_reads == 0
 
 
@@ -212,9 +212,9 @@ def test_long_outage_is_a_fault() -> None:
     rig = Rig(faults=parse_faults("nack@1+2"))
     rig.sampler.start()
     rig.run(2.5)
-    assert rig.status[-1].state == STATE_FAULT
+    assert rig.status[-1].state == State.FAULT
     rig.run(2.0)
-    assert rig.status[-1].state == STATE_RUNNING
+    assert rig.status[-1].state == State.RUNNING
 
 
 def test_commands_tare_stop_start_set_rate() -> None:
@@ -230,7 +230,7 @@ def test_commands_tare_stop_start_set_rate() -> None:
     rig.command(3)  # stop
     n = len(rig.force)
     rig.run(1.0)
-    assert len(rig.force) == n and rig.status[-1].state == STATE_STOPPED
+    assert len(rig.force) == n and rig.status[-1].state == State.STOPPED
     rig.command(2)  # start
     rig.run(1.0)
     assert len(rig.force) > n + 120
@@ -275,7 +275,7 @@ def test_absent_chip_is_a_fault_not_a_crash() -> None:
     sampler = Sampler(src, bus, SamplerConfig(), clock=clk)
     sampler.start()
     sampler.step_until(clk.t + 2.0, clk.set)
-    assert src.errors > 3 and sampler.state()[0] == STATE_FAULT
+    assert src.errors > 3 and sampler.state()[0] == State.FAULT
     assert sampler.counters.samples_total == 0
 
 
@@ -283,10 +283,7 @@ def test_states_status_bits_and_commands_are_the_generated_constants() -> None:
     from ards.sampler import core, source
 
     status_t = channels.channel(channels.SAMPLER_STATUS).msg_class
-    for name in ("STATE_IDLE", "STATE_RUNNING", "STATE_DEGRADED", "STATE_FAULT", "STATE_STOPPED"):
-        assert getattr(source, name) == getattr(status_t, name)
-    with pytest.raises(AttributeError):
-        source.STATE_BOGUS  # noqa: B018
+    assert source.SamplerStatus is status_t  # the states are the generated class's STATE_*
     for module in (core, source):  # nothing restates them
         assert not [n for n in vars(module) if n.startswith(("STATE_", "STATUS_", "COMMAND_"))]
     force_t = channels.channel(channels.FORCE).msg_class
@@ -340,7 +337,7 @@ class ScheduledSource:
     def set_rate(self, rate_hz: float) -> None: ...
 
     def health(self) -> tuple[int, str]:
-        return STATE_RUNNING, ""
+        return State.RUNNING, ""
 
 
 @pytest.mark.parametrize(

@@ -14,8 +14,8 @@ import pytest
 from ards import channels, proto
 from ards.lcm_bus import Bus
 from ards.sampler import Sampler, SamplerConfig
-from ards.sampler.source import STATE_FAULT, STATE_RUNNING
 from ards.sampler.uart_source import UartSource
+from ards_msgs.enums import SamplerStatusState as State
 
 from sim_devices.can_node import CanSensorNode
 from sim_devices.force_waveform import staircase_force_n
@@ -92,7 +92,7 @@ def test_every_node_sample_published_once(rig: UartRig) -> None:
     seqs = [m.seq for m in rig.force]
     assert len(seqs) > 300 and seqs == list(range(len(seqs)))
     assert len(rig.force) == rig.node.stats.samples_sent
-    assert rig.sampler.state()[0] == STATE_RUNNING and rig.source.errors == 0
+    assert rig.sampler.state()[0] == State.RUNNING and rig.source.errors == 0
     assert rig.bus.packet_errors == 0, "the node decoded every command the source sent"
 
 
@@ -121,7 +121,7 @@ def test_a_node_of_another_version_is_refused() -> None:
         rig.settle(rig.slave)
         rig.run(0.1)
         state, why = rig.sampler.state()
-        assert state == STATE_FAULT and "protocol v2" in why
+        assert state == State.FAULT and "protocol v2" in why
         assert rig.force == [] and rig.source.ignored_samples == 2
     finally:
         rig.close()

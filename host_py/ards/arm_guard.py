@@ -31,10 +31,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from ards_msgs.enums import ForceSampleStatus
+
 from ards.config import check_fields
 
-# force_sample_t.STATUS_SATURATED (lcm_types/force_sample_t.lcm); a test checks they agree.
-STATUS_SATURATED = 1
+# force_sample_t.STATUS_SATURATED, generated from lcm_types/force_sample_t.lcm at build time.
+STATUS_SATURATED = ForceSampleStatus.SATURATED
 
 _POSITIVE = {"min": 1e-9, "finite": True}
 

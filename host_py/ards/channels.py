@@ -1,17 +1,19 @@
-"""The LCM channel registry, read from the one file both Python and C++ use (channels.csv).
+"""The LCM channel registry: lcm_types/channels.csv, generated at build time into
+``ards_msgs.channels`` (lcm_types/gen_python.py writes it and the C++ ``channels.hpp``).
 
-The CSV is installed inside the generated ``ards_msgs`` package, next to the types it names.
+``channels.FORCE`` is ``"FORCE"``: every channel is a constant a type checker sees (a channel
+missing from the CSV is an error before anything runs).
 """
 
 from __future__ import annotations
 
-import csv
 import importlib
-import io
 from dataclasses import dataclass
 from functools import cache
-from importlib import resources
 from typing import Any
+
+from ards_msgs.channels import *  # noqa: F403  (the channel constants, generated)
+from ards_msgs.channels import ROWS
 
 
 @dataclass(frozen=True)
@@ -27,23 +29,9 @@ class Channel:
         return message_class(self.type_name)
 
 
-def parse_registry(text: str) -> dict[str, Channel]:
-    rows = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
-    channels: dict[str, Channel] = {}
-    for row in csv.reader(io.StringIO("\n".join(rows))):
-        if len(row) != 5:
-            raise ValueError(
-                f"channels.csv: row {row!r} needs 5 columns: channel,type,rate_hz,logged,auth"
-            )
-        name, type_name, rate, logged, auth = (c.strip() for c in row)
-        channels[name] = Channel(name, type_name, float(rate), logged == "1", auth == "1")
-    return channels
-
-
 @cache
 def registry() -> dict[str, Channel]:
-    text = resources.files("ards_msgs").joinpath("channels.csv").read_text()
-    return parse_registry(text)
+    return {row[0]: Channel(*row) for row in ROWS}
 
 
 def channel(name: str) -> Channel:
@@ -57,10 +45,3 @@ def channel(name: str) -> Channel:
 def message_class(type_name: str) -> type[Any]:
     module = importlib.import_module(f"ards_msgs.{type_name}")
     return getattr(module, type_name)
-
-
-def __getattr__(attr: str) -> str:
-    """``channels.FORCE`` is ``"FORCE"``, checked against the registry (names live in the CSV)."""
-    if attr.isupper() and attr in registry():
-        return attr
-    raise AttributeError(f"module 'ards.channels' has no channel or attribute {attr!r}")

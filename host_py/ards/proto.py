@@ -14,7 +14,9 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import Final
 
-PROTO_VERSION: Final = 1
+# From the C header (ARDS_PROTO_VERSION) at build time; ards_fw's __init__ loads no library.
+from ards_fw import PROTO_VERSION as PROTO_VERSION
+
 CAN_DLC: Final = 8
 NODE_ID_MAX: Final = 127
 RATE_MIN_HZ: Final = 1

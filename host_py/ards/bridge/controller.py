@@ -32,11 +32,11 @@ import numpy as np
 from ards.bridge.guard import ArmGuard, ArmGuardConfig
 from ards.bridge.kinematics import Kinematics
 from ards.bridge.model import ControlConfig
+from ards_msgs.enums import ArmCommandMode as Mode
+from ards_msgs.enums import ArmStateFault as Fault
 
-MODE_HOLD, MODE_MOVE_TO, MODE_VELOCITY, MODE_STOP, MODE_RETRACT = 0, 1, 2, 3, 4
-FAULT_NONE, FAULT_WORKSPACE, FAULT_DRIVE, FAULT_COMMAND_TIMEOUT = 0, 1, 2, 3
 DOWN = np.array([0.0, 0.0, -1.0])  # the tool axis the controller keeps: burr pointing down
-MOTION_MODES = (MODE_MOVE_TO, MODE_VELOCITY)
+MOTION_MODES = (Mode.MOVE_TO, Mode.VELOCITY)
 
 
 def make_reference(cfg: ControlConfig, clock: Callable[[], float], start_mm: np.ndarray) -> Any:
@@ -96,7 +96,7 @@ class TaskController:
                 return  # only STOP / RETRACT / HOLD until the streams resume
             msg = copy.copy(msg)
             msg.spindle_on = False
-        if int(msg.mode) == MODE_MOVE_TO:
+        if int(msg.mode) == Mode.MOVE_TO:
             reason = self.check_target(np.asarray(msg.target_mm, dtype=float))
             if reason:
                 self._refusal = (int(msg.seq), reason)
@@ -168,7 +168,7 @@ class TaskController:
             self.q_cmd = q_new
         p_cmd = self.kin.tip_mm(self.q_cmd)
         self.tracking_error_mm = float(np.linalg.norm(self.kin.tip_mm(self.q_meas) - p_cmd))
-        if self.tracking_error_mm > self.cfg.tracking_bound_mm and ref.fault != FAULT_DRIVE:
+        if self.tracking_error_mm > self.cfg.tracking_bound_mm and ref.fault != Fault.DRIVE:
             self.drive_fault(
                 f"tracking error {self.tracking_error_mm:.3f} mm over the "
                 f"{self.cfg.tracking_bound_mm} mm bound"
@@ -236,16 +236,16 @@ class TaskController:
         ref.pos = [float(v) for v in self.kin.tip_mm(self.q_cmd)]
         ref.vel = [0.0, 0.0, 0.0]
         ref.target = list(ref.pos)
-        ref.mode = MODE_STOP
+        ref.mode = Mode.STOP
 
     def _refuse(self, message: str) -> None:
         self._hold_reference()
-        self.ref.fault, self.ref.fault_message = FAULT_WORKSPACE, message
+        self.ref.fault, self.ref.fault_message = Fault.WORKSPACE, message
 
     def drive_fault(self, message: str) -> None:
         """Brake, drop the spindle, take no commands until ``clear_drive_fault``."""
         self._hold_reference()
-        self.ref.set_fault(FAULT_DRIVE, message)
+        self.ref.set_fault(Fault.DRIVE, message)
 
     def clear_drive_fault(self) -> None:
         self.ref.clear_fault()
@@ -262,9 +262,9 @@ class TaskController:
             fresh = self.guard.check(t, tip_z_mm=tip_z, moving_down=True, spindle_on=True)
             if fresh is None and self._cmd_after_trip:
                 self.guard_latched = False
-                ref.fault, ref.fault_message = FAULT_NONE, ""
+                ref.fault, ref.fault_message = Fault.NONE, ""
             return
-        moving_down = ref.vel[2] < -1e-6 or (ref.mode == MODE_VELOCITY and ref.cmd_velocity[2] < 0)
+        moving_down = ref.vel[2] < -1e-6 or (ref.mode == Mode.VELOCITY and ref.cmd_velocity[2] < 0)
         reason = self.guard.check(
             t, tip_z_mm=tip_z, moving_down=moving_down, spindle_on=bool(ref.spindle_cmd)
         )
@@ -272,7 +272,7 @@ class TaskController:
             return
         self._hold_reference()
         ref.spindle_cmd = False
-        code = FAULT_COMMAND_TIMEOUT if "ARM_COMMAND" in reason else FAULT_DRIVE
+        code = Fault.COMMAND_TIMEOUT if "ARM_COMMAND" in reason else Fault.DRIVE
         ref.fault, ref.fault_message = code, f"arm guard: {reason}"
         self.guard_latched, self._cmd_after_trip = True, False
 

@@ -26,9 +26,11 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from ards_msgs.sampler_status_t import sampler_status_t as SamplerStatus
+
 from ards.sampler.config import ADS1115_GAINS, ADS1115_INPUTS, ADS1115_RATES
 from ards.sampler.gpio import RdyLine
-from ards.sampler.source import HealthTracker, Reading, status_type
+from ards.sampler.source import HealthTracker, Reading
 
 REG_CONVERSION = 0x00
 REG_CONFIG = 0x01
@@ -225,11 +227,10 @@ class Ads1115Source:
 
     def health(self) -> tuple[int, str]:
         now = self.clock()
-        states = status_type()
         if self._running and self._last_good is not None and now - self._last_good > FAULT_AFTER_S:
-            return states.STATE_FAULT, self._health.message or "no conversions"
+            return SamplerStatus.STATE_FAULT, self._health.message or "no conversions"
         if self._stuck_reported:
-            return states.STATE_DEGRADED, self._health.message
+            return SamplerStatus.STATE_DEGRADED, self._health.message
         return self._health.state(now)
 
     def next_event_time(self) -> float | None:

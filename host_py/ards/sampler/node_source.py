@@ -21,8 +21,10 @@ from collections import deque
 from collections.abc import Callable
 from typing import Protocol
 
+from ards_msgs.sampler_status_t import sampler_status_t as SamplerStatus
+
 from ards import proto
-from ards.sampler.source import HealthTracker, Reading, status_type
+from ards.sampler.source import HealthTracker, Reading
 
 SILENT_AFTER_S = 0.25  # no frame for this long while running: degraded
 FAULT_AFTER_S = 1.0  # ... and for this long: fault
@@ -178,10 +180,10 @@ class NodeSource:
     def health(self) -> tuple[int, str]:
         now = self.clock()
         if self._version_fault:
-            return status_type().STATE_FAULT, self._version_fault
+            return SamplerStatus.STATE_FAULT, self._version_fault
         if self._running and now - self._last_frame_t > FAULT_AFTER_S:
             return (
-                status_type().STATE_FAULT,
+                SamplerStatus.STATE_FAULT,
                 f"no frames from node {self.node_id} for {now - self._last_frame_t:.1f} s",
             )
         return self._health.state(now)

@@ -2,30 +2,12 @@
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
-from ards.channels import message_class
+from ards_msgs.sampler_status_t import sampler_status_t as SamplerStatus
 
-# The sampler's states are sampler_status_t's STATE_* (lcm_types/sampler_status_t.lcm).
-_STATE_NAMES = ("STATE_IDLE", "STATE_RUNNING", "STATE_DEGRADED", "STATE_FAULT", "STATE_STOPPED")
-
-
-@functools.cache  # health() asks on every poll of the sampler
-def status_type() -> Any:
-    """The generated ``ards_msgs.sampler_status_t``, whose ``STATE_*`` are the states. Imported
-    on first use, so that importing the sampler (and so the ``ards`` command and ``ards doctor``)
-    works before the LCM types are generated."""
-    return message_class("sampler_status_t")
-
-
-def __getattr__(name: str) -> int:
-    """``STATE_IDLE`` ... ``STATE_STOPPED`` as module names, read from the generated class."""
-    if name in _STATE_NAMES:
-        return getattr(status_type(), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
+# The sampler's states are SamplerStatus.STATE_* (generated from lcm_types/sampler_status_t.lcm).
 
 # How long a source stays "degraded" after its last error, and marks its samples so.
 RECOVERY_HOLD_S = 1.0
@@ -92,7 +74,7 @@ class HealthTracker:
 
     def state(self, now: float) -> tuple[int, str]:
         if self.fault:
-            return status_type().STATE_FAULT, self.message
+            return SamplerStatus.STATE_FAULT, self.message
         if self.recovering(now):
-            return status_type().STATE_DEGRADED, self.message
-        return status_type().STATE_RUNNING, ""
+            return SamplerStatus.STATE_DEGRADED, self.message
+        return SamplerStatus.STATE_RUNNING, ""

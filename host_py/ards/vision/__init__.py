@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from ards_msgs.enums import DeflectionState
 
 from ards.config import ConfigError
 from ards.vision.config import (
@@ -55,11 +56,11 @@ __all__ = [
     "load_detector_config",
 ]
 
-# The same values as ards_msgs.deflection_t.STATE_*.
-STATE_NON_DETACHABLE = 0
-STATE_DETACHABLE = 1
-STATE_INVALID = 2
-STATE_NAMES = {0: "non_detachable", 1: "detachable", 2: "invalid"}
+# deflection_t.STATE_*, generated from lcm_types/deflection_t.lcm at build time.
+STATE_NON_DETACHABLE = DeflectionState.NON_DETACHABLE
+STATE_DETACHABLE = DeflectionState.DETACHABLE
+STATE_INVALID = DeflectionState.INVALID
+STATE_NAMES = {int(s): s.name.lower() for s in DeflectionState}
 
 
 class StereoCalibration:

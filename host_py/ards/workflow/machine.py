@@ -20,21 +20,12 @@ retracts the arm). An event that does not apply in a phase leaves the state unch
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from enum import Enum, IntEnum
+from enum import Enum
 
+from ards_msgs.enums import WorkflowStatePhase
 
-class Phase(IntEnum):
-    """The values of ards_msgs.workflow_state_t.PHASE_*."""
-
-    IDLE = 0
-    BASELINE = 1
-    DRILLING = 2
-    PALPATION = 3
-    REPEAT_DRILLING = 4
-    DONE = 5
-    EXCEPTION = 6
-    ABORTED = 7
-    PAUSED = 8
+# workflow_state_t.PHASE_*, generated from lcm_types/workflow_state_t.lcm at build time.
+Phase = WorkflowStatePhase
 
 
 ACTIVE = frozenset({Phase.BASELINE, Phase.DRILLING, Phase.PALPATION, Phase.REPEAT_DRILLING})
