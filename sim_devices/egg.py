@@ -13,8 +13,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from ards.drill_path import RADIUS_MM as PATH_RADIUS_MM
 
-from sim_devices.params import PATH_RADIUS_MM, RING_BINS, EggPopulation
+from sim_devices.params import RING_BINS, EggPopulation
 
 
 @dataclass(frozen=True)
