@@ -36,6 +36,10 @@ lint: build
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	git ls-files -- '*.c' '*.h' '*.cpp' '*.hpp' | xargs -r $(VENV)/bin/clang-format --dry-run -Werror
+	$(VENV)/bin/mypy  # [tool.mypy]: all of ards, strict on workflow, sampler, proto, planner
+	MYPYPATH=host_py $(VENV)/bin/python -m mypy.stubtest ards._host \
+	  --allowlist host_cpp/python/stubtest_allowlist.txt  # _host.pyi against the compiled module
+	$(VENV)/bin/lint-imports  # [tool.importlinter]: the layers, the simulator kept out
 
 format: build
 	$(VENV)/bin/ruff check --fix .

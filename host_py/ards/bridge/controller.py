@@ -29,11 +29,12 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from ards_msgs.enums import ArmCommandMode as Mode
+from ards_msgs.enums import ArmStateFault as Fault
+
 from ards.bridge.guard import ArmGuard, ArmGuardConfig
 from ards.bridge.kinematics import Kinematics
 from ards.bridge.model import ControlConfig
-from ards_msgs.enums import ArmCommandMode as Mode
-from ards_msgs.enums import ArmStateFault as Fault
 
 DOWN = np.array([0.0, 0.0, -1.0])  # the tool axis the controller keeps: burr pointing down
 MOTION_MODES = (Mode.MOVE_TO, Mode.VELOCITY)

@@ -13,9 +13,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ards.bridge.model import RobotModel
 from dqrobotics import DQ, E_, k_, rotation, translation, vec3, vec4
 from dqrobotics.robot_modeling import DQ_Kinematics, DQ_SerialManipulatorDH
+
+from ards.bridge.model import RobotModel
 
 PRISMATIC, REVOLUTE = 1.0, 0.0  # DQ Robotics' DH joint-type codes (row 5 of the DH matrix)
 

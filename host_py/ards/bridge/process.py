@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
 from ards import channels
 from ards.bridge.controller import TaskController
 from ards.bridge.guard import ArmGuardConfig

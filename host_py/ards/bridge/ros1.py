@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from ards.bridge.transport import JointSample, _Mailbox
 
 DEBIAN_DIST_PACKAGES = "/usr/lib/python3/dist-packages"

@@ -78,7 +78,8 @@ class OpenCvStereoSource:
         if not (ok_l and ok_r):
             self.failed_grabs += 1
             return None
-        if None not in stamps and abs(stamps[0] - stamps[1]) > self.sync_tolerance_ms:
+        s0, s1 = stamps
+        if s0 is not None and s1 is not None and abs(s0 - s1) > self.sync_tolerance_ms:
             self.out_of_sync += 1
             return None
         self.seq += 1

@@ -30,6 +30,12 @@ def _size(shapes: list[tuple[int, int, int]]) -> int:
     return HEADER_SIZE + sum(h * w * c for h, w, c in shapes)
 
 
+def _buf(shm: shared_memory.SharedMemory) -> memoryview:
+    buf = shm.buf
+    assert buf is not None, "the shared memory segment is closed"
+    return buf
+
+
 class ShmWriter:
     """Owns the segment; ``write(seq, utime, *images)`` publishes a frame."""
 
@@ -54,14 +60,14 @@ class ShmWriter:
         views, off = [], HEADER_SIZE
         for h, w, c in self.shapes:
             n = h * w * c
-            views.append(np.ndarray((h, w, c), np.uint8, self.shm.buf, off))
+            views.append(np.ndarray((h, w, c), np.uint8, _buf(self.shm), off))
             off += n
         return views
 
     def _write_header(self, seq: int, utime: int) -> None:
         dims = [d for s in self.shapes for d in s] + [0] * (6 - 3 * len(self.shapes))
         HEADER.pack_into(
-            self.shm.buf, 0, MAGIC, VERSION, len(self.shapes), 0, *dims, self._lock, seq, utime
+            _buf(self.shm), 0, MAGIC, VERSION, len(self.shapes), 0, *dims, self._lock, seq, utime
         )
 
     def write(self, seq: int, utime: int, *images: np.ndarray) -> None:
@@ -109,10 +115,10 @@ class ShmReader:
         # another process owns; stop it tracking ours unless the writer is in this process.
         if name not in _CREATED_HERE:
             resource_tracker.unregister(self.shm._name, "shared_memory")  # type: ignore[attr-defined]
-        head = HEADER.unpack_from(self.shm.buf, 0)
+        head = HEADER.unpack_from(_buf(self.shm), 0)
         while head[0] == 0 and time.monotonic() < deadline:  # created, header not yet written
             time.sleep(0.01)
-            head = HEADER.unpack_from(self.shm.buf, 0)
+            head = HEADER.unpack_from(_buf(self.shm), 0)
         if head[0] != MAGIC or head[1] != VERSION:
             raise ValueError(f"shared memory {name!r} is not an ARDS camera segment (v{VERSION})")
         n = head[2]
@@ -122,7 +128,7 @@ class ShmReader:
     def read(self, retries: int = 3) -> ShmFrame | None:
         """The newest frame if it is new since the last read, else None."""
         for _ in range(retries):
-            lock1, seq, utime = HEADER.unpack_from(self.shm.buf, 0)[-3:]
+            lock1, seq, utime = HEADER.unpack_from(_buf(self.shm), 0)[-3:]
             if lock1 % 2 or seq < 0:
                 continue
             if seq == self._last_seq:
@@ -130,9 +136,11 @@ class ShmReader:
             images, off = [], HEADER_SIZE
             for h, w, c in self.shapes:
                 n = h * w * c
-                images.append(np.frombuffer(self.shm.buf, np.uint8, n, off).reshape(h, w, c).copy())
+                images.append(
+                    np.frombuffer(_buf(self.shm), np.uint8, n, off).reshape(h, w, c).copy()
+                )
                 off += n
-            lock2 = HEADER.unpack_from(self.shm.buf, 0)[-3]
+            lock2 = HEADER.unpack_from(_buf(self.shm), 0)[-3]
             if lock1 == lock2:
                 self._last_seq = seq
                 return ShmFrame(seq, utime, images)

@@ -242,7 +242,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
     metrics = band_metrics(np.concatenate(true), np.concatenate(pred))
     # The workflow acts on each frame's average level (drill on until it reaches 80 %).
     averages = band_metrics([t.mean() for t in true], [p.mean() for p in pred])
-    data = {"data": str(args.data), "model": str(rater.info.path), "images": len(samples)}
+    data: dict[str, Any] = {
+        "data": str(args.data),
+        "model": str(rater.info.path),
+        "images": len(samples),
+    }
     data["metrics"] = metrics
     data["frame_average"] = {k: averages[k] for k in ("all", "below_80", "above_80")}
     text = format_table(metrics) + "\n\nframe average:\n" + format_table(data["frame_average"])

@@ -32,6 +32,8 @@ def run(args: argparse.Namespace) -> int:
     if want_masks:
         import cv2
 
+        assert result.residual is not None and result.inner_mask is not None
+        assert result.outer_mask is not None  # masks=True fills them
         d = Path(args.masks_out)
         d.mkdir(parents=True, exist_ok=True)
         np.save(d / "residual.npy", result.residual)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import time
 import uuid
@@ -29,13 +30,17 @@ def self_round_trip(url: str, timeout_s: float = 2.0) -> float:
     return (got[0] - t0) * 1e3
 
 
+def _count(received: dict[str, int], name: str, _msg: object) -> None:
+    received[name] = received.get(name, 0) + 1
+
+
 def run(args: argparse.Namespace) -> int:
     # It hears only itself: an ephemeral key unless one is given (--key-file checks that one).
     args.channel_suffix = args.channel_suffix or f"_chk{uuid.uuid4().hex[:8]}"
     bus = Bus.from_args(args, ephemeral_ok=True)
     received: dict[str, int] = {}
     for name in channels.registry():
-        bus.subscribe(name, lambda _m, n=name: received.__setitem__(n, received.get(n, 0) + 1))
+        bus.subscribe(name, functools.partial(_count, received, name))
     for name, ch in channels.registry().items():
         bus.publish(name, ch.msg_class())
     deadline = time.monotonic() + 2.0

@@ -17,6 +17,7 @@ import sys
 import time
 import uuid
 from pathlib import Path
+from typing import Any
 
 from ards.auth import authenticator_for, write_key_file
 from ards.cli import CliError
@@ -278,7 +279,11 @@ def run(args: argparse.Namespace) -> int:
             ephemeral_key.unlink(missing_ok=True)
     wall = time.monotonic() - t0
     print(f"[up] stopped: {reason}", file=sys.stderr)
-    result = {"run_dir": str(run_dir), "end_reason": reason, "wall_time_s": round(wall, 1)}
+    result: dict[str, Any] = {
+        "run_dir": str(run_dir),
+        "end_reason": reason,
+        "wall_time_s": round(wall, 1),
+    }
     result["auth"] = bus.auth_summary()
     sup_path = run_dir / "supervisor.json"
     if sup_path.exists():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 BANDS: tuple[tuple[float, float], ...] = (
     (0.0, 0.2),
@@ -25,7 +26,7 @@ def _stats(err: np.ndarray) -> dict[str, float | int]:
     }
 
 
-def band_metrics(true: np.ndarray, pred: np.ndarray) -> dict[str, dict[str, float | int]]:
+def band_metrics(true: ArrayLike, pred: ArrayLike) -> dict[str, dict[str, float | int]]:
     """MAE, bias (pred - true) and 90th-percentile error overall, below and above 80 %, and
     per band [lo, hi) (the last band includes 1.0)."""
     t = np.asarray(true, dtype=np.float64).ravel()

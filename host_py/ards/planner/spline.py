@@ -26,7 +26,9 @@ from numpy.typing import ArrayLike, NDArray
 TAU = 2.0 * math.pi
 
 
-def kruger_slopes(secant_before: NDArray[np.float64], secant_after: NDArray[np.float64]):
+def kruger_slopes(
+    secant_before: NDArray[np.float64], secant_after: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Slopes at knots from the secants before and after each knot (arrays of equal shape)."""
     same_sign = secant_before * secant_after > 0.0
     out = np.zeros_like(secant_before)
@@ -71,7 +73,8 @@ class ClosedConstrainedSpline:
         h10 = u3 - 2 * u2 + u
         h01 = -2 * u3 + 3 * u2
         h11 = u3 - u2
-        return h00 * y0 + h10 * h * m0 + h01 * y1 + h11 * h * m1
+        value: NDArray[np.float64] = h00 * y0 + h10 * h * m0 + h01 * y1 + h11 * h * m1
+        return value
 
     def derivative(self, theta: ArrayLike) -> NDArray[np.float64]:
         """d value / d angle."""
@@ -84,4 +87,5 @@ class ClosedConstrainedSpline:
         d10 = 3 * u2 - 4 * u + 1
         d01 = (-6 * u2 + 6 * u) / h
         d11 = 3 * u2 - 2 * u
-        return d00 * y0 + d10 * m0 + d01 * y1 + d11 * m1
+        slope: NDArray[np.float64] = d00 * y0 + d10 * m0 + d01 * y1 + d11 * m1
+        return slope

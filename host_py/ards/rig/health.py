@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -27,11 +28,11 @@ class HealthMonitor:
         self.latest: dict[str, Any] = {}
         self.bus = bus
         for ch in WATCHED:
-            bus.subscribe(ch, lambda msg, ch=ch: self._on(ch, msg))
+            bus.subscribe(ch, functools.partial(self._on, ch))
         # The commands too, only so that forged or replayed ones show in the health line.
-        for ch in channels.registry().values():
-            if ch.authenticated and ch.name not in WATCHED:
-                bus.subscribe(ch.name, lambda _msg: None)
+        for info in channels.registry().values():
+            if info.authenticated and info.name not in WATCHED:
+                bus.subscribe(info.name, lambda _msg: None)
 
     def _on(self, channel: str, msg: Any) -> None:
         now = self.clock()

@@ -147,7 +147,7 @@ class _Recorder:
 
 def _press_windows(rec: _Recorder, t0: float, t1: float) -> list[tuple[float, float]]:
     """Descents in [t0, t1): from a slow MOVE_TO to the STOP that ends it."""
-    out = []
+    out: list[tuple[float, float]] = []
     stops = [t for t, mode in rec.stops if mode == ArmCommand.MODE_STOP]
     for s in rec.press_starts:
         if not t0 <= s < t1:

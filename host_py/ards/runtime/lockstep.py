@@ -30,7 +30,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +40,9 @@ from ards.lcm_bus import Bus
 from ards.runtime.recorder import EventLogRecorder
 from ards.workflow import Supervisor, WorkflowConfig
 from ards.workflow.machine import Phase
+
+if TYPE_CHECKING:  # imported where used: it loads the CNN runtime
+    from ards.completion.live import LiveRater
 
 log = logging.getLogger(__name__)
 WorkflowMsg = message_class("workflow_state_t")
@@ -193,7 +196,7 @@ class LockstepTrial:
             self.bus, self.world, calib_path, dcfg, self.clock, self.rt.vision_latency_s
         )
 
-    def _make_rater(self) -> Callable[[], list[float]]:
+    def _make_rater(self) -> LiveRater:
         # The rig's rater (ards.completion.live): the latest 4K frame, the CNN, and the points
         # the shank hides keep their last level. The tip comes from ARM_STATE, as on the rig.
         from ards.completion import CompletionRater, OverviewCalibration

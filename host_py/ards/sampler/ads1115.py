@@ -133,6 +133,8 @@ class Ads1115Source:
         self.bus.write_i2c_block_data(self.address, reg, [(value >> 8) & 0xFF, value & 0xFF])
 
     def _read_reg(self, reg: int) -> int:
+        hi: int
+        lo: int
         hi, lo = self.bus.read_i2c_block_data(self.address, reg, 2)[:2]
         return (hi << 8) | lo
 

@@ -77,10 +77,9 @@ class CanSource(NodeSource):
         name: str = "can",
     ) -> None:
         """``bus``: an open python-can bus, or a factory (then the source can reopen it)."""
-        super().__init__(
-            CanLink(bus), node_id=node_id, rate=rate, gain=gain, clock=clock, name=name
-        )
+        self._can = CanLink(bus)
+        super().__init__(self._can, node_id=node_id, rate=rate, gain=gain, clock=clock, name=name)
 
     @property
     def bus(self) -> can.BusABC | None:
-        return self.link.bus  # type: ignore[attr-defined]
+        return self._can.bus

@@ -388,7 +388,7 @@ def _boot_identity() -> int:
     return int.from_bytes(os.urandom(8), "big") >> 1
 
 
-def _percentile(values: array, q: float) -> float:
+def _percentile(values: array[float], q: float) -> float:
     if not values:
         return 0.0
     ordered = sorted(values)

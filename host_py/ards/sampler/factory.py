@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from ards.sampler.ads1115 import Ads1115Source
 from ards.sampler.can_source import CanSource
@@ -44,7 +45,7 @@ def build_source(
 ) -> tuple[Source, object | None]:
     """(source, emulator or None). The emulator is returned for ``sim`` so callers can read
     its ground-truth statistics."""
-    common = {"clock": clock, "stuck_seconds": config.stuck_seconds}
+    common: dict[str, Any] = {"clock": clock, "stuck_seconds": config.stuck_seconds}
     if config.source == "sim":
         from sim_devices.ads1115 import FAULT_KINDS
         from sim_devices.force_waveform import build_sim_chip

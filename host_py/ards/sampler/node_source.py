@@ -203,6 +203,7 @@ class NodeSource:
         if not self._ensure_link(now):
             time.sleep(max(0.0, min(timeout_s, self._reopen_at - now)))
             return
+        frame: Frame | proto.ProtocolError | None
         try:
             frame = self.link.recv(max(timeout_s, 0.0))
         except LinkError as exc:

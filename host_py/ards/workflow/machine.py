@@ -22,10 +22,21 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from enum import Enum
 
-from ards_msgs.enums import WorkflowStatePhase
-
 # workflow_state_t.PHASE_*, generated from lcm_types/workflow_state_t.lcm at build time.
-Phase = WorkflowStatePhase
+from ards_msgs.enums import WorkflowStatePhase as Phase
+
+__all__ = [
+    "ACTIVE",
+    "DRILLING_PHASES",
+    "OUTCOME",
+    "STOPPED",
+    "Event",
+    "EventKind",
+    "Phase",
+    "Rules",
+    "WorkflowState",
+    "transition",
+]
 
 
 ACTIVE = frozenset({Phase.BASELINE, Phase.DRILLING, Phase.PALPATION, Phase.REPEAT_DRILLING})

@@ -807,7 +807,7 @@ class Supervisor:
         return Event(EventKind.PALPATION_DONE, detachable=n)
 
     def is_detachable(self, msg: Any) -> bool:
-        return (
+        return bool(
             msg.state != Deflection.STATE_INVALID
             and abs(msg.d_mean_mm) > self.cfg.palpation.depth_threshold_mm
         )

@@ -86,7 +86,8 @@ class SurfaceModel:
     def __call__(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
         xx = np.atleast_1d(np.asarray(x, dtype=float))
         yy = np.atleast_1d(np.asarray(y, dtype=float))
-        return _design(xx, yy, self.quadric) @ np.asarray(self.coefficients)
+        z: NDArray[np.float64] = _design(xx, yy, self.quadric) @ np.asarray(self.coefficients)
+        return z
 
     def at(self, x: float, y: float) -> float:
         return float(self(x, y)[0])
