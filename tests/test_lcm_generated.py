@@ -30,6 +30,15 @@ def lcm_classes() -> dict[str, type]:
     return {n: getattr(importlib.import_module(f"ards_msgs.{n}"), n) for n in names}
 
 
+def run_generator(package_dir: Path, csv_path: Path, hpp: Path) -> subprocess.CompletedProcess[str]:
+    """lcm_types/gen_python.py as the build runs it."""
+    args = ["--package-dir", str(package_dir), "--channels", str(csv_path)]
+    args += ["--hpp-template", str(LCM_TYPES / "channels.hpp.in"), "--hpp-out", str(hpp)]
+    return subprocess.run(
+        [sys.executable, str(LCM_TYPES / "gen_python.py"), *args], capture_output=True, text=True
+    )
+
+
 def test_installed_files_are_what_the_sources_generate_now(tmp_path: Path) -> None:
     """A fresh lcm-gen + gen_python.py run on the source tree gives byte-identical files: the
     build is not stale and the generator is deterministic."""
@@ -40,21 +49,8 @@ def test_installed_files_are_what_the_sources_generate_now(tmp_path: Path) -> No
         check=True,
     )
     hpp = tmp_path / "channels.hpp"
-    subprocess.run(
-        [
-            sys.executable,
-            str(LCM_TYPES / "gen_python.py"),
-            "--package-dir",
-            str(tmp_path / "ards_msgs"),
-            "--channels",
-            str(LCM_TYPES / "channels.csv"),
-            "--hpp-template",
-            str(LCM_TYPES / "channels.hpp.in"),
-            "--hpp-out",
-            str(hpp),
-        ],
-        check=True,
-    )
+    gen = run_generator(tmp_path / "ards_msgs", LCM_TYPES / "channels.csv", hpp)
+    assert gen.returncode == 0, gen.stderr
     stubs = [f"{n}.pyi" for n in lcm_classes()]
     for name in GENERATED + stubs:
         fresh, installed = tmp_path / "ards_msgs" / name, INSTALLED / name
@@ -133,21 +129,6 @@ def test_a_bad_registry_row_stops_the_build(tmp_path: Path, row: str, error: str
     bad = tmp_path / "channels.csv"
     bad.write_text(f"# a comment\n{row}\n")
     pkg = shutil.copytree(INSTALLED, tmp_path / "ards_msgs", ignore=shutil.ignore_patterns("__py*"))
-    gen = subprocess.run(
-        [
-            sys.executable,
-            str(LCM_TYPES / "gen_python.py"),
-            "--package-dir",
-            str(pkg),
-            "--channels",
-            str(bad),
-            "--hpp-template",
-            str(LCM_TYPES / "channels.hpp.in"),
-            "--hpp-out",
-            str(tmp_path / "channels.hpp"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    gen = run_generator(pkg, bad, tmp_path / "channels.hpp")
     assert gen.returncode != 0
     assert error in gen.stderr and not (tmp_path / "channels.hpp").exists()
