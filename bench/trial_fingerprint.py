@@ -14,11 +14,20 @@ import json
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from ards.runtime.lockstep import LockstepConfig
 from ards.runtime.trial import known_scenarios, run_trial
 
-WALL_KEYS = {"wall_time_s"}
+
+def _without_wall(obj: Any) -> Any:
+    """The summary without its wall-clock figures, at any depth (``wall_time_s``, and
+    ``extra.phase_wall_s``, which made the hash differ between two runs of one commit)."""
+    if isinstance(obj, dict):
+        return {k: _without_wall(v) for k, v in obj.items() if "wall" not in k}
+    if isinstance(obj, list):
+        return [_without_wall(v) for v in obj]
+    return obj
 
 
 def fingerprint(scenario: str, seed: int, max_sim_time_s: float) -> dict:
@@ -31,7 +40,7 @@ def fingerprint(scenario: str, seed: int, max_sim_time_s: float) -> dict:
             plots=False,
         )
         summary = json.loads((Path(tmp) / "summary.json").read_text())
-    kept = {k: v for k, v in summary.items() if k not in WALL_KEYS}
+    kept = _without_wall(summary)
     digest = hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
     return {
         "scenario": scenario,
