@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from ards.completion.calibration import OverviewCalibration, sample_angles, sample_points_px
+from ards.completion.calibration import OverviewCalibration, sample_points_px
+from ards.drill_path import sample_angles
 from ards.completion.ring import periodic_interp
 
 from sim_devices.rendering.completion_states import random_state, random_thickness

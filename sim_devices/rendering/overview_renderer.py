@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from ards.completion.calibration import PATH_RADIUS_MM, OverviewCalibration
+from ards.completion.calibration import OverviewCalibration
+from ards.drill_path import RADIUS_MM as PATH_RADIUS_MM
 from ards.completion.ring import periodic_interp
 
 from sim_devices.rendering.drill import DrillBit

@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+from ards.drill_path import NUM_POINTS
 
 from sim_devices.params import RING_BINS, WorldConfig
 from sim_devices.physics.egg import EggParams
@@ -35,8 +36,6 @@ from sim_devices.state import WorldState, WorldView
 
 SLIVER_MM = 0.005  # remaining bone thinner than this does not hold the flap
 
-
-NUM_POINTS = 32
 
 
 @dataclass

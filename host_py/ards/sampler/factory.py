@@ -63,7 +63,7 @@ def build_source(
 ) -> tuple[Source, object | None]:
     """(source, emulator or None). The emulator is returned for ``sim`` so callers can read
     its ground-truth statistics."""
-    common = {"clock": clock, "stuck_seconds": config.stuck_seconds}
+    common: dict[str, Any] = {"clock": clock, "stuck_seconds": config.stuck_seconds}
     if config.source == "sim":
         sim = sim or SimOptions()
         chip = load_emulator("ads1115")(

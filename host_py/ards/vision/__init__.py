@@ -20,9 +20,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+from ards_msgs.enums import DeflectionState
 
 from ards.config import ConfigError
 from ards.vision.config import (
@@ -55,11 +56,11 @@ __all__ = [
     "load_detector_config",
 ]
 
-# The same values as ards_msgs.deflection_t.STATE_*.
-STATE_NON_DETACHABLE = 0
-STATE_DETACHABLE = 1
-STATE_INVALID = 2
-STATE_NAMES = {0: "non_detachable", 1: "detachable", 2: "invalid"}
+# deflection_t.STATE_*, generated from lcm_types/deflection_t.lcm at build time.
+STATE_NON_DETACHABLE = DeflectionState.NON_DETACHABLE
+STATE_DETACHABLE = DeflectionState.DETACHABLE
+STATE_INVALID = DeflectionState.INVALID
+STATE_NAMES = {int(s): s.name.lower() for s in DeflectionState}
 
 
 class StereoCalibration:
@@ -141,9 +142,9 @@ def detector_params(config: DetectorConfig) -> Any:
     """The C++ parameter struct for a DetectorConfig (ConfigError if C++ refuses a value)."""
     p = _host.DetectorParams()
     p.path_from_task = config.path.mode == "task"
-    p.path_centre_task = tuple(config.path.centre_task_mm)
+    p.path_centre_task = cast("tuple[float, float, float]", tuple(config.path.centre_task_mm))
     p.path_radius_mm = config.path.radius_mm
-    p.path_centre_px = tuple(config.path.centre_px)
+    p.path_centre_px = cast("tuple[float, float]", tuple(config.path.centre_px))
     p.path_radius_px = config.path.radius_px
     p.crop_half_size_mm = config.crop.half_size_mm
     p.sgbm = _sgbm_params(config.stereo)
@@ -297,7 +298,7 @@ class DeflectionDetector:
             processing_ms=float(r.processing_ms),
             reason=str(r.reason),
             restarted=bool(r.restarted),
-            crop=tuple(r.crop),
+            crop=cast("tuple[int, int, int, int]", tuple(r.crop)),
             stage_ms=dict(r.stage_ms),
             **extra,
         )
@@ -305,11 +306,11 @@ class DeflectionDetector:
     @property
     def crop(self) -> tuple[int, int, int, int]:
         """(x, y, w, h) of the crop in the left rectified image."""
-        return tuple(self._native.crop)
+        return cast("tuple[int, int, int, int]", tuple(self._native.crop))
 
     @property
     def path_centre_px(self) -> tuple[float, float]:
-        return tuple(self._native.path_centre_px)
+        return cast("tuple[float, float]", tuple(self._native.path_centre_px))
 
     @property
     def path_radius_px(self) -> float:
