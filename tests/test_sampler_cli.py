@@ -101,7 +101,7 @@ def test_sigterm_stops_cleanly() -> None:
     # Its first line comes after the signal handlers are set (a loaded host can take longer
     # than a fixed sleep to import and get there); then let it sample a while.
     first = proc.stderr.readline() if proc.stderr is not None else ""
-    assert first.startswith("sampler: source sim"), first
+    assert "sampler: source sim" in first, first  # a log line: time, level, logger name
     time.sleep(0.5)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=10)

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import logging
 import sys
 
 from ards import __version__
+from ards.cli.output import fail, setup_logging
 
 # Module names under ards.cli, in the order `ards --help` lists them.
 SUBCOMMANDS: list[str] = [
@@ -60,17 +60,14 @@ def build_parser() -> argparse.ArgumentParser:
 def run(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.INFO,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.verbose)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
-        print("ards: interrupted", file=sys.stderr)
+        fail(None, "interrupted")
         return 130
     except Exception as exc:
         # Known failure kinds give one line; anything else keeps its traceback for a bug report.
@@ -80,7 +77,7 @@ def run(argv: list[str] | None = None) -> int:
 
         known = CliError | ConfigError | LcmOpenError | AuthError | FileNotFoundError
         if isinstance(exc, known):
-            print(f"ards {args.command}: {exc}", file=sys.stderr)
+            fail(args.command, exc)
             return 2
         raise
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import logging
 import signal
-import sys
 import time
 from typing import Any
 
@@ -16,6 +16,8 @@ from ards.cli import CliError
 from ards.config import ConfigError, from_mapping, load_toml, read_toml
 from ards.lcm_bus import Bus, add_lcm_arguments
 from ards.realtime import set_realtime
+
+log = logging.getLogger(__name__)
 
 
 def load_bridge_config(path: str | None, model: Any) -> Any:
@@ -57,10 +59,13 @@ def run(args: argparse.Namespace) -> int:
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("now", True))
     signal.signal(signal.SIGINT, lambda *_: stop.__setitem__("now", True))
-    print(
-        f"ards arm-bridge: {model.name} ({model.dof} joints) on {args.prefix} over ROS 1; "
-        f"LCM {args.lcm_url}{' suffix ' + args.channel_suffix if args.channel_suffix else ''}",
-        file=sys.stderr,
+    log.info(
+        "%s (%d joints) on %s over ROS 1; LCM %s%s",
+        model.name,
+        model.dof,
+        args.prefix,
+        args.lcm_url,
+        f" suffix {args.channel_suffix}" if args.channel_suffix else "",
     )
     try:
         bridge.start(args.start_timeout)
@@ -75,11 +80,13 @@ def run(args: argparse.Namespace) -> int:
             next_report += 5.0
             s = bridge.ctrl.state()  # type: ignore[union-attr]
             tip = ", ".join(f"{v:.3f}" for v in s["tip_mm"])
-            print(
-                f"tip=({tip}) mode={s['mode']} fault={s['fault']} {s['fault_message']} "
-                f"targets={bridge.targets_sent}",
-                file=sys.stderr,
-                flush=True,
+            log.info(
+                "tip=(%s) mode=%s fault=%s %s targets=%s",
+                tip,
+                s["mode"],
+                s["fault"],
+                s["fault_message"],
+                bridge.targets_sent,
             )
         return stop["now"]
 

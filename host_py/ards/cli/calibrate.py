@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
+import logging
 import re
-import sys
 
 from ards.cli import CliError
 from ards.cli._vision_io import images_in, read_image
+from ards.cli.output import JSON_PARENT, emit
+
+log = logging.getLogger(__name__)
 
 
 def _board(text: str) -> tuple[int, int]:
@@ -38,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
         )
 
     def progress(msg: str) -> None:
-        print(f"[calibrate] {msg}", file=sys.stderr)
+        log.info("%s", msg)
 
     left = [read_image(p, "--left-dir") for p in left_files]
     right = [read_image(p, "--right-dir") for p in right_files]
@@ -59,20 +61,20 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     out = result.write_yaml(args.out)
     summary = {"out": str(out), **result.summary()}
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print(
-            f"calibration -> {out}: RMS {result.rms_px:.3f} px (left {result.rms_left_px:.3f}, "
-            f"right {result.rms_right_px:.3f}), baseline {result.baseline_mm:.3f} mm, "
-            f"{len(result.views_used)} views used, {len(result.views_skipped)} skipped"
-        )
+    emit(
+        args,
+        summary,
+        f"calibration -> {out}: RMS {result.rms_px:.3f} px (left {result.rms_left_px:.3f}, "
+        f"right {result.rms_right_px:.3f}), baseline {result.baseline_mm:.3f} mm, "
+        f"{len(result.views_used)} views used, {len(result.views_skipped)} skipped",
+    )
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "calibrate",
+        parents=[JSON_PARENT],
         help="stereo calibration from chessboard views (writes the calibration YAML)",
         description="Calibrate both cameras and the pair from chessboard views (paired by sorted "
         "file name). Refused when the RMS reprojection error exceeds --max-rms. The task frame "
@@ -85,5 +87,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="calibration YAML to write")
     p.add_argument("--max-rms", type=float, default=1.0, help="refuse above this RMS, px (1.0)")
     p.add_argument("--task-view", type=int, default=0, help="view whose board is the task frame")
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)

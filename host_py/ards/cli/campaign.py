@@ -7,14 +7,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import logging
 import time
 from pathlib import Path
 
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit
 
 # Arguments that define the plan; a resumed campaign takes its plan from the store instead.
 PLAN_ARGS = ("trials", "seed", "config", "sweep", "monitor_hz", "max_sim_time", "no_plots", "out")
+
+log = logging.getLogger(__name__)
 
 
 def _plan(args: argparse.Namespace):  # -> Plan
@@ -107,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         tally = run_campaign(plan, store, executor, done_keys=done_keys, on_update=progress)
     except KeyboardInterrupt:
         progress.close()
-        print(f"ards campaign: interrupted; resume with --resume {plan.out}", file=sys.stderr)
+        log.warning("interrupted; resume with --resume %s", plan.out)
         raise
     except ExecutorLost as exc:
         raise CliError(f"{exc}; resume with --resume {plan.out}") from None
@@ -128,17 +131,19 @@ def run(args: argparse.Namespace) -> int:
     doc["wall_time_s"] = wall
     doc["executor"] = executor.name
     (out / "campaign.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
-    if args.json:
-        print(json.dumps(doc, default=str))
-    else:
-        print(md)
-        print(f"report: {out / 'campaign.md'}, store: {out / STORE_NAME} ({wall:.0f} s wall)")
+    emit(
+        args,
+        doc,
+        f"{md}\nreport: {out / 'campaign.md'}, store: {out / STORE_NAME} ({wall:.0f} s wall)",
+        default=str,
+    )
     return 0 if not tally.failed and not any(c.errors for c in cells) else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "campaign",
+        parents=[JSON_PARENT],
         help="simulated trials on a random egg population, summarised as the paper's Table 1",
         description="Run simulated trials on a local process pool or on Dask, record each in "
         "DIR/campaign.sqlite as it finishes, and report them in the paper's Table-1 layout "
@@ -172,7 +177,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--config", help="workflow TOML (default: the paper's values)")
     p.add_argument("--out", help="campaign directory (default out/campaign-SEED)")
-    p.add_argument("--json", action="store_true", help="print every trial and the figures as JSON")
     p.add_argument("--monitor-hz", type=float, help="detector rate outside palpation (default 1)")
     p.add_argument(
         "--max-sim-time", type=float, help="simulated seconds before a trial gives up (8000)"

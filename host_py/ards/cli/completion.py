@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit, progress_bar
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,7 +30,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=lambda args: p.print_help() or 2)
     cmds = p.add_subparsers(dest="completion_command", metavar="ACTION")
 
-    d = cmds.add_parser("dataset", help="render a simulated dataset (images + annotations.jsonl)")
+    d = cmds.add_parser(
+        "dataset",
+        parents=[JSON_PARENT],
+        help="render a simulated dataset (images + annotations.jsonl)",
+    )
     d.add_argument("--out", required=True, type=Path, help="new dataset directory")
     d.add_argument("--images", required=True, type=int, help="number of images")
     d.add_argument("--seed", required=True, type=int, help="dataset seed (eggs are seed*100000+i)")
@@ -41,10 +45,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument(
         "--point-jitter-mm", type=float, default=0.03, help="annotation error of the points (sd)"
     )
-    d.add_argument("--json", action="store_true", help="print the summary as JSON")
     d.set_defaults(func=run_dataset)
 
-    t = cmds.add_parser("train", help="train the CNN and export ONNX (needs torch and onnx)")
+    t = cmds.add_parser(
+        "train", parents=[JSON_PARENT], help="train the CNN and export ONNX (needs torch and onnx)"
+    )
     t.add_argument("--data", required=True, type=Path, help="dataset directory")
     t.add_argument("--out", required=True, type=Path, help="output model, .onnx")
     t.add_argument("--seed", type=int, default=0, help="training seed")
@@ -52,10 +57,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--batch-size", type=int, default=128)
     t.add_argument("--learning-rate", type=float, default=3e-3)
     t.add_argument("--threads", type=int, default=2, help="torch threads")
-    t.add_argument("--json", action="store_true", help="print the summary as JSON")
     t.set_defaults(func=run_train)
 
-    r = cmds.add_parser("rate", help="rate the sample points of one image")
+    r = cmds.add_parser("rate", parents=[JSON_PARENT], help="rate the sample points of one image")
     r.add_argument("--image", required=True, type=Path, help="overview image (BGR, any size)")
     src = r.add_mutually_exclusive_group(required=True)
     src.add_argument(
@@ -64,38 +68,46 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--calibration", type=Path, help="overview calibration JSON")
     r.add_argument("--model", type=Path, help="ONNX model (default: the shipped one)")
     r.add_argument("--threads", type=int, default=2, help="onnxruntime threads")
-    r.add_argument("--json", action="store_true", help="print the levels as JSON")
     r.set_defaults(func=run_rate)
 
-    e = cmds.add_parser("evaluate", help="accuracy of a model on a dataset, by completion band")
+    e = cmds.add_parser(
+        "evaluate",
+        parents=[JSON_PARENT],
+        help="accuracy of a model on a dataset, by completion band",
+    )
     e.add_argument("--data", required=True, type=Path, help="dataset directory")
     e.add_argument("--model", type=Path, help="ONNX model (default: the shipped one)")
-    e.add_argument("--json", action="store_true", help="print the metrics as JSON")
     e.set_defaults(func=run_evaluate)
 
-    g = cmds.add_parser("render", help="render one simulated overview frame and its calibration")
+    g = cmds.add_parser(
+        "render",
+        parents=[JSON_PARENT],
+        help="render one simulated overview frame and its calibration",
+    )
     g.add_argument("--out", required=True, type=Path, help="image to write (.png)")
     g.add_argument("--seed", type=int, default=0, help="egg seed")
     g.add_argument("--level", type=float, help="one completion level all round (default random)")
     g.add_argument("--calibration-out", type=Path, help="write the calibration JSON here")
-    g.add_argument("--json", action="store_true", help="print the true levels as JSON")
     g.set_defaults(func=run_render)
 
 
-def _progress(label: str) -> Any:
-    last = [0.0]
+def _progress(label: str, args: argparse.Namespace) -> Any:
+    """A ``report(i, n)`` callback drawing a progress bar (none under --json)."""
+    bar: Any = None
 
     def report(i: int, n: int) -> None:
-        now = time.monotonic()
-        if now - last[0] > 1.0 or i == n:
-            last[0] = now
-            print(f"{label}: {i}/{n}", file=sys.stderr, flush=True)
+        nonlocal bar
+        if bar is None:
+            bar = progress_bar(n, label, unit="image", disable=args.json)
+        bar.update(i - bar.n)
+        if i == n:
+            bar.close()
 
     return report
 
 
 def _emit(args: argparse.Namespace, data: dict[str, Any], text: str) -> None:
-    print(json.dumps(data, indent=2) if args.json else text)
+    emit(args, data, text, indent=2)
 
 
 def run_dataset(args: argparse.Namespace) -> int:
@@ -120,7 +132,7 @@ def run_dataset(args: argparse.Namespace) -> int:
             crop_margin_mm=None if args.full_frame else args.margin_mm,
             ext="." + args.format,
             point_jitter_mm=args.point_jitter_mm,
-            progress=_progress("images"),
+            progress=_progress("images", args),
         )
     except DatasetError as exc:
         raise CliError(str(exc)) from None
@@ -231,7 +243,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     rater = _rater(args.model)
     try:
-        report = _progress("images")
+        report = _progress("images", args)
         true, pred = [], []
         for i, s in enumerate(samples):
             pred.append(rater.rate(s.load_image(), s.points_px))

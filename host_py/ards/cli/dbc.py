@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
 from ards.cli import CliError
+
+log = logging.getLogger(__name__)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -18,7 +21,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--node: {exc}") from None
     if args.out:
         Path(args.out).write_text(text)
-        print(f"[dbc] {args.out} (node {args.node})", file=sys.stderr)
+        log.info("%s (node %s)", args.out, args.node)
     else:
         sys.stdout.write(text)
     return 0

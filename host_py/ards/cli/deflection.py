@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ards.cli import CliError
 from ards.cli._vision_io import load_calibration, read_image
+from ards.cli.output import JSON_PARENT, emit
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,22 +38,22 @@ def run(args: argparse.Namespace) -> int:
         cv2.imwrite(str(d / "inner_mask.png"), result.inner_mask)
         cv2.imwrite(str(d / "outer_mask.png"), result.outer_mask)
         out["masks_out"] = str(d)
-    if args.json:
-        print(json.dumps(out))
-    else:
-        why = f" ({result.reason})" if result.reason else ""
-        print(
-            f"{result.state_name}{why}: dD = {result.d_mean_mm:+.4f} mm "
-            f"(inner {result.inner_mean_mm:+.4f}, outer {result.outer_mean_mm:+.4f}; "
-            f"threshold {result.threshold_mm} mm; {result.inner_px}/{result.outer_px} px; "
-            f"{result.processing_ms:.1f} ms)"
-        )
+    why = f" ({result.reason})" if result.reason else ""
+    emit(
+        args,
+        out,
+        f"{result.state_name}{why}: dD = {result.d_mean_mm:+.4f} mm "
+        f"(inner {result.inner_mean_mm:+.4f}, outer {result.outer_mean_mm:+.4f}; "
+        f"threshold {result.threshold_mm} mm; {result.inner_px}/{result.outer_px} px; "
+        f"{result.processing_ms:.1f} ms)",
+    )
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "deflection",
+        parents=[JSON_PARENT],
         help="Deflection Detector: is the flap deflecting between two stereo pairs?",
         description="Depth residual between the initial pair (before drilling) and the current "
         "one, segmented into flap and outer shell; dD = mean inner - mean outer residual, "
@@ -66,5 +66,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--right", required=True, help="current right image")
     p.add_argument("--config", help="detector TOML (every setting documented in detector.toml)")
     p.add_argument("--masks-out", help="directory for residual.npy, inner_mask.png, outer_mask.png")
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)

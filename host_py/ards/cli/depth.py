@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 import time
 from pathlib import Path
 
@@ -12,6 +10,7 @@ import numpy as np
 
 from ards.cli import CliError
 from ards.cli._vision_io import finite_stats, load_calibration, read_image
+from ards.cli.output import JSON_PARENT, emit
 
 
 def _roi(text: str | None) -> tuple[int, int, int, int] | None:
@@ -54,22 +53,21 @@ def run(args: argparse.Namespace) -> int:
             for k, v in finite_stats(depth).items()
         },
     }
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        med = summary["depth_median"]
-        print(
-            f"depth {depth.shape[1]}x{depth.shape[0]} -> {out}: "
-            f"{summary['valid_fraction']:.1%} valid, median "
-            f"{'n/a' if med is None else f'{med:.3f} mm'} ({ms:.0f} ms)",
-            file=sys.stdout,
-        )
+    med = summary["depth_median"]
+    emit(
+        args,
+        summary,
+        f"depth {depth.shape[1]}x{depth.shape[0]} -> {out}: "
+        f"{summary['valid_fraction']:.1%} valid, median "
+        f"{'n/a' if med is None else f'{med:.3f} mm'} ({ms:.0f} ms)",
+    )
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "depth",
+        parents=[JSON_PARENT],
         help="depth map of a stereo pair (float32 mm, NaN invalid)",
         description="Rectify the pair with the calibration, run SGBM plus sub-pixel refinement "
         "and write the depth (mm, Z in the left rectified camera, NaN invalid) as .npy.",
@@ -82,5 +80,4 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--config", help="detector TOML whose [stereo] settings to use (default: built in)"
     )
     p.add_argument("--roi", help="only this region of the rectified left image: X,Y,W,H")
-    p.add_argument("--json", action="store_true", help="print summary statistics as JSON")
     p.set_defaults(func=run)

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import subprocess
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
+from ards.cli.output import JSON_PARENT, emit
 from ards.lcm_bus import DEFAULT_LCM_URL, MULTICAST_FIX, add_lcm_arguments
 
 
@@ -175,22 +175,21 @@ def all_checks(args: argparse.Namespace | None = None) -> list[Check]:
 
 def run(args: argparse.Namespace) -> int:
     checks = all_checks(args)
-    if args.json:
-        print(json.dumps([asdict(c) for c in checks], indent=2))
-    else:
-        for c in checks:
-            mark = "ok  " if c.ok else "MISS"
-            print(f"[{mark}] {c.name}: {c.detail}")
-            if not c.ok and c.fix:
-                print(f"       fix: {c.fix}")
+    lines = []
+    for c in checks:
+        lines.append(f"[{'ok  ' if c.ok else 'MISS'}] {c.name}: {c.detail}")
+        if not c.ok and c.fix:
+            lines.append(f"       fix: {c.fix}")
+    emit(args, [asdict(c) for c in checks], "\n".join(lines), indent=2)
     return 0 if all(c.ok for c in checks) else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "doctor", help="check this machine's set-up and say how to fix what is missing"
+        "doctor",
+        parents=[JSON_PARENT],
+        help="check this machine's set-up and say how to fix what is missing",
     )
-    p.add_argument("--json", action="store_true", help="print the checks as JSON")
     p.add_argument(
         "--listen",
         type=float,

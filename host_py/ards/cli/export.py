@@ -4,47 +4,46 @@ PlotJuggler); see docs/operator_view.md."""
 from __future__ import annotations
 
 import argparse
-import json
-import sys
+import logging
 from pathlib import Path
 
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit, progress_bar
 from ards.cli.view import add_run_arguments
+
+log = logging.getLogger(__name__)
 
 
 def run(args: argparse.Namespace) -> int:
     from ards.export_mcap import export_mcap
     from ards.operator.recorded import run_inputs
 
-    log = Path(args.mcap)
-    if not log.is_file():
-        raise CliError(f"{log} is not a file")
-    out = Path(args.out) if args.out else log.with_suffix(".mcap")
-    suffix, dirs = run_inputs(log, args.channel_suffix, args.frames)
-    quiet = args.json
-
-    def progress(n: int) -> None:
-        if not quiet:
-            print(f"[export] {n} messages", file=sys.stderr, flush=True)
-
+    path = Path(args.mcap)
+    if not path.is_file():
+        raise CliError(f"{path} is not a file")
+    out = Path(args.out) if args.out else path.with_suffix(".mcap")
+    suffix, dirs = run_inputs(path, args.channel_suffix, args.frames)
+    bar = progress_bar(None, "export", unit="msg", disable=args.json)
     try:
-        counts = export_mcap(log, out, suffix, dirs, progress)
+        counts = export_mcap(path, out, suffix, dirs, lambda n: bar.update(n - bar.n))
     except OSError as exc:
-        raise CliError(f"{log}: {exc}") from None
+        raise CliError(f"{path}: {exc}") from None
+    finally:
+        bar.close()
     if not counts:
-        raise CliError(f"{log}: no ARDS events (channel suffix {suffix!r}; see --channel-suffix)")
-    if args.json:
-        print(json.dumps({"mcap": str(out), "topics": counts}))
-    else:
-        total = sum(counts.values())
-        print(f"[export] {out}: {total} messages on {len(counts)} topics", file=sys.stderr)
+        raise CliError(f"{path}: no ARDS events (channel suffix {suffix!r}; see --channel-suffix)")
+    emit(args, {"mcap": str(out), "topics": counts})
+    log.info("%s: %d messages on %d topics", out, sum(counts.values()), len(counts))
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("export", help="a recorded run as MCAP (Foxglove, Lichtblick, PlotJuggler)")
+    p = sub.add_parser(
+        "export",
+        parents=[JSON_PARENT],
+        help="a recorded run as MCAP (Foxglove, Lichtblick, PlotJuggler)",
+    )
     p.add_argument("--mcap", required=True, metavar="LOG", help="the LCM log to export")
     p.add_argument("--out", help="MCAP file to write (default: LOG with .mcap)")
     add_run_arguments(p)
-    p.add_argument("--json", action="store_true", help="print the messages per topic as JSON")
     p.set_defaults(func=run)

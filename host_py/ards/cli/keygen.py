@@ -7,9 +7,9 @@ and rotate it). The key id it prints names the key without revealing it.
 from __future__ import annotations
 
 import argparse
-import json
 
 from ards.auth import key_id, load_key_file, write_key_file
+from ards.cli.output import JSON_PARENT, emit
 
 
 def run(args: argparse.Namespace) -> int:
@@ -19,17 +19,15 @@ def run(args: argparse.Namespace) -> int:
         path = write_key_file(args.file, force=args.force)
         key = load_key_file(path)
     result = {"key_file": args.file, "key_id": key_id(key)}
-    if args.json:
-        print(json.dumps(result))
-    else:
-        verb = "key" if args.show_id else "wrote a new key to"
-        print(f"{verb} {args.file} (mode 0600), key id {result['key_id']}")
+    verb = "key" if args.show_id else "wrote a new key to"
+    emit(args, result, f"{verb} {args.file} (mode 0600), key id {result['key_id']}")
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "keygen",
+        parents=[JSON_PARENT],
         help="write a new rig key for the authenticated LCM streams (mode 0600)",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -37,5 +35,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("file", help="where to write it, e.g. /etc/ards/rig.key")
     p.add_argument("--force", action="store_true", help="replace an existing key (a rotation)")
     p.add_argument("--show-id", action="store_true", help="only check FILE and print its key id")
-    p.add_argument("--json", action="store_true", help="print the path and key id as JSON")
     p.set_defaults(func=run)

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 import uuid
 
 from ards import channels
 from ards.auth import Authenticator
+from ards.cli.output import JSON_PARENT, emit
 from ards.lcm_bus import Bus, add_lcm_arguments
 
 
@@ -48,18 +48,18 @@ def run(args: argparse.Namespace) -> int:
         "received": len(received),
         "missing": missing,
     }
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(
-            f"LCM at {args.lcm_url}: {len(received)}/{len(channels.registry())} channel types "
-            f"round-tripped" + (f"; missing {', '.join(missing)}" if missing else "")
-        )
+    emit(
+        args,
+        result,
+        f"LCM at {args.lcm_url}: {len(received)}/{len(channels.registry())} channel types "
+        f"round-tripped" + (f"; missing {', '.join(missing)}" if missing else ""),
+    )
     return 0 if not missing else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("lcm-check", help="round-trip every registered message type over LCM")
+    p = sub.add_parser(
+        "lcm-check", parents=[JSON_PARENT], help="round-trip every registered message type over LCM"
+    )
     add_lcm_arguments(p)
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)

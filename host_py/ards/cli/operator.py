@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -19,6 +19,8 @@ from ards.cli import CliError
 from ards.lcm_bus import Bus, add_lcm_arguments
 
 TOKEN_ENV = "ARDS_OPERATOR_TOKEN"
+
+log = logging.getLogger(__name__)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     def ready(url: str) -> None:
-        print(f"[operator] page: {url}", file=sys.stderr, flush=True)
+        log.info("page: %s", url)
         if args.url_file:
             tmp = Path(args.url_file + ".tmp")
             tmp.write_text(json.dumps({"url": url}))

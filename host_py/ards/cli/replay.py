@@ -4,10 +4,11 @@ offline, from a recorded run; reports where they differ from the recording."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+from typing import Any
 
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,29 +31,33 @@ def run(args: argparse.Namespace) -> int:
     if args.frames:
         replay_detector(events, Path(args.frames), report, detector_config=args.detector_config)
     data = report.to_dict()
-    if args.json:
-        print(json.dumps(data))
-    else:
-        verdict = "the same decisions" if report.same_decisions else "DIFFERENT decisions"
-        print(f"{log}: {data['decisions']} recorded decisions; replay made {verdict}")
-        if not report.same_decisions:
-            print(f"  first difference at #{data['first_difference']}:")
-            print(f"    recorded: {data['recorded_at_difference']}")
-            print(f"    replayed: {data['replayed_at_difference']}")
-        print(f"  largest timing shift of a matching decision: {data['max_time_shift_s']} s")
-        if args.frames:
-            print(
-                f"  detector: {data['detector_frames']} frames, max |dD diff| "
-                f"{data['detector_max_diff_mm']} mm, {data['detector_state_mismatches']} state "
-                "mismatches"
-            )
+    emit(args, data, lambda: _text(log, report, data, bool(args.frames)))
     ok = report.same_decisions and report.detector_state_mismatches == 0
     return 0 if ok else 1
 
 
+def _text(log: Path, report: Any, data: dict[str, Any], frames: bool) -> str:
+    verdict = "the same decisions" if report.same_decisions else "DIFFERENT decisions"
+    lines = [f"{log}: {data['decisions']} recorded decisions; replay made {verdict}"]
+    if not report.same_decisions:
+        lines.append(f"  first difference at #{data['first_difference']}:")
+        lines.append(f"    recorded: {data['recorded_at_difference']}")
+        lines.append(f"    replayed: {data['replayed_at_difference']}")
+    lines.append(f"  largest timing shift of a matching decision: {data['max_time_shift_s']} s")
+    if frames:
+        lines.append(
+            f"  detector: {data['detector_frames']} frames, max |dD diff| "
+            f"{data['detector_max_diff_mm']} mm, {data['detector_state_mismatches']} state "
+            "mismatches"
+        )
+    return "\n".join(lines)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "replay", help="re-run the workflow (and detector) offline on a recorded run"
+        "replay",
+        parents=[JSON_PARENT],
+        help="re-run the workflow (and detector) offline on a recorded run",
     )
     p.add_argument("log", help="LCM event log of the run (trial.lcmlog)")
     p.add_argument("--channel-suffix", default="", help="the run's channel suffix")
@@ -63,5 +68,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--frames", help="frames recorded by `ards vision --record DIR`")
     p.add_argument("--detector-config", help="detector TOML the run used")
     p.add_argument("--step-hz", type=float, default=100.0, help="supervisor step rate")
-    p.add_argument("--json", action="store_true", help="print the comparison as JSON")
     p.set_defaults(func=run)

@@ -12,14 +12,14 @@ cleanly.
 from __future__ import annotations
 
 import argparse
-import json
+import logging
 import signal
-import sys
 import time
 from dataclasses import fields
 from typing import Any
 
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit
 from ards.config import ConfigError, from_mapping, load_toml, to_mapping
 from ards.lcm_bus import Bus, add_lcm_arguments
 from ards.realtime import set_realtime
@@ -33,6 +33,8 @@ from ards.sampler.config import (
 from ards.sampler.core import Sampler
 from ards.sampler.factory import SimOptions, build_source, parse_faults
 from ards.sampler.node_source import NodeSource
+
+log = logging.getLogger(__name__)
 
 
 def i2c_address(text: str) -> int:
@@ -79,6 +81,7 @@ CONFIG_OPTIONS: dict[str, dict[str, Any]] = {
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sampler",
+        parents=[JSON_PARENT],
         help="the force sampler: ADS1115 / CAN or UART node / emulator -> FORCE, SAMPLER_STATUS",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -88,7 +91,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         p.add_argument("--" + name.replace("_", "-"), dest=name, default=None, **kw)
     add_lcm_arguments(p)
     p.add_argument("--duration", type=float, help="stop after this many seconds (for tests)")
-    p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
     sim = p.add_argument_group("--source sim (the emulated ADS1115)")
     sim.add_argument("--sim-osc-error", type=float, default=0.0, help="oscillator error, 0.05=+5%%")
     sim.add_argument("--sim-noise", type=float, default=0.0, help="load cell noise, V rms")
@@ -147,20 +149,19 @@ def run(args: argparse.Namespace) -> int:
 
     def progress(s: Sampler) -> None:
         state, why = s.state()
-        print(
-            f"sampler: {s.counters.samples_total} samples, {s.rate_measured_hz():.2f} /s, "
-            f"{s.counters.drops_total} lost, {s.source.errors} errors, state {state}"
-            + (f" ({why})" if why else "")
-            + f" | {bus.auth_note()}",
-            file=sys.stderr,
-            flush=True,
+        log.info(
+            "%d samples, %.2f /s, %d lost, %d errors, state %s%s | %s",
+            s.counters.samples_total,
+            s.rate_measured_hz(),
+            s.counters.drops_total,
+            s.source.errors,
+            state,
+            f" ({why})" if why else "",
+            bus.auth_note(),
         )
 
-    print(
-        f"sampler: source {config.source}, {config.rate:g} /s, LCM {args.lcm_url}, "
-        f"{bus.auth_note()}",
-        file=sys.stderr,
-        flush=True,
+    log.info(
+        "source %s, %g /s, LCM %s, %s", config.source, config.rate, args.lcm_url, bus.auth_note()
     )
     sampler.run(args.duration, lambda: stop["flag"], progress)
     progress(sampler)
@@ -183,6 +184,5 @@ def run(args: argparse.Namespace) -> int:
             "first_read": st.first_read,
             "last_read": st.last_read,
         }
-    if args.json:
-        print(json.dumps(summary))
+    emit(args, summary)
     return 0

@@ -15,17 +15,19 @@ source. Nothing in the workflow imports it.
 from __future__ import annotations
 
 import argparse
-import json
+import logging
 import signal
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit
 from ards.config import load_toml
 from ards.lcm_bus import Bus, add_lcm_arguments
 from ards.realtime import set_realtime
+
+log = logging.getLogger(__name__)
 
 
 def _world(args: argparse.Namespace, start_time: float = 0.0) -> Any:
@@ -83,10 +85,12 @@ def run_arm(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("now", True))
     end = None if args.duration is None else start + args.duration
     next_report = start + 5.0
-    print(
-        f"ards sim arm: scenario {args.scenario} seed {args.seed} on {args.lcm_url}"
-        f"{' suffix ' + args.channel_suffix if args.channel_suffix else ''}",
-        file=sys.stderr,
+    log.info(
+        "scenario %s seed %s on %s%s",
+        args.scenario,
+        args.seed,
+        args.lcm_url,
+        f" suffix {args.channel_suffix}" if args.channel_suffix else "",
     )
     try:
         while not stop["now"]:
@@ -105,11 +109,13 @@ def run_arm(args: argparse.Namespace) -> int:
             if now >= next_report:
                 next_report += 5.0
                 tip = world.arm.tip()
-                print(
-                    f"t={now - start:6.1f}s tip=({tip[0]:.3f}, {tip[1]:.3f}, {tip[2]:.3f}) "
-                    f"F={world.contact_force_n():.3f} N states={world.arm.published} | "
-                    f"{bus.auth_note()}",
-                    file=sys.stderr,
+                log.info(
+                    "t=%6.1fs tip=(%.3f, %.3f, %.3f) F=%.3f N states=%s | %s",
+                    now - start,
+                    *tip[:3],
+                    world.contact_force_n(),
+                    world.arm.published,
+                    bus.auth_note(),
                 )
     except KeyboardInterrupt:
         pass
@@ -141,11 +147,7 @@ def run_scenarios(args: argparse.Namespace) -> int:
     for name in SCENARIOS:
         sc = build_scenario(name, args.seed)
         rows.append({"name": name, "description": sc.description})
-    if args.json:
-        print(json.dumps(rows))
-    else:
-        for r in rows:
-            print(f"{r['name']:24s} {r['description']}")
+    emit(args, rows, "\n".join(f"{r['name']:24s} {r['description']}" for r in rows))
     return 0
 
 
@@ -153,14 +155,13 @@ def run_score(args: argparse.Namespace) -> int:
     from sim_devices.scorer import score
 
     s = score(_world(args))
-    if args.json:
-        print(json.dumps(s.to_dict()))
-    else:
-        print(
-            f"{s.scenario} seed {s.seed}: completion {s.average_completion:.1%}, "
-            f"{len(s.bridges)} bridge(s), detachable={s.detachable}, removable={s.removable}, "
-            f"membrane damaged={s.membrane_damaged}, successful={s.successful}, case {s.case}"
-        )
+    emit(
+        args,
+        s.to_dict(),
+        f"{s.scenario} seed {s.seed}: completion {s.average_completion:.1%}, "
+        f"{len(s.bridges)} bridge(s), detachable={s.detachable}, removable={s.removable}, "
+        f"membrane damaged={s.membrane_damaged}, successful={s.successful}, case {s.case}",
+    )
     return 0
 
 
@@ -173,7 +174,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     stereo = write_simulated_calibration(out / "mscs.yaml")
     overview = OverviewRenderer.random_egg(args.seed).calib.save(out / "overview.json")
     paths = {"stereo": str(stereo), "overview": str(overview)}
-    print(json.dumps(paths) if args.json else f"wrote {stereo} and {overview}")
+    emit(args, paths, f"wrote {stereo} and {overview}")
     return 0
 
 
@@ -225,18 +226,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     a.set_defaults(func=run_arm)
 
-    s = ssub.add_parser("scenarios", help="list the scenarios")
+    s = ssub.add_parser("scenarios", parents=[JSON_PARENT], help="list the scenarios")
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--json", action="store_true", help="print as JSON")
     s.set_defaults(func=run_scenarios)
 
-    sc = ssub.add_parser("score", help="ground truth of a scenario as built (sim only)")
+    sc = ssub.add_parser(
+        "score", parents=[JSON_PARENT], help="ground truth of a scenario as built (sim only)"
+    )
     _world_args(sc)
-    sc.add_argument("--json", action="store_true", help="print as JSON")
     sc.set_defaults(func=run_score)
 
-    c = ssub.add_parser("calibrate", help="write the simulated cameras' calibration files")
+    c = ssub.add_parser(
+        "calibrate", parents=[JSON_PARENT], help="write the simulated cameras' calibration files"
+    )
     c.add_argument("--out", required=True, help="directory for mscs.yaml and overview.json")
     c.add_argument("--seed", type=int, default=0, help="egg seed (the overview camera's pose)")
-    c.add_argument("--json", action="store_true", help="print the paths as JSON")
     c.set_defaults(func=run_calibrate)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import logging
 import sys
 import threading
 import time
@@ -11,6 +12,8 @@ import time
 from ards.cli import CliError
 from ards.lcm_bus import Bus, add_lcm_arguments
 from ards.realtime import set_realtime
+
+log = logging.getLogger(__name__)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,13 +53,16 @@ def run(args: argparse.Namespace) -> int:
 
     def status(sup: Supervisor) -> None:
         s = sup.state
-        print(
-            f"[supervisor] {s.phase.name.lower():<15} cycle {s.cycle:3d} "
-            f"avg {100 * s.average:5.1f} % "
-            f"palp {s.palpation_round} rep {s.repeat_round} F {sup.force_n:+.3f} N  "
-            f"{sup.detail or s.message} | {bus.auth_note()}",
-            file=sys.stderr,
-            flush=True,
+        log.info(
+            "%-15s cycle %3d avg %5.1f %% palp %d rep %d F %+.3f N  %s | %s",
+            s.phase.name.lower(),
+            s.cycle,
+            100 * s.average,
+            s.palpation_round,
+            s.repeat_round,
+            sup.force_n,
+            sup.detail or s.message,
+            bus.auth_note(),
         )
 
     result = run_supervisor(
@@ -70,10 +76,7 @@ def run(args: argparse.Namespace) -> int:
     stop.set()
     if args.summary:
         write_summary(args.summary, result, supervisor)
-    print(
-        f"[supervisor] ended: {result.outcome or result.phase} {result.trip_reason}",
-        file=sys.stderr,
-    )
+    log.info("ended: %s %s", result.outcome or result.phase, result.trip_reason)
     return 0 if result.outcome in ("done", "stopped_for_manual_check") else 1
 
 

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+from typing import Any
 
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit, progress_bar
 
 
 def run(args: argparse.Namespace) -> int:
-    from ards.runtime.lockstep import LockstepConfig
-    from ards.runtime.trial import known_scenarios, run_trial, stderr_progress
+    from ards.runtime.lockstep import LockstepConfig, progress_line
+    from ards.runtime.trial import known_scenarios, run_trial
     from ards.workflow import load_config
 
     if args.scenario not in known_scenarios():
@@ -25,33 +26,45 @@ def run(args: argparse.Namespace) -> int:
         progress_every_s=args.progress_every,
     )
     out = Path(args.out or f"out/trial-{args.scenario}-{args.seed}")
-    obj = run_trial(
-        args.scenario,
-        args.seed,
-        out,
-        config=cfg,
-        runtime=rt,
-        progress=None if args.quiet else stderr_progress(),
-        plots=not args.no_plots,
-    )
-    if args.json:
-        print(json.dumps(obj))
-    else:
-        ok = {True: "yes", False: "no", None: "?"}
-        print(
+    # Simulated seconds as the bar's count (a trial's length is not known ahead), the phase
+    # and force as its postfix.
+    bar = progress_bar(None, f"trial {args.scenario}", unit="sim s", disable=args.quiet)
+
+    def show(trial: Any) -> None:
+        bar.set_postfix_str(progress_line(trial), refresh=False)
+        bar.update(trial.clock.t - bar.n)
+
+    try:
+        obj = run_trial(
+            args.scenario,
+            args.seed,
+            out,
+            config=cfg,
+            runtime=rt,
+            progress=None if args.quiet else show,
+            plots=not args.no_plots,
+        )
+    finally:
+        bar.close()
+    ok = {True: "yes", False: "no", None: "?"}
+    emit(
+        args,
+        obj,
+        lambda: (
             f"{obj['scenario']} seed {obj['seed']}: {obj['outcome']} "
             f"(successful {ok[obj['successful']]}, detachable {ok[obj['detachable']]}), "
             f"{obj['total_time_s']:.0f} s simulated, palpation {obj['palpation_time_s']:.0f} s "
             f"({100 * obj['palpation_share']:.1f} %), max |Fz| {obj['max_force_n']:.3f} N, "
-            f"wall {obj['wall_time_s']:.1f} s"
-        )
-        print(f"report: {obj['report']}")
+            f"wall {obj['wall_time_s']:.1f} s\nreport: {obj['report']}"
+        ),
+    )
     return 0 if obj["outcome"] is not None and obj["outcome"] != "unfinished" else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "trial",
+        parents=[JSON_PARENT],
         help="one whole simulated drilling trial (lockstep runtime) with a report",
         description="Run the supervisor on a simulated rig (world physics, sim arm, emulated "
         "ADS1115 and sampler, simulated MSCS and the Deflection Detector, the overview camera "
@@ -62,7 +75,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
     p.add_argument("--config", help="workflow TOML (default: the paper's values)")
     p.add_argument("--out", help="report directory (default out/trial-SCENARIO-SEED)")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument(
         "--monitor-hz",
         type=float,
@@ -73,8 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--max-sim-time", type=float, default=8000.0, help="simulated seconds before giving up"
     )
     p.add_argument(
-        "--progress-every", type=float, default=30.0, help="progress line every N simulated s"
+        "--progress-every", type=float, default=10.0, help="progress update every N simulated s"
     )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)

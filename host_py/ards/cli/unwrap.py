@@ -10,11 +10,11 @@ good are kept (another rig heard on the same group, or a forgery, is left out an
 from __future__ import annotations
 
 import argparse
-import json
 from collections import Counter
 from pathlib import Path
 
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,18 +43,16 @@ def run(args: argparse.Namespace) -> int:
         "refused": dict(refused),
         "checked": key is not None,
     }
-    if args.json:
-        print(json.dumps(result))
-    else:
-        note = f", {sum(refused.values())} with a bad tag left out" if refused else ""
-        check = "tags checked" if key is not None else "tags not checked (no --key-file)"
-        print(f"wrote {result['events']} events to {dst} ({check}{note})")
+    note = f", {sum(refused.values())} with a bad tag left out" if refused else ""
+    check = "tags checked" if key is not None else "tags not checked (no --key-file)"
+    emit(args, result, f"wrote {result['events']} events to {dst} ({check}{note})")
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "unwrap",
+        parents=[JSON_PARENT],
         help="a recorded log without the authentication envelopes (for lcm-spy, exports)",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -63,5 +61,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("out", help="the plain log to write")
     p.add_argument("--channel-suffix", default="", help="the run's channel suffix")
     p.add_argument("--key-file", help="keep only messages with a good tag under this key")
-    p.add_argument("--json", action="store_true", help="print the counts as JSON")
     p.set_defaults(func=run)

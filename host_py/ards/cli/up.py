@@ -12,16 +12,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import random
-import sys
 import time
 import uuid
 from pathlib import Path
 
 from ards.auth import authenticator_for, write_key_file
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit
 from ards.config import load_toml
 from ards.lcm_bus import Bus, add_lcm_arguments, lcm_tool
+
+log = logging.getLogger(__name__)
 
 
 def auth_argv(key_file: str | None, insecure: bool) -> list[str]:
@@ -267,9 +270,9 @@ def run(args: argparse.Namespace) -> int:
         if time.monotonic() >= next_line[0]:
             next_line[0] += 1.0
             if not args.quiet:
-                print(f"[up] {health.line()} | {launcher.status()}", file=sys.stderr, flush=True)
+                log.info("%s | %s", health.line(), launcher.status())
 
-    print(f"[up] run directory {run_dir}", file=sys.stderr)
+    log.info("run directory %s", run_dir)
     t0 = time.monotonic()
     try:
         reason = launcher.run(tick)
@@ -277,7 +280,7 @@ def run(args: argparse.Namespace) -> int:
         if ephemeral_key is not None:
             ephemeral_key.unlink(missing_ok=True)
     wall = time.monotonic() - t0
-    print(f"[up] stopped: {reason}", file=sys.stderr)
+    log.info("stopped: %s", reason)
     result = {"run_dir": str(run_dir), "end_reason": reason, "wall_time_s": round(wall, 1)}
     result["auth"] = bus.auth_summary()
     sup_path = run_dir / "supervisor.json"
@@ -301,10 +304,8 @@ def run(args: argparse.Namespace) -> int:
         )
         result["report"] = str(run_dir / "report" / "report.md")
         result["outcome"] = summary.outcome
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(f"[up] report: {result.get('report', 'none (no log)')}", file=sys.stderr)
+    emit(args, result)
+    log.info("report: %s", result.get("report", "none (no log)"))
     outcome = result.get("supervisor", {}).get("outcome")
     return 0 if outcome in ("done", "stopped_for_manual_check") else 1
 
@@ -323,11 +324,15 @@ class PageUrl:
             return
         if url != self.shown:
             self.shown = url
-            print(f"[up] operator page: {url}", file=sys.stderr, flush=True)
+            log.info("operator page: %s", url)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("up", help="start the whole rig (simulated or real) as separate processes")
+    p = sub.add_parser(
+        "up",
+        parents=[JSON_PARENT],
+        help="start the whole rig (simulated or real) as separate processes",
+    )
     p.add_argument("--sim", action="store_true", help="emulated devices (the simulated rig)")
     p.add_argument("--config", help="rig TOML for a real rig (see deploy/RIG.md)")
     p.add_argument("--scenario", default="detachable", help="simulated egg scenario (with --sim)")
@@ -366,7 +371,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--operator-port", type=int, help="operator page's port (default: --sim 0 = free; rig.toml)"
     )
     p.add_argument("--no-operator", action="store_true", help="do not serve the operator page")
-    p.add_argument("--json", action="store_true", help="print the run's result as JSON")
     p.add_argument("--quiet", action="store_true", help="no health line")
     p.add_argument(
         "--realtime-priority",

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
 import signal
-import sys
 from pathlib import Path
 
 from ards.cli import CliError
 from ards.cli.operator import add_server_arguments
+from ards.cli.output import JSON_PARENT, emit
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,14 +37,7 @@ def run(args: argparse.Namespace) -> int:
         runner, url = await serve(app, args.bind, args.port)
         info = {"url": url, "events": n, "duration_s": round(state.rel(state.t_last), 1)}
         info["frames"] = len(frames)
-        if args.json:
-            print(json.dumps(info), flush=True)
-        else:
-            print(
-                f"[view] {n} events, {info['duration_s']} s, {len(frames)} frames: {url}",
-                file=sys.stderr,
-                flush=True,
-            )
+        emit(args, info, f"{n} events, {info['duration_s']} s, {len(frames)} frames: {url}")
         stop = asyncio.Event()
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGTERM, signal.SIGINT):
@@ -73,9 +65,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("view", help="the operator page for a recorded run (LCM log), with a slider")
+    p = sub.add_parser(
+        "view",
+        parents=[JSON_PARENT],
+        help="the operator page for a recorded run (LCM log), with a slider",
+    )
     p.add_argument("log", help="an LCM log (trial.lcmlog of ards up / ards trial)")
     add_server_arguments(p, 0)
     add_run_arguments(p)
-    p.add_argument("--json", action="store_true", help="print the URL and the log's size as JSON")
     p.set_defaults(func=run)

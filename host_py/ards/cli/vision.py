@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit
 from ards.lcm_bus import Bus, add_lcm_arguments
 
 
@@ -32,8 +32,7 @@ def run(args: argparse.Namespace) -> int:
     source, detector = wrap(args, source, detector, clock)
     service = VisionService(bus, source, detector, clock, rate_hz=args.rate)
     stats = run_vision(bus, service, clock=clock, duration_s=args.duration)
-    if args.json:
-        print(json.dumps(stats | {"auth": bus.auth_summary()}))
+    emit(args, stats | {"auth": bus.auth_summary()})
     return 0
 
 
@@ -69,7 +68,9 @@ def wrap(args: argparse.Namespace, source: Any, detector: Any, clock: Any) -> tu
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "vision", help="run the vision service: stereo camera -> DEFLECTION over LCM"
+        "vision",
+        parents=[JSON_PARENT],
+        help="run the vision service: stereo camera -> DEFLECTION over LCM",
     )
     add_lcm_arguments(p)
     p.add_argument("--stereo", required=True, help="stereo camera: shm:NAME or cv:LEFT,RIGHT")
@@ -82,5 +83,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--preview", metavar="JPG", help="write the operator page's stereo preview here")
     p.add_argument("--preview-hz", type=float, default=2.0, help="previews per second")
     p.add_argument("--preview-history", metavar="DIR", help="keep a preview every 2 s here")
-    p.add_argument("--json", action="store_true", help="print frame statistics at the end")
     p.set_defaults(func=run)

@@ -12,8 +12,8 @@ algorithms on, one fixed thread count, batches drawn from a seeded generator).
 from __future__ import annotations
 
 import json
+import logging
 import math
-import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -27,6 +27,8 @@ from ards.completion.dataset import INFO, Sample, read_dataset
 from ards.completion.metrics import band_metrics
 from ards.completion.patches import PatchSpec, extract_patches, to_input
 from ards.completion.rater import INPUT_NAME, OUTPUT_NAME, model_metadata
+
+_log = logging.getLogger(__name__)
 
 
 class TrainError(RuntimeError):
@@ -106,15 +108,11 @@ def _augment(torch: Any, x: Any, gen: Any) -> Any:
     return x.clamp(0.0, 1.0)
 
 
-def _progress_line(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
-
-
 def train(
     data_dir: str | Path,
     out_path: str | Path,
     config: TrainConfig | None = None,
-    log: Callable[[str], None] = _progress_line,
+    log: Callable[[str], None] = _log.info,
 ) -> dict[str, Any]:
     """Train on a dataset directory, export ONNX with its metadata, return a summary (also
     written next to the model as ``<name>.json``)."""

@@ -3,7 +3,7 @@ the recorded frames by time for the slider."""
 
 from __future__ import annotations
 
-import sys
+import logging
 from bisect import bisect_right
 from pathlib import Path
 
@@ -16,6 +16,8 @@ from ards.operator.recorded import (
 )
 from ards.operator.server import Frames
 from ards.operator.state import Limits, OperatorState
+
+log = logging.getLogger(__name__)
 
 
 def load_state(
@@ -33,7 +35,7 @@ def load_state(
         state.on_event(ev.channel, msg, ev.t)
         n += 1
         if progress and n % 50_000 == 0:
-            print(f"[view] {n} events read ({state.rel(ev.t):.0f} s)", file=sys.stderr, flush=True)
+            log.info("%d events read (%.0f s)", n, state.rel(ev.t))
     return state, n
 
 

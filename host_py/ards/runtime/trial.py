@@ -4,14 +4,13 @@ report directory. Used by ``ards trial``, ``ards campaign`` (in worker processes
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from ards.report import write_report
-from ards.runtime.lockstep import LockstepConfig, LockstepTrial, progress_line
+from ards.runtime.lockstep import LockstepConfig, LockstepTrial
 from ards.workflow import WorkflowConfig, load_config
 
 JSON_KEYS = (
@@ -33,13 +32,6 @@ def known_scenarios() -> list[str]:
     from sim_devices.scenarios import SCENARIOS
 
     return list(SCENARIOS)
-
-
-def stderr_progress(prefix: str = "") -> Callable[[LockstepTrial], None]:
-    def show(trial: LockstepTrial) -> None:
-        print(f"{prefix}{progress_line(trial)}", file=sys.stderr, flush=True)
-
-    return show
 
 
 def run_trial(
