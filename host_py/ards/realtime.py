@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import contextlib
+import logging
 import multiprocessing as mp
 import os
-import sys
 import time
 from typing import Any
+
+log = logging.getLogger(__name__)
 
 
 def set_realtime(priority: int, who: str) -> bool:
@@ -19,7 +21,7 @@ def set_realtime(priority: int, who: str) -> bool:
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (OSError, AttributeError) as exc:
-        print(f"{who}: no real-time priority ({exc}); running normally", file=sys.stderr)
+        log.warning("%s: no real-time priority (%s); running normally", who, exc)
         return False
     return True
 
