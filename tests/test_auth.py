@@ -5,6 +5,7 @@ sender and never handed to a handler; the supervisor and the sim arm do not act 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import stat
 import subprocess
@@ -520,11 +521,12 @@ def test_doctor_listening_names_the_senders_and_what_was_refused(
 
 
 def test_insecure_is_on_every_status_line_of_the_sampler(
-    capsys: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
 ) -> None:
     argv = ["sampler", "--source", "sim", "--duration", "0.3", "--lcm-url", "memq://"]
-    assert ards_run([*argv, "--insecure"]) == 0
-    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("sampler:")]
+    with caplog.at_level(logging.INFO, logger="ards.cli.sampler"):
+        assert ards_run([*argv, "--insecure"]) == 0
+    lines = [r.getMessage() for r in caplog.records if r.name == "ards.cli.sampler"]
     assert len(lines) >= 2 and all("INSECURE" in ln for ln in lines), lines
 
 

@@ -232,7 +232,7 @@ def test_detachable_run_ends_done_and_replays_to_the_same_decisions(
 ) -> None:
     run = RigRun(
         udpm_url, suffix, tmp_path / "run", watchdogs["config"], "--scenario", "detachable",
-        world_config=watchdogs["world_config"],
+        "--record-frames", world_config=watchdogs["world_config"],
     )  # fmt: skip
     run.wait("the end of the trial", lambda: run.proc.poll() is not None, 600)
     result = run.finish()
@@ -241,6 +241,8 @@ def test_detachable_run_ends_done_and_replays_to_the_same_decisions(
     assert sup["repeat_drilling_rounds"] == 0
     log = str(tmp_path / "run" / "trial.lcmlog")
     replay_cmd = [sys.executable, "-m", "ards", "replay", log, "--channel-suffix", suffix]
+    # With the frames `ards vision --record` saved: a fresh detector on them gives the logged dD.
+    replay_cmd += ["--frames", str(tmp_path / "run" / "frames")]
     replay = subprocess.run(
         [*replay_cmd, "--config", str(watchdogs["config"]), "--json"],
         capture_output=True,
@@ -250,6 +252,19 @@ def test_detachable_run_ends_done_and_replays_to_the_same_decisions(
     report = json.loads(replay.stdout)
     assert report["same_decisions"], report
     assert report["decisions"] >= 5
+    assert report["detector_frames"] >= 3 and report["detector_state_mismatches"] == 0, report
+    assert report["detector_max_diff_mm"] is not None and report["detector_max_diff_mm"] < 1e-6
+    # The frames `ards vision --record` saved go through a fresh detector to the logged dD.
+    frames = subprocess.run(
+        [*replay_cmd, "--frames", str(tmp_path / "run" / "frames"), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    detector = json.loads(frames.stdout)
+    assert detector["detector_frames"] >= 3, detector
+    assert detector["detector_state_mismatches"] == 0, detector
+    assert detector["detector_max_diff_mm"] is not None and detector["detector_max_diff_mm"] < 1e-6
 
 
 @long_run

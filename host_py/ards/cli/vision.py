@@ -15,6 +15,7 @@ from ards.lcm_bus import Bus, add_lcm_arguments
 def run(args: argparse.Namespace) -> int:
     from ards.cameras import open_stereo
     from ards.rig.vision_process import run_vision
+    from ards.services.frame_record import FrameRecorder
     from ards.services.vision import VisionService
     from ards.vision import DeflectionDetector, StereoCalibration, load_detector_config
 
@@ -30,17 +31,20 @@ def run(args: argparse.Namespace) -> int:
         StereoCalibration.load(args.calib), load_detector_config(args.detector_config)
     )
     source, detector = wrap(args, source, detector, clock)
-    service = VisionService(bus, source, detector, clock, rate_hz=args.rate)
+    recorder = None
+    if args.record:
+        if args.record_every < 1:
+            raise CliError(f"--record-every {args.record_every}: must be >= 1")
+        recorder = FrameRecorder(Path(args.record), args.record_every, Path(args.calib))
+    service = VisionService(bus, source, detector, clock, rate_hz=args.rate, recorder=recorder)
     stats = run_vision(bus, service, clock=clock, duration_s=args.duration)
     emit(args, stats | {"auth": bus.auth_summary()})
     return 0
 
 
 def wrap(args: argparse.Namespace, source: Any, detector: Any, clock: Any) -> tuple[Any, Any]:
-    """The frame recorder (--record) and the operator page's preview (--preview) around the
-    camera and the detector; both see the frames the detector sees."""
-    from ards.rig.vision_process import FrameRecorder
-
+    """The operator page's preview (--preview) around the camera and the detector: it sees the
+    frames the detector sees."""
     if args.preview:
         if args.preview_hz <= 0:
             raise CliError(f"--preview-hz {args.preview_hz}: must be > 0")
@@ -60,9 +64,6 @@ def wrap(args: argparse.Namespace, source: Any, detector: Any, clock: Any) -> tu
                 return frame
 
         source, detector = Seq(), preview
-    if args.record:
-        rec = FrameRecorder(Path(args.record), args.record_every, Path(args.calib))
-        source, detector = rec.wrap_source(source), rec.wrap_detector(detector)
     return source, detector
 
 
@@ -79,7 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=20.0, help="frames per second to process")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--record", metavar="DIR", help="save the baseline and frames for ards replay")
-    p.add_argument("--record-every", type=int, default=20, help="save every N-th frame")
+    p.add_argument("--record-every", type=int, default=20, help="save every N-th processed frame")
     p.add_argument("--preview", metavar="JPG", help="write the operator page's stereo preview here")
     p.add_argument("--preview-hz", type=float, default=2.0, help="previews per second")
     p.add_argument("--preview-history", metavar="DIR", help="keep a preview every 2 s here")

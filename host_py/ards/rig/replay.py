@@ -22,6 +22,7 @@ from typing import Any
 from ards import channels
 from ards.auth import read_log
 from ards.lcm_bus import Bus
+from ards.vision.config import DetectorConfig
 
 INPUTS = (channels.FORCE, channels.DEFLECTION, channels.ARM_STATE, channels.SUPERVISOR_COMMAND)
 ArmCommand = channels.message_class("arm_command_t")
@@ -205,19 +206,25 @@ def replay_detector(
     frames_dir: Path,
     report: ReplayReport,
     calib: Path | None = None,
-    detector_config: Path | None = None,
+    detector_config: Path | DetectorConfig | None = None,
 ) -> None:
-    import cv2
+    """Each recorded frame through a fresh detector, against the latest baseline recorded
+    before it; dD and state compared with the logged DEFLECTION of the same frame counter.
+    ``detector_config``: the run's (a TOML path or the object; default: the shipped one)."""
     import numpy as np
 
+    from ards.services.frame_record import CALIBRATION, recorded_pairs
     from ards.vision import DeflectionDetector, StereoCalibration, load_detector_config
 
-    calib = calib or frames_dir / "mscs.yaml"
-    det = DeflectionDetector(StereoCalibration.load(calib), load_detector_config(detector_config))
-    det.set_baseline(
-        cv2.imread(str(frames_dir / "baseline_left.png")),
-        cv2.imread(str(frames_dir / "baseline_right.png")),
+    frames_dir = Path(frames_dir)
+    if not frames_dir.is_dir():
+        raise FileNotFoundError(f"frames directory {frames_dir} does not exist")
+    config = (
+        detector_config
+        if isinstance(detector_config, DetectorConfig)
+        else load_detector_config(detector_config)
     )
+    det = DeflectionDetector(StereoCalibration.load(calib or frames_dir / CALIBRATION), config)
     dmsg = channels.message_class("deflection_t")
     logged = {}
     for _, ch, data in events:
@@ -225,13 +232,14 @@ def replay_detector(
             m = dmsg.decode(data)
             logged[m.frame_seq] = m
     diffs = []
-    for left_path in sorted(frames_dir.glob("frame_*_left.png")):
-        seq = int(left_path.name.split("_")[1])
-        if seq not in logged:
+    for pair in recorded_pairs(frames_dir):
+        if pair.kind == "baseline":
+            det.set_baseline(*pair.load())
             continue
-        right = cv2.imread(str(left_path).replace("_left", "_right"))
-        r = det.process(cv2.imread(str(left_path)), right)
-        m = logged[seq]
+        if pair.seq not in logged or not det.has_baseline:
+            continue
+        r = det.process(*pair.load())
+        m = logged[pair.seq]
         if np.isfinite(r.d_mean_mm) and np.isfinite(m.d_mean_mm):
             diffs.append(abs(float(r.d_mean_mm) - m.d_mean_mm))
         report.detector_state_mismatches += int(int(r.state) != m.state)

@@ -9,11 +9,9 @@ frozen camera publishes nothing, so the supervisor's DEFLECTION watchdog sees th
 from __future__ import annotations
 
 import logging
-import shutil
 import signal
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 from ards.lcm_bus import Bus
@@ -63,49 +61,3 @@ def run_vision(
     finally:
         signal.signal(signal.SIGTERM, old)
     return vars(service.stats) | {"has_baseline": service.has_baseline}
-
-
-class FrameRecorder:
-    """Saves the baseline pair and every ``every``-th frame as lossless PNG, for ``ards replay``
-    (the detector's results are then recomputed from exactly the pixels it saw)."""
-
-    def __init__(self, out_dir: Path, every: int, calib: Path | None = None) -> None:
-        self.out = out_dir
-        self.out.mkdir(parents=True, exist_ok=True)
-        self.every = max(1, every)
-        self.count = 0
-        if calib is not None:
-            shutil.copy(calib, self.out / "mscs.yaml")
-
-    def _save(self, stem: str, left: Any, right: Any) -> None:
-        import cv2
-
-        cv2.imwrite(str(self.out / f"{stem}_left.png"), left)
-        cv2.imwrite(str(self.out / f"{stem}_right.png"), right)
-
-    def wrap_source(self, source: Any) -> Any:
-        rec = self
-
-        class Recording:
-            def read(self) -> Any:
-                frame = source.read()
-                if frame is not None:
-                    rec.count += 1
-                    if rec.count % rec.every == 0:
-                        rec._save(f"frame_{frame.seq:08d}", frame.left, frame.right)
-                return frame
-
-        return Recording()
-
-    def wrap_detector(self, detector: Any) -> Any:
-        rec = self
-
-        class Recording:
-            def set_baseline(self, left: Any, right: Any) -> None:
-                rec._save("baseline", left, right)
-                detector.set_baseline(left, right)
-
-            def process(self, left: Any, right: Any) -> Any:
-                return detector.process(left, right)
-
-        return Recording()

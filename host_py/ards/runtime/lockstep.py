@@ -109,7 +109,11 @@ class LockstepTrial:
         log_path: str | Path | None = None,
         progress: Callable[[LockstepTrial], None] | None = None,
         world: Any = None,
+        record_frames: str | Path | None = None,
+        record_every: int = 20,
     ) -> None:
+        """``record_frames``: a directory for the vision's baselines and every
+        ``record_every``-th processed frame (``ards replay --frames``)."""
         from sim_devices.world import World  # the runtime builds the sim; the workflow never does
 
         self.cfg = config or WorkflowConfig()
@@ -126,6 +130,7 @@ class LockstepTrial:
         self.log_path = Path(log_path) if log_path else Path(self._tmp.name) / "trial.lcmlog"
         self.recorder = EventLogRecorder(self.bus, self.log_path, self.clock)
         self.sampler = self._make_sampler()
+        self._record = (Path(record_frames), record_every) if record_frames else None
         self.vision = self._make_vision()
         self.rate_fn = self._make_rater()
         self.supervisor = Supervisor(self.bus, self.cfg, self.rate_fn, self.clock)
@@ -188,9 +193,18 @@ class LockstepTrial:
         dcfg = load_detector_config(DEFAULT_CONFIG_PATH)
         dcfg.classifier.threshold_mm = self.cfg.palpation.depth_threshold_mm
         dcfg.path.radius_mm = self.cfg.planner.radius_mm
+        self.detector_config = dcfg
         calib_path = Path(self._tmp.name) / "mscs.yaml"
+        record_dir, record_every = self._record or (None, 20)
         return PipelinedVision(
-            self.bus, self.world, calib_path, dcfg, self.clock, self.rt.vision_latency_s
+            self.bus,
+            self.world,
+            calib_path,
+            dcfg,
+            self.clock,
+            self.rt.vision_latency_s,
+            record_dir=record_dir,
+            record_every=record_every,
         )
 
     def _make_rater(self) -> Callable[[], list[float]]:

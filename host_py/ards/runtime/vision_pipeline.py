@@ -12,15 +12,19 @@ A second process, not a thread: rendering and detecting then never compete with 
 the interpreter lock, and a sparse frame (the exception monitor's) costs the main process only
 its snapshot.
 
-The message carries the frame's capture time and sequence number as the vision service's does
-(``ards.services.vision.to_message``), and VISION_COMMAND capture baseline is obeyed the same
-way: the next frame becomes the initial pair. The worker renders every frame in the order they
-were taken, so the sequence of images (lighting drift, noise) is what one camera would give.
+The rules are the rig's: a ``VisionService`` (``ards.services.vision``) in the main process
+takes VISION_COMMAND, decides what each frame is for (the next frame after capture baseline is
+the initial pair; none is detected before it), keeps the statistics and publishes DEFLECTION;
+only reading the camera and running the detector happen in the worker, which counts its frames
+with the same ``VisionStats``. The worker renders every frame in the order they were taken, so
+the sequence of images (lighting drift, noise) is what one camera would give. With
+``record_dir`` the worker saves the baseline and frames as ``ards vision --record`` does.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing as mp
 from collections import deque
 from collections.abc import Callable
@@ -28,21 +32,26 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
-from ards import channels
 from ards.lcm_bus import Bus
-from ards.services.vision import VisionStats, to_message, vision_command_t
+from ards.services.vision import BASELINE, DETECT, VisionService, VisionStats
 
 log = logging.getLogger(__name__)
 
 
 def _worker(
-    commands: Any, results: Any, world_args: tuple, calib_path: str, detector_config: Any
+    commands: Any,
+    results: Any,
+    world_args: tuple,
+    calib_path: str,
+    detector_config: Any,
+    record: tuple[str, int] | None = None,
 ) -> None:
     """The vision process: a mirror world, its MSCS and a detector; one result per frame. The
     detector runs on a thread of its own, so a frame is rendered while the last is detected."""
     import queue
     import threading
 
+    from ards.services.frame_record import FrameRecorder
     from ards.vision import DeflectionDetector, StereoCalibration
     from sim_devices.faults import FaultSchedule
     from sim_devices.render_mirror import apply
@@ -54,6 +63,9 @@ def _worker(
     camera = world.stereo_camera(fps=20.0)
     camera.write_calibration(calib_path)
     detector = DeflectionDetector(StereoCalibration.load(calib_path), detector_config)
+    recorder = (
+        None if record is None else FrameRecorder(Path(record[0]), record[1], Path(calib_path))
+    )
     frames: queue.Queue[tuple[str, Any] | None] = queue.Queue(maxsize=2)
 
     def detect() -> None:
@@ -63,8 +75,13 @@ def _worker(
                 results.send(None)  # a frozen camera's frame again: nothing to publish
             elif kind == "baseline":
                 detector.set_baseline(frame.left, frame.right)
+                if recorder is not None:
+                    recorder.baseline(frame)
             else:
-                results.send((frame.utime, frame.seq, detector.process(frame.left, frame.right)))
+                result = detector.process(frame.left, frame.right)
+                if recorder is not None:
+                    recorder.processed(frame)
+                results.send((frame.utime, frame.seq, result))
 
     detector_thread = threading.Thread(target=detect, name="detector", daemon=True)
     detector_thread.start()
@@ -96,16 +113,16 @@ class PipelinedVision:
         detector_config: Any,
         clock: Callable[[], float],
         latency_s: float = 0.05,
+        record_dir: Path | None = None,
+        record_every: int = 20,
     ) -> None:
         """Starts the vision process on a mirror of ``world`` (built from its scenario, seed,
-        config and faults); it writes the MSCS calibration to ``calib_path``."""
-        self.bus = bus
+        config and faults); it writes the MSCS calibration to ``calib_path``. The caller paces
+        the frames (``capture``), so the service's own rate limit is off."""
         self.world = world
         self.clock = clock
         self.latency_s = latency_s
-        self.stats = VisionStats()
-        self.has_baseline = False
-        self._want_baseline = False
+        self.service = VisionService(bus, None, None, clock, rate_hz=math.inf)
         self._pending: deque[float] = deque()  # publish times of the frames in the worker
         from sim_devices.render_mirror import Snapshots
 
@@ -114,9 +131,10 @@ class PipelinedVision:
         commands_in, self._commands = ctx.Pipe(duplex=False)
         self._results, results_out = ctx.Pipe(duplex=False)
         world_args = (world.scenario.name, world.seed, world.config, list(world.faults.specs))
+        record = None if record_dir is None else (str(record_dir), record_every)
         self._proc = ctx.Process(
             target=_worker,
-            args=(commands_in, results_out, world_args, str(calib_path), detector_config),
+            args=(commands_in, results_out, world_args, str(calib_path), detector_config, record),
             name="lockstep-vision",
             daemon=True,
         )
@@ -125,23 +143,25 @@ class PipelinedVision:
         results_out.close()
         if not self._results.poll(120.0) or self._results.recv() != "ready":
             raise RuntimeError("the lockstep vision process did not start")
-        bus.subscribe(channels.VISION_COMMAND, self._on_command)
 
-    def _on_command(self, msg: Any) -> None:
-        if msg.command == vision_command_t.COMMAND_CAPTURE_BASELINE:
-            self._want_baseline = True
+    @property
+    def stats(self) -> VisionStats:
+        return self.service.stats
+
+    @property
+    def has_baseline(self) -> bool:
+        return self.service.has_baseline
 
     def capture(self, latency_s: float | None = None) -> bool:
         """Take a frame now and start the detector on it; True if a frame went to the detector.
         Its DEFLECTION goes out ``latency_s`` (default: the constructor's) after the capture."""
-        if self._want_baseline:
+        role = self.service.role_of_next_frame(self.clock())
+        if role == BASELINE:
             self.flush()  # results against the old baseline go out first
             self._commands.send(("baseline", self._snapshots.take(self.world)))
-            self.has_baseline = True
-            self._want_baseline = False
+            self.service.baseline_taken()
             return False
-        if not self.has_baseline:
-            self.stats.no_baseline += 1
+        if role != DETECT:
             return False
         self._commands.send(("frame", self._snapshots.take(self.world)))
         latency = self.latency_s if latency_s is None else latency_s
@@ -164,8 +184,7 @@ class PipelinedVision:
             return
         utime, seq, result = reply
         frame = SimpleNamespace(utime=utime, seq=seq)  # what to_message reads of a frame
-        self.bus.publish(channels.DEFLECTION, to_message(result, frame, int(now * 1e6)))
-        self.stats.frames_processed += 1
+        self.service.publish(result, frame, int(now * 1e6))
 
     def publish_due(self) -> int:
         """Publish every result whose time has come; returns how many."""

@@ -21,6 +21,7 @@ import numpy as np
 
 from ards import channels, validate
 from ards.lcm_bus import Bus
+from ards.services.frame_record import FrameRecorder
 
 log = logging.getLogger(__name__)
 
@@ -85,17 +86,26 @@ def image_digest(frame: StereoFrame) -> bytes:
     return h.digest()
 
 
+BASELINE = "baseline"  # roles of a frame (VisionService.role_of_next_frame)
+DETECT = "detect"
+
+
 class VisionService:
     def __init__(
         self,
         bus: Bus,
-        source: StereoSource,
-        detector: Detector,
+        source: StereoSource | None,
+        detector: Detector | None,
         clock: Callable[[], float],
         rate_hz: float = 20.0,
         stale_after_s: float = 0.5,
+        recorder: FrameRecorder | None = None,
     ) -> None:
+        """``source`` and ``detector`` None: frames are read and detected elsewhere (the
+        lockstep runtime's vision process), which then drives the steps ``step`` is made of.
+        ``recorder``: saves the baselines and processed frames for ``ards replay --frames``."""
         self.bus = bus
+        self.recorder = recorder
         self.source = source
         self.detector = detector
         self.clock = clock
@@ -128,6 +138,7 @@ class VisionService:
 
     def step(self) -> bool:
         """Read one frame; capture the baseline or run the detector on it. True if published."""
+        assert self.source is not None and self.detector is not None
         frame = self.source.read()
         if frame is None:
             return False
@@ -135,23 +146,48 @@ class VisionService:
         if not self.stats.count(frame):
             return False
         self._last_new_frame_t = now
-        if self._want_baseline:
+        role = self.role_of_next_frame(now)
+        if role == BASELINE:
             self.detector.set_baseline(frame.left, frame.right)
-            self.has_baseline = True
-            self._want_baseline = False
-            log.info("baseline captured from frame %d", frame.seq)
+            if self.recorder is not None:
+                self.recorder.baseline(frame)
+            self.baseline_taken(frame.seq)
             return False
+        if role != DETECT:
+            return False
+        result = self.detector.process(frame.left, frame.right)
+        if self.recorder is not None:
+            self.recorder.processed(frame)
+        self.publish(result, frame)
+        return True
+
+    # The steps of ``step`` on their own, for a runtime that renders and detects elsewhere
+    # (the lockstep runtime's vision process) but keeps this service's rules and counters.
+    def role_of_next_frame(self, now: float) -> str | None:
+        """What the next new frame is for: BASELINE (one was asked for), DETECT, or None (no
+        baseline yet, or over the rate: counted in the statistics)."""
+        if self._want_baseline:
+            return BASELINE
         if not self.has_baseline:
             self.stats.no_baseline += 1
-            return False
+            return None
         if self.rate_hz <= 0 or now - self._last_processed_t < 1.0 / self.rate_hz - 1e-9:
             self.stats.frames_skipped += 1
-            return False
+            return None
         self._last_processed_t = now
-        result = self.detector.process(frame.left, frame.right)
-        self.bus.publish(channels.DEFLECTION, to_message(result, frame, self.bus.now_utime()))
+        return DETECT
+
+    def baseline_taken(self, seq: int | None = None) -> None:
+        """The frame given the BASELINE role is now the detector's initial pair."""
+        self.has_baseline = True
+        self._want_baseline = False
+        log.info("baseline captured from frame %s", "?" if seq is None else seq)
+
+    def publish(self, result: Any, frame: StereoFrame, utime: int | None = None) -> None:
+        """One detector result as DEFLECTION (stamped now, or at ``utime``)."""
+        stamp = self.bus.now_utime() if utime is None else utime
+        self.bus.publish(channels.DEFLECTION, to_message(result, frame, stamp))
         self.stats.frames_processed += 1
-        return True
 
 
 _FIELDS = (
