@@ -11,7 +11,8 @@ from sim_devices.mscs import true_depth_rectified
 from sim_devices.scripted import Driver
 from sim_devices.world import World
 
-vision = pytest.importorskip("ards.vision", reason="the C++ vision core (ards._host) is not built")
+pytest.importorskip("ards._host", reason="the C++ vision core (ards._host) is not built")
+import ards.vision as vision
 
 
 @pytest.fixture(scope="module")
