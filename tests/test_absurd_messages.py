@@ -31,6 +31,7 @@ from ards.sampler.factory import SimOptions, build_source
 from ards.services.vision import VisionService
 from ards.workflow import Phase
 from ards.workflow.machine import STOPPED
+from fake_clock import FakeClock
 from hypothesis import HealthCheck, example, given, note, settings
 from hypothesis import strategies as st
 from workflow_fakes import ArmCommand, FakeEgg, FakeRig
@@ -560,22 +561,11 @@ def test_the_supervisor_loop_goes_on_after_its_step_raises() -> None:
 
 
 # --- the sampler -----------------------------------------------------------------------------
-class SimClock:
-    def __init__(self) -> None:
-        self.t = 1000.0
-
-    def __call__(self) -> float:
-        return self.t
-
-    def set(self, t: float) -> None:
-        self.t = max(t, self.t)
-
-
 class SamplerRig:
     """A started sampler on the emulated ADS1115, stepped on a simulated clock over memq://."""
 
     def __init__(self) -> None:
-        self.clock = SimClock()
+        self.clock = FakeClock(1000.0)
         self.bus = Bus("memq://", clock=self.clock)
         self.force: list[Any] = []
         self.status: list[Any] = []
@@ -731,15 +721,15 @@ def vision_commands(draw: st.DrawFn) -> Any:
 @SOME
 @given(vision_commands())
 def test_absurd_vision_commands_never_stop_the_detector(msg: Any) -> None:
-    t = [0.0]
-    bus, svc, got = vision(lambda: t[0])
+    t = FakeClock(0.0)
+    bus, svc, got = vision(t)
     svc._want_baseline = True  # as after the supervisor's capture command
     svc.step()
     bus.publish(channels.VISION_COMMAND, msg)
     bus.drain()
     assert not bus.stats.handler_errors
     for _ in range(4):
-        t[0] += 0.05
+        t.t += 0.05
         svc.step()
     bus.drain()
     assert not bus.stats.handler_errors

@@ -5,20 +5,13 @@ from __future__ import annotations
 import errno
 
 import pytest
+from fake_clock import FakeClock
 from smbus2 import i2c_msg
 
 from sim_devices.ads1115 import CONFIG_RESET, Ads1115Emulator
 from sim_devices.loadcell import LoadCell
 
 ADDR = 0x48
-
-
-class Clock:
-    def __init__(self, t: float = 50.0) -> None:
-        self.t = t
-
-    def __call__(self) -> float:
-        return self.t
 
 
 def reg(chip: Ads1115Emulator, r: int) -> int:
@@ -36,7 +29,7 @@ SINGLE_128 = CONT_128 | 0x0100
 
 
 def test_reset_values_and_big_endian_registers() -> None:
-    chip = Ads1115Emulator(lambda t: 0.0, clock=Clock())
+    chip = Ads1115Emulator(lambda t: 0.0, clock=FakeClock(50.0))
     assert reg(chip, 1) == CONFIG_RESET  # OS reads 1: not converting
     assert reg(chip, 2) == 0x8000 and reg(chip, 3) == 0x7FFF
     write(chip, 2, 0x1234)
@@ -45,7 +38,7 @@ def test_reset_values_and_big_endian_registers() -> None:
 
 @pytest.mark.parametrize("osc_error", [-0.1, -0.03, 0.0, 0.05, 0.1])
 def test_continuous_rate_follows_the_oscillator(osc_error: float) -> None:
-    clk = Clock()
+    clk = FakeClock(50.0)
     chip = Ads1115Emulator(lambda t: 0.5, clock=clk, osc_error=osc_error)
     write(chip, 1, CONT_128)
     clk.t += 10.0
@@ -55,7 +48,7 @@ def test_continuous_rate_follows_the_oscillator(osc_error: float) -> None:
 
 
 def test_value_pga_and_saturation() -> None:
-    clk = Clock()
+    clk = FakeClock(50.0)
     volts = {"v": 1.0}
     chip = Ads1115Emulator(lambda t: volts["v"], clock=clk)
     write(chip, 1, CONT_128)
@@ -74,7 +67,7 @@ def test_value_pga_and_saturation() -> None:
 
 
 def test_only_the_wired_mux_sees_the_input() -> None:
-    clk = Clock()
+    clk = FakeClock(50.0)
     chip = Ads1115Emulator(lambda t: 1.0, clock=clk, wired_mux="AIN2")
     write(chip, 1, CONT_128)  # AIN0-AIN1
     clk.t += 0.01
@@ -85,7 +78,7 @@ def test_only_the_wired_mux_sees_the_input() -> None:
 
 
 def test_conversion_samples_the_middle_of_its_window() -> None:
-    clk = Clock(0.0)
+    clk = FakeClock(0.0)
     chip = Ads1115Emulator(lambda t: t, clock=clk)  # a 1 V/s ramp
     write(chip, 1, CONT_128)
     clk.t = 1.0 / 128 + 1e-6  # the first conversion just finished
@@ -94,7 +87,7 @@ def test_conversion_samples_the_middle_of_its_window() -> None:
 
 
 def test_single_shot_os_bit() -> None:
-    clk = Clock()
+    clk = FakeClock(50.0)
     chip = Ads1115Emulator(lambda t: 1.0, clock=clk, osc_error=0.05)
     write(chip, 1, SINGLE_128 | 0x8000)  # start one conversion
     assert not reg(chip, 1) & 0x8000  # converting
@@ -108,7 +101,7 @@ def test_single_shot_os_bit() -> None:
 
 
 def test_rdy_edges_only_when_programmed_as_conversion_ready() -> None:
-    clk = Clock()
+    clk = FakeClock(50.0)
     chip = Ads1115Emulator(lambda t: 0.1, clock=clk)
     write(chip, 1, CONT_128)
     clk.t += 0.1
@@ -127,7 +120,7 @@ def test_rdy_edges_only_when_programmed_as_conversion_ready() -> None:
 
 
 def test_i2c_rdwr_and_general_call_reset() -> None:
-    clk = Clock()
+    clk = FakeClock(50.0)
     chip = Ads1115Emulator(lambda t: 1.0, clock=clk)
     chip.i2c_rdwr(i2c_msg.write(ADDR, [1, CONT_128 >> 8, CONT_128 & 0xFF]))
     clk.t += 0.01
@@ -149,13 +142,13 @@ def test_i2c_rdwr_and_general_call_reset() -> None:
 )  # fmt: skip
 def test_only_block_calls_exist(call: str) -> None:
     """A source that talked to the chip through SMBus byte or word calls fails here."""
-    chip = Ads1115Emulator(lambda t: 1.0, clock=Clock())
+    chip = Ads1115Emulator(lambda t: 1.0, clock=FakeClock(50.0))
     with pytest.raises(AttributeError):
         getattr(chip, call)(0x00, 0x06)
 
 
 def test_nack_fault_raises_oserror_and_conversions_go_on() -> None:
-    clk = Clock()
+    clk = FakeClock(50.0)
     chip = Ads1115Emulator(lambda t: 1.0, clock=clk)
     write(chip, 1, CONT_128)
     chip.inject("nack", at=clk.t + 0.1, duration=0.2)
@@ -171,7 +164,7 @@ def test_nack_fault_raises_oserror_and_conversions_go_on() -> None:
 
 
 def test_stuck_lockup_and_reset_faults() -> None:
-    clk = Clock()
+    clk = FakeClock(50.0)
     volts = {"v": 1.0}
     chip = Ads1115Emulator(lambda t: volts["v"], clock=clk)
     write(chip, 1, CONT_128)
@@ -202,7 +195,7 @@ def test_stuck_lockup_and_reset_faults() -> None:
 
 
 def test_stats_tell_missed_from_duplicated() -> None:
-    clk = Clock()
+    clk = FakeClock(50.0)
     chip = Ads1115Emulator(lambda t: 1.0, clock=clk)
     write(chip, 1, CONT_128)
     for dt in (0.008, 0.008, 0.02, 0.001, 0.008):

@@ -13,6 +13,7 @@ import pytest
 from ards import channels
 from ards.auth import Authenticator, write_key_file
 from ards.lcm_bus import Bus
+from fake_clock import FakeClock
 
 from sim_devices.arm import (
     FAULT_COMMAND_TIMEOUT,
@@ -29,15 +30,7 @@ from sim_devices.arm import (
 from sim_devices.params import ArmConfig
 
 
-class Clock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
-
-
-def run(arm: SimArm, clock: Clock, seconds: float, dt: float = 0.01) -> list[tuple]:
+def run(arm: SimArm, clock: FakeClock, seconds: float, dt: float = 0.01) -> list[tuple]:
     trace = []
     for _ in range(round(seconds / dt)):
         clock.t += dt
@@ -47,7 +40,7 @@ def run(arm: SimArm, clock: Clock, seconds: float, dt: float = 0.01) -> list[tup
 
 
 def test_move_to_respects_speed_and_acceleration_and_arrives() -> None:
-    clock = Clock()
+    clock = FakeClock(0.0)
     arm = SimArm(ArmConfig(), clock)
     arm.on_command(make_command(MODE_MOVE_TO, seq=1, target=(6.0, -2.0, 1.0), max_speed=4.0))
     tr = np.array(run(arm, clock, 4.0))
@@ -63,7 +56,7 @@ def test_move_to_respects_speed_and_acceleration_and_arrives() -> None:
 
 
 def test_commands_take_effect_after_the_latency() -> None:
-    clock = Clock()
+    clock = FakeClock(0.0)
     cfg = ArmConfig(latency_s=0.03, latency_jitter_s=0.0)
     arm = SimArm(cfg, clock)
     z0 = arm.tip()[2]
@@ -75,7 +68,7 @@ def test_commands_take_effect_after_the_latency() -> None:
 
 
 def test_workspace_refusal_sets_fault_and_next_valid_command_clears_it() -> None:
-    clock = Clock()
+    clock = FakeClock(0.0)
     arm = SimArm(ArmConfig(), clock)
     start = arm.tip()
     arm.on_command(make_command(MODE_MOVE_TO, seq=1, target=(0.0, 0.0, -10.0)))
@@ -95,7 +88,7 @@ def test_workspace_refusal_sets_fault_and_next_valid_command_clears_it() -> None
 
 
 def test_velocity_mode_needs_refreshing() -> None:
-    clock = Clock()
+    clock = FakeClock(0.0)
     arm = SimArm(ArmConfig(velocity_timeout_s=0.5), clock)
     arm.on_command(make_command(MODE_VELOCITY, seq=1, velocity=(0.5, 0, 0), max_speed=1.0))
     run(arm, clock, 0.4)
@@ -107,7 +100,7 @@ def test_velocity_mode_needs_refreshing() -> None:
 
 
 def test_drive_fault_brakes_and_ignores_commands_until_cleared() -> None:
-    clock = Clock()
+    clock = FakeClock(0.0)
     arm = SimArm(ArmConfig(), clock)
     arm.on_command(make_command(MODE_MOVE_TO, seq=1, target=(5.0, 0.0, 5.0), spindle=True))
     run(arm, clock, 0.3)
@@ -124,7 +117,7 @@ def test_drive_fault_brakes_and_ignores_commands_until_cleared() -> None:
 
 
 def test_retract_stops_then_goes_straight_up() -> None:
-    clock = Clock()
+    clock = FakeClock(0.0)
     arm = SimArm(ArmConfig(), clock)
     arm.on_command(make_command(MODE_MOVE_TO, seq=1, target=(3.0, 0.0, 0.0)))
     run(arm, clock, 3.0)

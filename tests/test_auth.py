@@ -21,19 +21,12 @@ from ards.auth import Authenticator, AuthError, load_key_file, read_log, write_k
 from ards.cli import run as ards_run
 from ards.lcm_bus import Bus
 from ards.workflow import Phase
+from fake_clock import FakeClock
 from workflow_fakes import FakeEgg, FakeRig
 
 PROTECTED = sorted(c.name for c in channels.registry().values() if c.authenticated)
 SupervisorCommand = channels.message_class("supervisor_command_t")
 SamplerCommand = channels.message_class("sampler_command_t")
-
-
-class Clock:
-    def __init__(self, t: float = 1000.0) -> None:
-        self.t = t
-
-    def __call__(self) -> float:
-        return self.t
 
 
 def test_the_registry_marks_the_safety_relevant_streams() -> None:
@@ -114,7 +107,7 @@ def test_keygen_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_the_envelope_is_signed_t_as_lcm_gen_encodes_it() -> None:
-    a = Authenticator.ephemeral(clock=Clock(12.5))
+    a = Authenticator.ephemeral(clock=FakeClock(12.5))
     payload = channels.channel(channels.FORCE).msg_class().encode()
     data = a.sign("FORCE_x", payload)
     env = auth.Signed.decode(data)
@@ -127,14 +120,14 @@ def test_the_envelope_is_signed_t_as_lcm_gen_encodes_it() -> None:
 # ---- every protected channel refuses what it must ----------------------------------------------
 
 
-def _inject_all(bus: Bus, channel: str, clock: Clock) -> dict[str, bytes]:
+def _inject_all(bus: Bus, channel: str, clock: FakeClock) -> dict[str, bytes]:
     """One genuine message and one of each kind of bad one, as raw packets on the channel."""
     full = bus.full_name(channel)
     payload = channels.channel(channel).msg_class().encode()
     genuine = bus.auth.sign(full, payload)
     tampered = bytearray(bus.auth.sign(full, payload))
     tampered[auth.PAYLOAD_START + 8] ^= 0x40  # a byte of the message itself
-    old = Authenticator(bus.auth.key, clock=Clock(clock.t - 10.0))  # an old log's message
+    old = Authenticator(bus.auth.key, clock=FakeClock(clock.t - 10.0))  # an old log's message
     return {
         "genuine": genuine,
         "untagged": payload,
@@ -149,7 +142,7 @@ def _inject_all(bus: Bus, channel: str, clock: Clock) -> dict[str, bytes]:
 
 @pytest.mark.parametrize("channel", PROTECTED)
 def test_forged_tampered_replayed_stale_untagged_are_refused_and_counted(channel: str) -> None:
-    clock = Clock()
+    clock = FakeClock(1000.0)
     bus = Bus("memq://", "_a", clock=clock)
     got: list[object] = []
     bus.subscribe(channel, got.append)
@@ -192,7 +185,7 @@ def test_a_second_subscription_is_not_mistaken_for_a_replay() -> None:
 
 
 def test_reordered_messages_are_refused_and_a_restarted_sender_is_taken() -> None:
-    clock = Clock()
+    clock = FakeClock(1000.0)
     bus = Bus("memq://", "", clock=clock)
     got: list[int] = []
     bus.subscribe(channels.FORCE, lambda m: got.append(m.seq))
@@ -217,7 +210,7 @@ def test_reordered_messages_are_refused_and_a_restarted_sender_is_taken() -> Non
 def test_the_window_follows_the_bus_clock_on_memq() -> None:
     """The lockstep runtime's clock is simulated: its own messages are fresh on it however far
     simulated time is from the wall clock."""
-    clock = Clock(5.0)
+    clock = FakeClock(5.0)
     bus = Bus("memq://", "", clock=clock)
     got: list[object] = []
     bus.subscribe(channels.FORCE, got.append)
@@ -350,7 +343,7 @@ def test_the_sampler_ignores_a_refused_stop_and_reports_it() -> None:
     from ards.sampler.core import Sampler
     from ards.sampler.factory import SimOptions, build_source
 
-    clock = Clock(0.0)
+    clock = FakeClock(0.0)
     bus = Bus("memq://", "", clock=clock)
     source, _ = build_source(SamplerConfig(source="sim"), clock, SimOptions())
     sampler = Sampler(source, bus, SamplerConfig(source="sim"), clock=clock)
@@ -375,7 +368,10 @@ def test_logs_unwrap_and_another_rigs_messages_are_left_out(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     path = tmp_path / "two.lcmlog"
-    ours, theirs = Authenticator.ephemeral(clock=Clock()), Authenticator.ephemeral(clock=Clock())
+    ours, theirs = (
+        Authenticator.ephemeral(clock=FakeClock(1000.0)),
+        Authenticator.ephemeral(clock=FakeClock(1000.0)),
+    )
     force = channels.channel(channels.FORCE).msg_class()
     log = lcm.EventLog(str(path), "w", overwrite=True)
     for i, who in enumerate((ours, theirs, ours)):
@@ -462,13 +458,13 @@ def test_the_sampler_process_refuses_forged_replayed_and_plain_commands(
 def test_the_health_line_shows_refusals_and_insecure_mode() -> None:
     from ards.rig.health import HealthMonitor
 
-    bus = Bus("memq://", "", clock=Clock())
-    health = HealthMonitor(bus, Clock())
+    bus = Bus("memq://", "", clock=FakeClock(1000.0))
+    health = HealthMonitor(bus, FakeClock(1000.0))
     assert health.line().endswith("auth on")
     bus.lc.publish("ARM_COMMAND", channels.channel(channels.ARM_COMMAND).msg_class().encode())
     bus.drain()
     assert "REFUSED ARM_COMMAND: untagged 1" in health.line()
-    insecure = HealthMonitor(Bus("memq://", "", auth=Authenticator.insecure()), Clock())
+    insecure = HealthMonitor(Bus("memq://", "", auth=Authenticator.insecure()), FakeClock(1000.0))
     assert "INSECURE" in insecure.line()
 
 

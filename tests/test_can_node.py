@@ -13,6 +13,7 @@ from ards import channels, proto
 from ards.lcm_bus import Bus
 from ards.sampler import CanSource, Sampler, SamplerConfig
 from ards.sampler.source import STATE_DEGRADED, STATE_FAULT, STATE_RUNNING
+from fake_clock import FakeClock
 
 from sim_devices.can_node import CanSensorNode, load_firmware
 from sim_devices.force_waveform import staircase_force_n
@@ -21,20 +22,9 @@ from sim_devices.loadcell import LoadCell
 LSB_N = 4.096 / 32768 / 0.5
 
 
-class Clock:
-    def __init__(self, t: float = 2000.0) -> None:
-        self.t = t
-
-    def __call__(self) -> float:
-        return self.t
-
-    def set(self, t: float) -> None:
-        self.t = max(self.t, t)
-
-
 class CanRig:
     def __init__(self, clock_error: float = 0.0, node_id: int = 1) -> None:
-        self.clock = Clock()
+        self.clock = FakeClock(2000.0)
         channel = f"can_{uuid.uuid4().hex[:8]}"
         self.node_bus = can.Bus(interface="virtual", channel=channel)
         self.host_bus = can.Bus(interface="virtual", channel=channel)
@@ -127,7 +117,7 @@ def test_adc_errors_on_the_node(rig: CanRig) -> None:
 
 
 def test_version_mismatch_is_a_fault_and_no_sample_is_taken() -> None:
-    clock = Clock()
+    clock = FakeClock(2000.0)
     channel = f"can_{uuid.uuid4().hex[:8]}"
     node_bus = can.Bus(interface="virtual", channel=channel)
     host_bus = can.Bus(interface="virtual", channel=channel)
@@ -200,7 +190,7 @@ def test_set_rate_reaches_the_node(rig: CanRig) -> None:
 
 def test_two_nodes_in_one_process_do_not_share_state() -> None:
     lib = load_firmware()
-    clock = Clock()
+    clock = FakeClock(2000.0)
     channel = f"can_{uuid.uuid4().hex[:8]}"
     buses = [can.Bus(interface="virtual", channel=channel) for _ in range(3)]
     a = CanSensorNode(buses[0], lambda t: 0.1, clock, node_id=1, rate=100, lib=lib)
@@ -229,7 +219,7 @@ def test_two_nodes_in_one_process_do_not_share_state() -> None:
 
 
 def test_bus_errors_are_counted_and_the_bus_reopened() -> None:
-    clock = Clock()
+    clock = FakeClock(2000.0)
     channel = f"can_{uuid.uuid4().hex[:8]}"
     node_bus = can.Bus(interface="virtual", channel=channel)
     node = CanSensorNode(node_bus, LoadCell(staircase_force_n).volts, clock)

@@ -13,6 +13,7 @@ from ards import channels
 from ards.lcm_bus import Bus
 from ards.rig.health import HealthMonitor
 from ards.rig.launcher import Launcher, ProcSpec
+from fake_clock import FakeClock
 
 PY = sys.executable
 
@@ -86,19 +87,19 @@ def test_a_gate_holds_a_process_back_until_ready(tmp_path: Path) -> None:
 
 
 def test_health_rates_and_steady_streams() -> None:
-    t = [0.0]
-    bus = Bus("memq://", clock=lambda: t[0])
-    health = HealthMonitor(bus, lambda: t[0], window_s=1.0)
+    t = FakeClock(0.0)
+    bus = Bus("memq://", clock=t)
+    health = HealthMonitor(bus, t, window_s=1.0)
     force = channels.message_class("force_sample_t")()
     arm = channels.message_class("arm_state_t")()
     for i in range(256):  # 2 s of FORCE at 128 Hz, ARM_STATE at 100 Hz
-        t[0] = i / 128
+        t.t = i / 128
         bus.publish(channels.FORCE, force)
         if i % 128 < 100:
             bus.publish(channels.ARM_STATE, arm)
         bus.drain()
     assert health.rate_hz(channels.FORCE) == pytest.approx(128, abs=2)
     assert health.streams_steady()
-    t[0] += 2.0  # silence
+    t.t += 2.0  # silence
     assert health.rate_hz(channels.FORCE) == 0 and not health.streams_steady()
     assert "force" in health.line() and "workflow: waiting" in health.line()

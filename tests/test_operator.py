@@ -15,6 +15,7 @@ from ards import channels
 from ards.lcm_bus import Bus
 from ards.operator.state import Limits, OperatorState
 from ards.workflow.config import WorkflowConfig
+from fake_clock import FakeClock
 
 pytest.importorskip("aiohttp", reason="aiohttp (the host extra) is not installed")
 
@@ -333,14 +334,14 @@ def test_preview_detector_writes_now_and_then_and_passes_every_result(tmp_path: 
                 crop=(0, 0, 80, 60), inner_mask=inner if masks else None, outer_mask=None
             )
 
-    now = [0.0]
+    now = FakeClock(0.0)
     pd = PreviewDetector(
-        FakeDetector(), tmp_path / "p.jpg", lambda: now[0], every_s=0.5,
+        FakeDetector(), tmp_path / "p.jpg", now, every_s=0.5,
         history_dir=tmp_path / "hist", history_every_s=1.0,
     )  # fmt: skip
     img = np.full((60, 80, 3), 128, np.uint8)
     for i in range(20):  # 2 s at 10 frames per second
-        now[0] = i / 10
+        now.t = i / 10
         pd.frame_seq = 100 + i
         assert pd.process(img, img).crop == (0, 0, 80, 60)
         pd.flush()

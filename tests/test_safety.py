@@ -13,7 +13,8 @@ from ards.workflow import Phase
 from ards.workflow.arm import ArmLink, FloorViolation
 from ards.workflow.config import SafetyConfig
 from ards.workflow.safety import SafetyMonitor
-from workflow_fakes import ArmCommand, FakeClock, FakeEgg, FakeRig
+from fake_clock import FakeClock
+from workflow_fakes import ArmCommand, FakeEgg, FakeRig
 
 SupervisorCommand = message_class("supervisor_command_t")
 Force = message_class("force_sample_t")
@@ -151,7 +152,7 @@ def test_a_target_below_the_floor_is_refused_and_never_sent() -> None:
 
 
 def test_arm_link_guard() -> None:
-    clock = FakeClock()
+    clock = FakeClock(100.0)
     bus = Bus("memq://", "", clock=clock)
     sent = []
     bus.subscribe(channels.ARM_COMMAND, sent.append)

@@ -14,29 +14,18 @@ from ards.lcm_bus import Bus
 from ards.sampler import Ads1115Source, Sampler, SamplerConfig
 from ards.sampler.factory import SimOptions, build_source, parse_faults
 from ards.sampler.source import STATE_DEGRADED, STATE_FAULT, STATE_RUNNING, STATE_STOPPED
+from fake_clock import FakeClock
 
 from sim_devices.force_waveform import staircase_force_n, step_boundaries
 
 LSB_N = 4.096 / 32768 / 0.5  # one ADC count in newtons at the default gain and sensitivity
 
 
-class Clock:
-    def __init__(self, t: float = 1000.0) -> None:
-        self.t = t
-
-    def __call__(self) -> float:
-        return self.t
-
-    def set(self, t: float) -> None:
-        assert t >= self.t, "time goes forward"
-        self.t = t
-
-
 class Rig:
     """Sampler + emulated chip + an LCM memq bus, all on one simulated clock."""
 
     def __init__(self, config: SamplerConfig | None = None, **sim: Any) -> None:
-        self.clock = Clock()
+        self.clock = FakeClock(1000.0, strict=True)
         self.config = config or SamplerConfig(source="sim")
         self.bus = Bus("memq://", clock=self.clock)
         self.force: list[Any] = []
@@ -269,7 +258,7 @@ def test_absent_chip_is_a_fault_not_a_crash() -> None:
 
         read_i2c_block_data = i2c_rdwr = write_i2c_block_data
 
-    clk = Clock()
+    clk = FakeClock(1000.0, strict=True)
     src = Ads1115Source(NoChip(), ready="poll", clock=clk)
     bus = Bus("memq://", clock=clk)
     sampler = Sampler(src, bus, SamplerConfig(), clock=clk)
@@ -306,7 +295,7 @@ class ScheduledSource:
     nominal_rate_hz = 100.0
     errors = 0
 
-    def __init__(self, clock: Clock, late: dict[int, float], busy: dict[int, float]) -> None:
+    def __init__(self, clock: FakeClock, late: dict[int, float], busy: dict[int, float]) -> None:
         self.clock, self.late, self.busy = clock, late, busy
         self.t0 = clock.t
         self.served = 0  # events up to this one are served
@@ -358,7 +347,7 @@ class ScheduledSource:
 def test_stall_monitor_measures_how_long_an_event_can_wait(
     late: dict[int, float], busy: dict[int, float], max_ms: float, events: int
 ) -> None:
-    clk = Clock()
+    clk = FakeClock(1000.0, strict=True)
     src = ScheduledSource(clk, late, busy)
     sampler = Sampler(src, Bus("memq://", clock=clk), SamplerConfig(source="sim"), clock=clk)
     sampler.run(0.2)

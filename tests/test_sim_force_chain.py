@@ -14,6 +14,7 @@ from ards.sampler.ads1115 import Ads1115Source
 from ards.sampler.can_source import CanSource
 from ards.sampler.config import SamplerConfig
 from ards.sampler.core import Sampler
+from fake_clock import FakeClock
 
 from sim_devices import scorer
 from sim_devices.ads1115 import Ads1115Emulator
@@ -23,18 +24,7 @@ from sim_devices.scripted import Driver
 from sim_devices.world import World
 
 
-class Clock:
-    def __init__(self, t: float = 0.0) -> None:
-        self.t = t
-
-    def __call__(self) -> float:
-        return self.t
-
-    def set(self, t: float) -> None:
-        self.t = max(self.t, t)
-
-
-def _run(world: World, clock: Clock, sampler: Sampler, bus: Bus, seconds: float, node=None):
+def _run(world: World, clock: FakeClock, sampler: Sampler, bus: Bus, seconds: float, node=None):
     t_end = clock.t + seconds
     while clock.t < t_end - 1e-9:
         t1 = clock.t + 0.01
@@ -57,7 +47,7 @@ def _press(world: World, depth_mm: float) -> None:
 def test_sampler_reads_the_contact_force_through_the_ads1115() -> None:
     world = World("fresh", 21)
     world.step(0.01)
-    clock = Clock(world.t)
+    clock = FakeClock(world.t)
     bus = Bus("memq://", clock=clock)
     got = []
     bus.subscribe(channels.FORCE, got.append)
@@ -94,7 +84,7 @@ def test_sampler_reads_the_contact_force_through_the_ads1115() -> None:
 def test_sampler_reads_the_contact_force_through_the_can_node() -> None:
     world = World("fresh", 22)
     world.step(0.01)
-    clock = Clock(world.t)
+    clock = FakeClock(world.t)
     channel = f"sim_{uuid.uuid4().hex[:8]}"
     node_bus = can.Bus(interface="virtual", channel=channel)
     host_bus = can.Bus(interface="virtual", channel=channel)

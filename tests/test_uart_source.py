@@ -16,6 +16,7 @@ from ards.lcm_bus import Bus
 from ards.sampler import Sampler, SamplerConfig
 from ards.sampler.source import STATE_FAULT, STATE_RUNNING
 from ards.sampler.uart_source import UartSource
+from fake_clock import FakeClock
 
 from sim_devices.can_node import CanSensorNode
 from sim_devices.force_waveform import staircase_force_n
@@ -25,20 +26,9 @@ from sim_devices.uart_bus import UartStreamBus
 pytest.importorskip("serial")
 
 
-class Clock:
-    def __init__(self, t: float = 1000.0) -> None:
-        self.t = t
-
-    def __call__(self) -> float:
-        return self.t
-
-    def set(self, t: float) -> None:
-        self.t = max(self.t, t)
-
-
 class UartRig:
     def __init__(self, with_node: bool = True) -> None:
-        self.clock = Clock()
+        self.clock = FakeClock(1000.0)
         self.master, self.slave = os.openpty()
         self.bus = UartStreamBus(self.master)
         self.node = (

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from ards import channels
 from ards.lcm_bus import Bus
 from ards.services.vision import VisionService
+from fake_clock import FakeClock
 
 
 @dataclass
@@ -55,10 +56,10 @@ class FakeDetector:
 
 
 def make(rate_hz: float = 20.0):
-    t = [0.0]
-    bus = Bus("memq://", clock=lambda: t[0])
+    t = FakeClock(0.0)
+    bus = Bus("memq://", clock=t)
     src, det = FakeSource(), FakeDetector()
-    svc = VisionService(bus, src, det, clock=lambda: t[0], rate_hz=rate_hz)
+    svc = VisionService(bus, src, det, clock=t, rate_hz=rate_hz)
     got: list[object] = []
     bus.subscribe(channels.DEFLECTION, got.append)
     return t, bus, src, det, svc, got
@@ -72,11 +73,11 @@ def test_baseline_then_detection_with_frame_fields() -> None:
     cmd.command = cmd.COMMAND_CAPTURE_BASELINE
     bus.publish(channels.VISION_COMMAND, cmd)
     bus.drain()
-    t[0] = 0.05
+    t.t = 0.05
     assert not svc.step()  # frame 2 becomes the baseline
     assert det.baseline == ("L2", "R2")
     src.seqs = [3]
-    t[0] = 0.10
+    t.t = 0.10
     assert svc.step()
     bus.drain()
     assert len(got) == 1
@@ -93,11 +94,11 @@ def test_rate_limit_drops_and_stale_frames() -> None:
     times = [0.0, 0.1, 0.2, 0.6]
     published = []
     for now in times:
-        t[0] = now
+        t.t = now
         published.append(svc.step())
     assert published == [True, False, False, True]
     assert svc.stats.frames_skipped == 1  # frame 2 came too soon for 2 Hz
     assert svc.stats.frames_stale == 1  # frame 2 again
     assert svc.stats.frames_dropped == 2  # 3 and 4 never came
-    t[0] = 2.0
+    t.t = 2.0
     assert svc.camera_stale

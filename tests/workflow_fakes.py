@@ -17,6 +17,7 @@ from ards.channels import message_class
 from ards.lcm_bus import Bus
 from ards.workflow import Supervisor, WorkflowConfig
 from ards.workflow.config import load_config
+from fake_clock import FakeClock
 
 ArmCommand = message_class("arm_command_t")
 ArmState = message_class("arm_state_t")
@@ -25,14 +26,6 @@ Deflection = message_class("deflection_t")
 VisionCommand = message_class("vision_command_t")
 
 BINS = 720
-
-
-class FakeClock:
-    def __init__(self, t: float = 100.0) -> None:
-        self.t = t
-
-    def __call__(self) -> float:
-        return self.t
 
 
 @dataclass
@@ -191,7 +184,7 @@ class FakeRig:
         """``force_burst_s``: FORCE samples are held and delivered together every so often, a
         tenth of a millisecond apart (a loaded host catching up), stamped with their sample
         times; ``force_noise_sd``: the load cell's noise, N."""
-        self.clock = FakeClock()
+        self.clock = FakeClock(100.0)
         self.bus = Bus("memq://", "", clock=self.clock)
         self.cfg = cfg or fast_config()
         self.egg = egg or FakeEgg()
