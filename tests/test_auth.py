@@ -537,7 +537,7 @@ def test_the_vision_service_takes_no_baseline_on_a_refused_command() -> None:
     bus.drain()
     src.seqs = [1, 2]
     for now in (0.0, 0.05):
-        t[0] = now
+        t.t = now
         svc.step()
     assert det.baseline is None and not svc.has_baseline
     assert bus.stats.refused_total() == 3
