@@ -68,7 +68,10 @@ def test_the_recorder_saves_every_nth_processed_frame_by_its_counter(tmp_path: P
             self.seq, self.left, self.right = seq, np.full((4, 4, 3), seq, np.uint8), None
             self.right = self.left.copy()
 
-    rec = FrameRecorder(tmp_path, every=3)
+    config = tmp_path / "mine.toml"
+    config.write_text("[classifier]\nthreshold_mm = 0.2\n")
+    rec = FrameRecorder(tmp_path, every=3, detector_config=config)
+    assert (tmp_path / "detector.toml").read_text() == config.read_text()  # replay's default
     rec.baseline(Frame(5))
     for seq in range(6, 16):
         rec.processed(Frame(seq))

@@ -209,6 +209,8 @@ def rig_specs(path: str, run_dir: Path, args: argparse.Namespace) -> tuple[list,
     )
     if cfg.vision.detector_config:
         vision += ["--detector-config", cfg.vision.detector_config]
+    if args.record_frames:
+        vision += ["--record", str(run_dir / "frames")]
     sup = ards_argv(
         "supervisor",
         *lcm,
@@ -364,7 +366,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--record-frames",
         action="store_true",
-        help="save stereo frames for `ards replay --frames` (--sim)",
+        help="save stereo frames (run dir's frames/) for `ards replay --frames`",
     )
     p.add_argument("--operator-bind", help="operator page's address (default 127.0.0.1 / rig.toml)")
     p.add_argument(

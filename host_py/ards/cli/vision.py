@@ -35,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
     if args.record:
         if args.record_every < 1:
             raise CliError(f"--record-every {args.record_every}: must be >= 1")
-        recorder = FrameRecorder(Path(args.record), args.record_every, Path(args.calib))
+        config = Path(args.detector_config) if args.detector_config else None
+        recorder = FrameRecorder(Path(args.record), args.record_every, Path(args.calib), config)
     service = VisionService(bus, source, detector, clock, rate_hz=args.rate, recorder=recorder)
     stats = run_vision(bus, service, clock=clock, duration_s=args.duration)
     emit(args, stats | {"auth": bus.auth_summary()})

@@ -210,15 +210,18 @@ def replay_detector(
 ) -> None:
     """Each recorded frame through a fresh detector, against the latest baseline recorded
     before it; dD and state compared with the logged DEFLECTION of the same frame counter.
-    ``detector_config``: the run's (a TOML path or the object; default: the shipped one)."""
+    ``detector_config``: the run's (a TOML path or the object; default: the directory's
+    ``detector.toml`` if it has one, else the shipped one)."""
     import numpy as np
 
-    from ards.services.frame_record import CALIBRATION, recorded_pairs
+    from ards.services.frame_record import CALIBRATION, DETECTOR_CONFIG, recorded_pairs
     from ards.vision import DeflectionDetector, StereoCalibration, load_detector_config
 
     frames_dir = Path(frames_dir)
     if not frames_dir.is_dir():
         raise FileNotFoundError(f"frames directory {frames_dir} does not exist")
+    if detector_config is None and (frames_dir / DETECTOR_CONFIG).is_file():
+        detector_config = frames_dir / DETECTOR_CONFIG  # the one the run used
     config = (
         detector_config
         if isinstance(detector_config, DetectorConfig)

@@ -3,7 +3,8 @@ a lockstep trial's ``record_dir``): its one writer and its one reader.
 
 Layout (lossless PNG, so a replayed detector sees exactly the pixels the live one saw):
 
-* ``mscs.yaml``: the stereo calibration the detector used;
+* ``mscs.yaml``: the stereo calibration the detector used; ``detector.toml``: its configuration
+  when it came from a file (a replay uses it unless told another);
 * ``baseline_<seq:08d>_{left,right}.png``: every initial pair, named by its camera frame
   counter (a second capture baseline starts a new reference);
 * ``frame_<seq:08d>_{left,right}.png``: every ``every``-th frame the detector processed.
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 CALIBRATION = "mscs.yaml"
+DETECTOR_CONFIG = "detector.toml"
 _PAIR = re.compile(r"(baseline|frame)_(\d+)_left\.png$")
 
 
@@ -30,7 +32,13 @@ class FrameRecorder:
     frames it gave the detector (``ards.services.vision.VisionService(recorder=...)``; the
     lockstep runtime's vision process does the same)."""
 
-    def __init__(self, out_dir: Path, every: int = 20, calib: Path | None = None) -> None:
+    def __init__(
+        self,
+        out_dir: Path,
+        every: int = 20,
+        calib: Path | None = None,
+        detector_config: Path | None = None,
+    ) -> None:
         if every < 1:
             raise ValueError(f"record every {every} frames: must be >= 1")
         self.out = Path(out_dir)
@@ -40,6 +48,8 @@ class FrameRecorder:
         self.saved = 0
         if calib is not None:
             shutil.copy(calib, self.out / CALIBRATION)
+        if detector_config is not None:
+            shutil.copy(detector_config, self.out / DETECTOR_CONFIG)
 
     def _save(self, kind: str, frame: Any) -> None:
         import cv2
