@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from sim_devices.devices.arm import MODE_VELOCITY
-from sim_devices.rendering.ground_truth import true_depth_rectified
 from sim_devices.rendering import cameras
+from sim_devices.rendering.ground_truth import true_depth_rectified
 from sim_devices.scoring import scorer
 from sim_devices.scripted import Driver
 from sim_devices.world import World
 
-vision = pytest.importorskip("ards.vision", reason="the C++ vision core (ards._host) is not built")
+pytest.importorskip("ards._host", reason="the C++ vision core (ards._host) is not built")
+import ards.vision as vision
 
 
 @pytest.fixture(scope="module")

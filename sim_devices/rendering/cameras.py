@@ -7,15 +7,15 @@ that has not exposed a new frame yet. Under ``stereo_repeat`` the stereo camera 
 images again under a new seq and utime. Under the ``camera_freeze`` fault both return their last
 frame again (same seq and utime), as a stalled driver does.
 
-Both read the world only through its frozen state (``world.state()``, sim_devices.state).
-The stereo scene is built on the MSCS renderer's task grid (sim_devices.rendering.stereo): height = the
-egg's outer surface - groove depth - flap deflection (inside the path) - the egg's sinking on
-its clamp; colour = a shell texture whose groove turns from chalky white (cut bone) to grey
+Both read the world only through its frozen state (``world.state()``, sim_devices.state). The
+stereo scene is built on the MSCS renderer's task grid (sim_devices.rendering.stereo): height =
+the egg's outer surface - groove depth - flap deflection (inside the path) - the egg's sinking
+on its clamp; colour = a shell texture whose groove turns from chalky white (cut bone) to grey
 membrane with depth (low saturation, which the detector's HSV segmentation keys on), darker
 where ligaments have fractured. Only the region around the window is recomputed, and the colour
 only when the groove changed visibly; the scene reports the grid region that changed since the
-last frame (the flap when it moved, the groove cells a cut deepened, everything when the egg sank
-on its clamp), and only the pixels that see it are ray traced anew. Lighting gain: a seeded
+last frame (the flap when it moved, the groove cells a cut deepened, everything when the egg
+sank on its clamp), and only the pixels that see it are ray traced anew. Lighting gain: a seeded
 random walk within +-6 %.
 """
 
@@ -338,7 +338,7 @@ class StereoCameraSource:
 
 
 class OverviewCameraSource:
-    """The 4K overview camera: ``sim_devices.rendering.overview_renderer`` fed with the groove's completion."""
+    """The 4K overview camera: ``rendering.overview_renderer`` fed with the groove's completion."""
 
     def __init__(self, world: WorldView, *, fps: float = 30.0, renderer: Any = None) -> None:
         self.world = world

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 from ards.completion.calibration import OverviewCalibration, sample_points_px
-from ards.drill_path import sample_angles
 from ards.completion.ring import periodic_interp
+from ards.drill_path import sample_angles
 
 from sim_devices.rendering.completion_states import random_state, random_thickness
 from sim_devices.rendering.overview_renderer import OverviewRenderer

@@ -29,8 +29,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from ards.completion.calibration import OverviewCalibration
-from ards.drill_path import RADIUS_MM as PATH_RADIUS_MM
 from ards.completion.ring import periodic_interp
+from ards.drill_path import RADIUS_MM as PATH_RADIUS_MM
 
 from sim_devices.rendering.drill import DrillBit
 from sim_devices.rendering.overview_camera import IMAGE_SIZE, default_camera, random_camera

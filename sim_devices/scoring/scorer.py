@@ -37,7 +37,6 @@ from sim_devices.state import WorldState, WorldView
 SLIVER_MM = 0.005  # remaining bone thinner than this does not hold the flap
 
 
-
 @dataclass
 class Bridge:
     centre_deg: float

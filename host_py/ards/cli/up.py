@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import random
-import sys
 import time
 import uuid
 from pathlib import Path
@@ -21,8 +21,11 @@ from typing import Any
 
 from ards.auth import authenticator_for, write_key_file
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit
 from ards.config import load_toml
 from ards.lcm_bus import Bus, add_lcm_arguments, lcm_tool
+
+log = logging.getLogger(__name__)
 
 
 def auth_argv(key_file: str | None, insecure: bool) -> list[str]:
@@ -207,6 +210,8 @@ def rig_specs(path: str, run_dir: Path, args: argparse.Namespace) -> tuple[list,
     )
     if cfg.vision.detector_config:
         vision += ["--detector-config", cfg.vision.detector_config]
+    if args.record_frames:
+        vision += ["--record", str(run_dir / "frames")]
     sup = ards_argv(
         "supervisor",
         *lcm,
@@ -268,9 +273,9 @@ def run(args: argparse.Namespace) -> int:
         if time.monotonic() >= next_line[0]:
             next_line[0] += 1.0
             if not args.quiet:
-                print(f"[up] {health.line()} | {launcher.status()}", file=sys.stderr, flush=True)
+                log.info("%s | %s", health.line(), launcher.status())
 
-    print(f"[up] run directory {run_dir}", file=sys.stderr)
+    log.info("run directory %s", run_dir)
     t0 = time.monotonic()
     try:
         reason = launcher.run(tick)
@@ -278,7 +283,7 @@ def run(args: argparse.Namespace) -> int:
         if ephemeral_key is not None:
             ephemeral_key.unlink(missing_ok=True)
     wall = time.monotonic() - t0
-    print(f"[up] stopped: {reason}", file=sys.stderr)
+    log.info("stopped: %s", reason)
     result: dict[str, Any] = {
         "run_dir": str(run_dir),
         "end_reason": reason,
@@ -306,10 +311,8 @@ def run(args: argparse.Namespace) -> int:
         )
         result["report"] = str(run_dir / "report" / "report.md")
         result["outcome"] = summary.outcome
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(f"[up] report: {result.get('report', 'none (no log)')}", file=sys.stderr)
+    emit(args, result)
+    log.info("report: %s", result.get("report", "none (no log)"))
     outcome = result.get("supervisor", {}).get("outcome")
     return 0 if outcome in ("done", "stopped_for_manual_check") else 1
 
@@ -328,11 +331,15 @@ class PageUrl:
             return
         if url != self.shown:
             self.shown = url
-            print(f"[up] operator page: {url}", file=sys.stderr, flush=True)
+            log.info("operator page: %s", url)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("up", help="start the whole rig (simulated or real) as separate processes")
+    p = sub.add_parser(
+        "up",
+        parents=[JSON_PARENT],
+        help="start the whole rig (simulated or real) as separate processes",
+    )
     p.add_argument("--sim", action="store_true", help="emulated devices (the simulated rig)")
     p.add_argument("--config", help="rig TOML for a real rig (see deploy/RIG.md)")
     p.add_argument("--scenario", default="detachable", help="simulated egg scenario (with --sim)")
@@ -364,14 +371,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--record-frames",
         action="store_true",
-        help="save stereo frames for `ards replay --frames` (--sim)",
+        help="save stereo frames (run dir's frames/) for `ards replay --frames`",
     )
     p.add_argument("--operator-bind", help="operator page's address (default 127.0.0.1 / rig.toml)")
     p.add_argument(
         "--operator-port", type=int, help="operator page's port (default: --sim 0 = free; rig.toml)"
     )
     p.add_argument("--no-operator", action="store_true", help="do not serve the operator page")
-    p.add_argument("--json", action="store_true", help="print the run's result as JSON")
     p.add_argument("--quiet", action="store_true", help="no health line")
     p.add_argument(
         "--realtime-priority",

@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 from ards.cli import CliError
+from ards.cli.output import JSON_PARENT, emit
 from ards.lcm_bus import Bus, add_lcm_arguments
 
 
 def run(args: argparse.Namespace) -> int:
     from ards.cameras import open_stereo
     from ards.rig.vision_process import run_vision
+    from ards.services.frame_record import FrameRecorder
     from ards.services.vision import VisionService
     from ards.vision import DeflectionDetector, StereoCalibration, load_detector_config
 
@@ -30,18 +31,21 @@ def run(args: argparse.Namespace) -> int:
         StereoCalibration.load(args.calib), load_detector_config(args.detector_config)
     )
     source, detector = wrap(args, source, detector, clock)
-    service = VisionService(bus, source, detector, clock, rate_hz=args.rate)
+    recorder = None
+    if args.record:
+        if args.record_every < 1:
+            raise CliError(f"--record-every {args.record_every}: must be >= 1")
+        config = Path(args.detector_config) if args.detector_config else None
+        recorder = FrameRecorder(Path(args.record), args.record_every, Path(args.calib), config)
+    service = VisionService(bus, source, detector, clock, rate_hz=args.rate, recorder=recorder)
     stats = run_vision(bus, service, clock=clock, duration_s=args.duration)
-    if args.json:
-        print(json.dumps(stats | {"auth": bus.auth_summary()}))
+    emit(args, stats | {"auth": bus.auth_summary()})
     return 0
 
 
 def wrap(args: argparse.Namespace, source: Any, detector: Any, clock: Any) -> tuple[Any, Any]:
-    """The frame recorder (--record) and the operator page's preview (--preview) around the
-    camera and the detector; both see the frames the detector sees."""
-    from ards.rig.vision_process import FrameRecorder
-
+    """The operator page's preview (--preview) around the camera and the detector: it sees the
+    frames the detector sees."""
     if args.preview:
         if args.preview_hz <= 0:
             raise CliError(f"--preview-hz {args.preview_hz}: must be > 0")
@@ -61,15 +65,14 @@ def wrap(args: argparse.Namespace, source: Any, detector: Any, clock: Any) -> tu
                 return frame
 
         source, detector = Seq(), preview
-    if args.record:
-        rec = FrameRecorder(Path(args.record), args.record_every, Path(args.calib))
-        source, detector = rec.wrap_source(source), rec.wrap_detector(detector)
     return source, detector
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "vision", help="run the vision service: stereo camera -> DEFLECTION over LCM"
+        "vision",
+        parents=[JSON_PARENT],
+        help="run the vision service: stereo camera -> DEFLECTION over LCM",
     )
     add_lcm_arguments(p)
     p.add_argument("--stereo", required=True, help="stereo camera: shm:NAME or cv:LEFT,RIGHT")
@@ -78,9 +81,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=20.0, help="frames per second to process")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--record", metavar="DIR", help="save the baseline and frames for ards replay")
-    p.add_argument("--record-every", type=int, default=20, help="save every N-th frame")
+    p.add_argument("--record-every", type=int, default=20, help="save every N-th processed frame")
     p.add_argument("--preview", metavar="JPG", help="write the operator page's stereo preview here")
     p.add_argument("--preview-hz", type=float, default=2.0, help="previews per second")
     p.add_argument("--preview-history", metavar="DIR", help="keep a preview every 2 s here")
-    p.add_argument("--json", action="store_true", help="print frame statistics at the end")
     p.set_defaults(func=run)

@@ -8,11 +8,13 @@ sees a wrong gain; while the resistor stays in, a gain that changes moves the re
 (1 - g) x (force + step), which the press cannot tell from a crack until it stops the arm and
 switches the resistor out: the reading then moves by (1 - g) x the step.
 
-``ShuntState`` follows what the sampler reports; the supervisor's activities use it.
+``ShuntState`` follows what the sampler reports; ``GainCheckActivity``, a part of
+``Supervisor``, switches the resistor and judges the readings for the touch-off and the press.
 """
 
 from __future__ import annotations
 
+import logging
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -20,7 +22,10 @@ from typing import Any
 from ards import channels
 from ards.channels import message_class
 from ards.lcm_bus import Bus
+from ards.workflow.activity import Activity, ActivityError
+from ards.workflow.moves import SupervisorBase
 
+log = logging.getLogger("ards.workflow.supervisor")
 ForceSample = message_class("force_sample_t")
 SamplerCommand = message_class("sampler_command_t")
 
@@ -80,3 +85,78 @@ class ShuntState:
 def gain_of(move_n: float, shunt_n: float) -> float:
     """The gain a move of the reading at switching the resistor in implies (1: none)."""
     return 1.0 + move_n / shunt_n
+
+
+class GainCheckActivity(SupervisorBase):
+    """The gain check's waits and judgements, for the touch-off's and the press's activities."""
+
+    shunt: ShuntState
+    _no_shunt_noted: bool
+
+    def _shunt_in(self, zero: float, what: str) -> Activity:
+        """Switch the load cell's shunt resistor in and check that its certified step reads
+        as certified (the sampler takes it off: the reading must stay at ``zero``)."""
+        mode = self.cfg.safety.gain_check
+        if mode == "off":
+            return
+        if not self.shunt.available:
+            if mode == "required":
+                raise ActivityError(
+                    f'{what}: safety.gain_check = "required", but the sampler has no '
+                    "shunt-calibration line (SAMPLER_STATUS shunt_n = 0)"
+                )
+            if not self._no_shunt_noted:
+                log.warning(
+                    "the sampler has no shunt-calibration line: touches and presses go "
+                    "without a gain check"
+                )
+                self._no_shunt_noted = True
+            return
+        self.shunt.switch(True)
+        deadline = self.now + 0.5
+        while not self.shunt.settled():
+            self._check_gain_in_air(self.force_n - zero, what)  # a large error: at once
+            if self.now > deadline:
+                raise ActivityError(f"{what}: the sampler did not switch the shunt resistor in")
+            yield
+        self._check_gain(self.shunt.level() - zero, what, "switched in")
+
+    def _shunt_out(self) -> None:
+        if self.shunt.commanded_in:
+            self.shunt.switch(False)
+
+    def _check_gain(self, move: float, what: str, when: str) -> None:
+        """``move``: the reading's move at a switch of the resistor, as at switching it in."""
+        tol, step = self.cfg.safety.gain_tolerance, self.shunt.shunt_n
+        if abs(move) > tol * step:
+            raise ActivityError(
+                f"{what}: gain check failed: with the shunt resistor {when}, the reading "
+                f"moved {move * 1e3:+.1f} mN for its certified {step:g} N step (a gain of "
+                f"{gain_of(move, step):.3f}; tolerance {tol:.0%})"
+            )
+
+    def _check_gain_in_air(self, f: float, what: str) -> None:
+        """With the resistor in and the tip in the air, a gain g reads (g - 1) x the step."""
+        if self.shunt.commanded_in and f < -self.cfg.safety.gain_tolerance * self.shunt.shunt_n:
+            self._check_gain(f, what, "in and the tip in the air")
+
+    def _reverify_gain(self, what: str) -> Activity:
+        """In contact, the arm stopping: switch the resistor out and in again. With a gain g
+        the reading moves by (1 - g) x the step at the switch, whatever the force; the level
+        out is compared with the mean of the levels in before and after it, so a force that
+        still creeps (a cracked bridge settling, the flap relaxing) cancels to first order."""
+        n = LEVEL_SAMPLES // 2
+        yield from self._wait_still(what)
+        levels = []
+        for on in (False, True):
+            yield from self._wait(
+                lambda: self.shunt.settled(n), 0.5, f"{what}: the shunt resistor did not switch"
+            )
+            levels.append(self.shunt.level(n))
+            self.shunt.switch(on)
+        yield from self._wait(
+            lambda: self.shunt.settled(n), 0.5, f"{what}: the shunt resistor did not switch"
+        )
+        levels.append(self.shunt.level(n))
+        before_in, out, after_in = levels
+        self._check_gain((before_in + after_in) / 2 - out, what, "switched out in contact")
