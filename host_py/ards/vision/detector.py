@@ -4,7 +4,7 @@ parameters, baseline, one result per frame."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -19,9 +19,9 @@ def detector_params(config: DetectorConfig) -> Any:
     """The C++ parameter struct for a DetectorConfig (ConfigError if C++ refuses a value)."""
     p = _host.DetectorParams()
     p.path_from_task = config.path.mode == "task"
-    p.path_centre_task = tuple(config.path.centre_task_mm)
+    p.path_centre_task = cast("tuple[float, float, float]", tuple(config.path.centre_task_mm))
     p.path_radius_mm = config.path.radius_mm
-    p.path_centre_px = tuple(config.path.centre_px)
+    p.path_centre_px = cast("tuple[float, float]", tuple(config.path.centre_px))
     p.path_radius_px = config.path.radius_px
     p.crop_half_size_mm = config.crop.half_size_mm
     p.sgbm = sgbm_params(config.stereo)
@@ -90,7 +90,7 @@ class DeflectionDetector:
             processing_ms=float(r.processing_ms),
             reason=str(r.reason),
             restarted=bool(r.restarted),
-            crop=tuple(r.crop),
+            crop=cast("tuple[int, int, int, int]", tuple(r.crop)),
             stage_ms=dict(r.stage_ms),
             **extra,
         )
@@ -98,11 +98,11 @@ class DeflectionDetector:
     @property
     def crop(self) -> tuple[int, int, int, int]:
         """(x, y, w, h) of the crop in the left rectified image."""
-        return tuple(self._native.crop)
+        return cast("tuple[int, int, int, int]", tuple(self._native.crop))
 
     @property
     def path_centre_px(self) -> tuple[float, float]:
-        return tuple(self._native.path_centre_px)
+        return cast("tuple[float, float]", tuple(self._native.path_centre_px))
 
     @property
     def path_radius_px(self) -> float:

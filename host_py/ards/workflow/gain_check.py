@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import logging
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from typing import Any
 
 from ards import channels
@@ -31,6 +31,8 @@ SamplerCommand = message_class("sampler_command_t")
 
 # Clean samples averaged for a level: 8 (62 ms at 128 /s) takes the noise to 0.7 mN.
 LEVEL_SAMPLES = 8
+# Re-checks in contact, each about 110 ms, before a force that will not hold still stops it.
+REVERIFY_TRIES = 10
 
 
 class ShuntState:
@@ -144,9 +146,26 @@ class GainCheckActivity(SupervisorBase):
         """In contact, the arm stopping: switch the resistor out and in again. With a gain g
         the reading moves by (1 - g) x the step at the switch, whatever the force; the level
         out is compared with the mean of the levels in before and after it, so a force that
-        still creeps (a cracked bridge settling, the flap relaxing) cancels to first order."""
-        n = LEVEL_SAMPLES // 2
+        still creeps (a cracked bridge settling, the flap relaxing) cancels to first order. A
+        move beyond the tolerance is a gain error only while the force holds still (the two
+        levels in agree within half the tolerance); until then the check is made again."""
+        tol = self.cfg.safety.gain_tolerance * self.shunt.shunt_n
         yield from self._wait_still(what)
+        for _ in range(REVERIFY_TRIES):
+            before_in, out, after_in = yield from self._shunt_sandwich(what)
+            move = (before_in + after_in) / 2 - out
+            if abs(move) <= tol:
+                return
+            if abs(after_in - before_in) <= tol / 2:
+                self._check_gain(move, what, "switched out in contact")
+        raise ActivityError(
+            f"{what}: the force did not hold still for the gain re-check "
+            f"({REVERIFY_TRIES} tries after a fall of the reading)"
+        )
+
+    def _shunt_sandwich(self, what: str) -> Generator[None, None, tuple[float, float, float]]:
+        """The levels with the resistor in, out, and in again (the resistor ends in)."""
+        n = LEVEL_SAMPLES // 2
         levels = []
         for on in (False, True):
             yield from self._wait(
@@ -158,5 +177,4 @@ class GainCheckActivity(SupervisorBase):
             lambda: self.shunt.settled(n), 0.5, f"{what}: the shunt resistor did not switch"
         )
         levels.append(self.shunt.level(n))
-        before_in, out, after_in = levels
-        self._check_gain((before_in + after_in) / 2 - out, what, "switched out in contact")
+        return levels[0], levels[1], levels[2]

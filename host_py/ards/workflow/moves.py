@@ -17,9 +17,6 @@ from ards.workflow.publishing import WorkflowPublisher
 from ards.workflow.safety import SafetyMonitor
 from ards.workflow.surface import SurfaceModel
 
-if TYPE_CHECKING:
-    from ards.workflow.palpation import PressResult
-
 
 class SupervisorBase(ForceHistory, WorkflowPublisher):
     """The parts of ``Supervisor`` the activities use; ``Supervisor.__init__`` sets them."""
@@ -43,7 +40,6 @@ class SupervisorBase(ForceHistory, WorkflowPublisher):
     touch_stiffness: list[float]
     _deflection_count: int
     baseline_taken: bool
-    presses: list[PressResult]
     _step_paced: bool
 
     if TYPE_CHECKING:  # an activity of another part (DrillingActivity)

@@ -36,6 +36,8 @@ class PressResult:
 
 
 class PalpationActivity(GainCheckActivity):
+    presses: list[PressResult]
+
     def _palpation_round(self) -> Activity:
         p = self.cfg.palpation
         points = strategic_points(
