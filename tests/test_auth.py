@@ -573,6 +573,7 @@ def test_a_real_rigs_processes_all_get_the_rig_key(tmp_path: Path) -> None:
         key_file=None, insecure=False, no_operator=False, operator_port=None, operator_bind=None
     )
     args.workflow_config = None
+    args.record_frames = False
     specs, _url, _suffix, key_file = rig_specs(str(toml), tmp_path, args)
     assert key_file == str(key)
     ards_children = [s for s in specs if "ards" in s.argv]

@@ -51,7 +51,9 @@ def test_a_sensor_stuck_mid_press_on_an_attached_flap_stops_the_press(windows: d
 def test_an_amplifier_rail_below_full_scale_stops_the_press(windows: dict) -> None:
     onset = windows["press_attached"][1][0]  # from the press's start: clipped once past 0.25 N
     r = fm.run_one("force_rail", "press_attached", onset)
-    assert r.tripped and "stuck" in r.trip_reason
+    # With the shunt resistor in (its 0.5 N step is above the rail), the rail clips the step
+    # in the air and the gain check stops the press before contact; without it, flat codes.
+    assert r.tripped and ("stuck" in r.trip_reason or "gain check failed" in r.trip_reason)
     assert r.safe(CFG), r
     assert r.delay_s is not None and r.delay_s <= 3 * SAMPLE_PERIOD_S
 

@@ -28,7 +28,7 @@ from typing import Any
 from ards import proto
 from ards.sampler.uart_source import SerialLink
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]  # sim_devices/devices/ -> the repository
 BOARD_DIR = REPO / "firmware_proto" / "board" / "mps2_an385"
 BUILD_DIR = REPO / "build" / "firmware" / "mps2_an385"
 MACHINE = "mps2-an385"
