@@ -53,7 +53,8 @@ DETECTABLE: dict[str, str] = {
     "sensor_dropout": "the first FORCE sample that does not come (one period after the last)",
     "stuck_sensor": "the sample that completes a run of identical codes implausible for the "
     "noise floor measured at tare (STATUS_STUCK)",
-    "force_rail": "as stuck_sensor, once the true force passes the rail (flat codes)",
+    "force_rail": "as stuck_sensor, once the true force passes the rail (flat codes); with the "
+    "shunt resistor in (a touch or a press), the first sample: the rail clips its step",
     "force_drift": "not by a single sample: bounded by the zero-drift check in the air and the "
     "below-zero check",
     "gain_error": "the first sample with the shunt-calibration resistor in after the onset (a "
@@ -283,9 +284,12 @@ def _detectable(fault: str, onset: float, rec: _Recorder, cfg: WorkflowConfig) -
         before = [t for t, _, sid in rec.force if t <= onset and sid == ours]
         return before[-1] + 1.0 / cfg.safety.force_rate_hz if before else None
     if fault in ("stuck_sensor", "force_rail"):
-        return next(
-            (t for t, st, _ in rec.force if t >= onset and st & ForceSample.STATUS_STUCK), None
-        )
+        # A rail below the shunt resistor's step also clips that step: with the resistor in,
+        # the rail shows at once (force_rail's magnitude is 0.25 N, the step 0.5 N).
+        shows = ForceSample.STATUS_STUCK
+        if fault == "force_rail":
+            shows |= ForceSample.STATUS_SHUNT
+        return next((t for t, st, _ in rec.force if t >= onset and st & shows), None)
     if fault == "gain_error":
         return next(
             (t for t, st, _ in rec.force if t >= onset and st & ForceSample.STATUS_SHUNT), None
