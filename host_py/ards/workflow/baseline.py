@@ -125,8 +125,8 @@ class BaselineActivity(GainCheckActivity):
             self.cfg.palpation.zero_window_s, "the touch-off's zero", m.settle_s
         )
         what = f"touch-off at ({x:.2f}, {y:.2f}) mm"
-        yield from self._shunt_in(zero, what)
-        try:
+        try:  # the resistor comes out whatever ends the descent, its own check included
+            yield from self._shunt_in(zero, what)
             z = yield from self._touch_descent(x, y, start_z, predicted_z, zero, what)
         finally:
             self._shunt_out()

@@ -80,8 +80,8 @@ class PalpationActivity(GainCheckActivity):
         yield from self._sleep(m.settle_s)
         zero = self._still_zero(p.zero_window_s, "the press's zero", m.settle_s)
         what = f"palpation point {j + 1}"
-        yield from self._shunt_in(zero, what)
-        try:
+        try:  # the resistor comes out whatever ends the descent, its own check included
+            yield from self._shunt_in(zero, what)
             result, reason, f = yield from self._press_descent(j, sp, s, zero, what)
         finally:
             self._shunt_out()
