@@ -28,12 +28,16 @@ class DeferredPublisher:
         else:
             self._held.append((t, channel, msg))
 
-    def release(self) -> None:
-        """Publish what the clock has now reached, in the order it was published."""
+    def release(self) -> int:
+        """Publish what the clock has now reached, in the order it was published; returns
+        how many (the runtime drains the bus again only then: this runs at every conversion)."""
         now = self.clock() + 1e-9
+        n = 0
         while self._held and self._held[0][0] <= now:
             _, channel, msg = self._held.popleft()
             self.bus.publish(channel, msg)
+            n += 1
+        return n
 
     def __getattr__(self, name: str) -> Any:  # subscribe, unsubscribe, stats: the bus's own
         return getattr(self.bus, name)

@@ -240,8 +240,8 @@ class LockstepTrial:
     def _drain_then_set(self, t: float) -> None:
         self.bus.drain()  # deliver what the last conversion published at its own time
         self.clock.set(t)
-        self._world_bus.release()
-        self.bus.drain()
+        if self._world_bus.release():
+            self.bus.drain()
         # A conversion is due now: a FORCE stream that stopped is seen at the sample period's
         # resolution (the rig's supervisor loop wakes on every sample or its deadline).
         self.supervisor.check_watchdogs()
