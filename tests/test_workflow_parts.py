@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ from ards.config import ConfigError
 from ards.planner import PlannerConfig, TrajectoryPlanner
 from ards.workflow import WorkflowConfig, default_config_path, load_config
 from ards.workflow.strategic import strategic_points
-from ards.workflow.surface import SurfaceModel, touch_off_points
+from ards.workflow.surface import SurfaceModel, touch_off_points, touch_upper_bound
 
 
 def test_strategic_points_press_next_to_the_least_complete_point_of_each_sector() -> None:
@@ -116,3 +117,47 @@ def test_surface_fit_falls_back_to_a_plane_on_a_single_ring() -> None:
     assert SurfaceModel.fit(ring, plane=True).coefficients == pytest.approx(s.coefficients)
     # a plane through the ring still predicts the tilt there
     assert s.at(-4.8, 0.0) == pytest.approx(-0.48 - 23.04 / 40, abs=1e-9)
+
+
+def _random_shell(rng: np.random.Generator) -> Callable[[float, float], float]:
+    """A tilted elliptic paraboloid with the egg population's ranges (sim_devices.params)."""
+    r_minor, r_major = rng.uniform(19.0, 24.0), rng.uniform(26.0, 34.0)
+    axis, tilt, tilt_dir = rng.uniform(0, math.pi), rng.uniform(0.0, 3.0), rng.uniform(0, 6.3)
+    c, s = math.cos(axis), math.sin(axis)
+    qxx = c * c / r_minor + s * s / r_major
+    qyy = s * s / r_minor + c * c / r_major
+    qxy = c * s * (1 / r_minor - 1 / r_major)
+    slope = math.tan(math.radians(tilt))
+    sx, sy = slope * math.cos(tilt_dir), slope * math.sin(tilt_dir)
+
+    def z(x: float, y: float) -> float:
+        return sx * x + sy * y - 0.5 * (qxx * x * x + 2 * qxy * x * y + qyy * y * y)
+
+    return z
+
+
+@pytest.mark.parametrize("ring_points", [3, 4, 5, 6, 8])
+def test_touch_bound_lies_above_every_egg_of_the_population(ring_points: int) -> None:
+    """The bound that decides where a touch slows down must lie above the surface at every
+    point of the layout, on tilted elliptic shells at the population's extremes (a plane through
+    the outer rings' touches too did not: a touch at full speed ended at 0.25 N)."""
+    rng = np.random.default_rng(ring_points)
+    cfg = WorkflowConfig().touch_off
+    pts = touch_off_points(ring_points, [4.0 + o for o in cfg.ring_offsets_mm], cfg.centre)
+    worst, where = -math.inf, None
+    for _ in range(200):
+        z = _random_shell(rng)
+        contacts: list[tuple[float, float, float]] = []
+        for x, y in pts:
+            bound = touch_upper_bound(
+                contacts,
+                x,
+                y,
+                first_ring=ring_points + int(cfg.centre),
+                ring_margin_mm=cfg.prediction_margin_mm,
+                outer_margin_mm=cfg.outer_margin_mm,
+            )
+            if z(x, y) - bound > worst:
+                worst, where = z(x, y) - bound, (len(contacts), round(x, 2), round(y, 2))
+            contacts.append((x, y, z(x, y)))
+    assert worst < 0.0, f"the surface rose {worst:.3f} mm above the bound at touch {where}"

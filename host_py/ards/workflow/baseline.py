@@ -17,7 +17,7 @@ from ards.planner import TrajectoryPlanner
 from ards.workflow.activity import Activity, ActivityError
 from ards.workflow.gain_check import GainCheckActivity
 from ards.workflow.machine import Event, EventKind
-from ards.workflow.surface import SurfaceModel, touch_off_points
+from ards.workflow.surface import SurfaceModel, touch_off_points, touch_upper_bound
 
 log = logging.getLogger("ards.workflow.supervisor")  # the supervisor's log, as before the split
 
@@ -74,16 +74,14 @@ class BaselineActivity(GainCheckActivity):
         contacts: list[tuple[float, float, float]] = []
         for i, (x, y) in enumerate(pts):
             self.detail = f"touch-off {i + 1}/{len(pts)}"
-            # An upper bound of the surface here: the rings lie outside the circle's centre (the
-            # task origin, on the surface), lower than it on a convex specimen whose tilt is
-            # small; once three touches span the first ring, the plane through them plus a
-            # margin for the curvature it cannot hold; once the first ring is complete its plane
-            # alone (the outer rings lie lower than it).
-            predicted = 0.0
-            if len(contacts) >= 3:
-                plane = SurfaceModel.fit(contacts, plane=True).at(x, y)
-                margin = t.prediction_margin_mm if len(contacts) < t.ring_points else 0.0
-                predicted = min(plane + margin, 0.0)
+            predicted = touch_upper_bound(
+                contacts,
+                x,
+                y,
+                first_ring=t.ring_points + int(t.centre),
+                ring_margin_mm=t.prediction_margin_mm,
+                outer_margin_mm=t.outer_margin_mm,
+            )
             z = yield from self._touch(x, y, predicted)
             contacts.append((x, y, z))
         surface = SurfaceModel.fit(contacts)

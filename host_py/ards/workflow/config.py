@@ -34,12 +34,17 @@ class TouchOffConfig:
     # The touch stops when |Fz| plus its rise over this lead (the arm's latency and a sample)
     # reaches contact_force_n, as the palpation press does.
     stop_lead_s: float = field(default=0.02, metadata={"min": 0.0})
-    # Each touch starts this far above an upper bound of the surface there: the origin's height
-    # (the rings lie lower on a convex specimen; a 3 deg tilt lifts them at most 0.3 mm), or the
-    # plane through the touches so far plus prediction_margin_mm (a plane misses an egg's
-    # elliptic curvature by up to ~0.5 mm on the far side of the ring), whichever is lower.
+    # Each touch starts this far above an upper bound of the surface there, and slows down to
+    # contact_speed_mm_s below it (ards.workflow.surface.touch_upper_bound): the origin's height
+    # (the rings lie lower on a convex specimen; a 3 deg tilt lifts them at most 0.25 mm, less
+    # than the curvature drops them), or the plane through the first ring's touches so far plus
+    # prediction_margin_mm (three points of a ring miss the far side of the population's most
+    # elliptic shells, radii 19 and 34 mm, by up to 0.56 mm), or, for the outer rings, the first
+    # ring's plane plus outer_margin_mm (they lie at most 0.01 mm above it, along the flatter
+    # axis; with three points a ring, the first ring's margin).
     start_above_mm: float = field(default=0.45, metadata=POSITIVE)
-    prediction_margin_mm: float = field(default=0.3, metadata={"min": 0.0})
+    prediction_margin_mm: float = field(default=0.6, metadata={"min": 0.0})
+    outer_margin_mm: float = field(default=0.05, metadata={"min": 0.0})
     clearance_mm: float = field(default=1.0, metadata=POSITIVE)  # travel height between points
     max_travel_mm: float = field(default=2.5, metadata=POSITIVE)  # give up below start - this
     z_min_mm: float = -2.5  # nothing below this is commanded before the surface is known

@@ -51,6 +51,35 @@ def touch_off_points(
     return pts
 
 
+def touch_upper_bound(
+    contacts: list[tuple[float, float, float]],
+    x: float,
+    y: float,
+    *,
+    first_ring: int,
+    ring_margin_mm: float,
+    outer_margin_mm: float,
+) -> float:
+    """An upper bound of a convex specimen's surface at the next touch point (x, y), from the
+    touches so far: the origin's height (0: the task origin is on the surface, the rings lie
+    lower) until three touches span the first ring; then the plane through them plus
+    ``ring_margin_mm`` (a plane through part of a ring misses an elliptic surface on its far
+    side); once the first ring's ``first_ring`` touches (the centre's included) are complete, the
+    plane through those alone plus ``outer_margin_mm``. A plane through a whole ring lies above
+    the surface farther out except where the two curvatures differ most; a plane through the
+    outer rings' touches too would sink below the next outer point."""
+    if len(contacts) < 3:
+        return 0.0
+    if len(contacts) < first_ring:
+        plane = SurfaceModel.fit(contacts, plane=True).at(x, y)
+        return min(plane + ring_margin_mm, 0.0)
+    plane = SurfaceModel.fit(contacts[:first_ring], plane=True).at(x, y)
+    # Three points on a ring alias its ellipticity into the plane's tilt: the outer rings then
+    # need the first ring's margin.
+    margin = outer_margin_mm if first_ring >= 4 else ring_margin_mm
+    return min(plane + margin, 0.0)
+
+
 def _design(x: NDArray[np.float64], y: NDArray[np.float64], quadric: bool) -> NDArray[np.float64]:
     cols = [np.ones_like(x), x, y]
     if quadric:
