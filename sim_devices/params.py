@@ -104,8 +104,19 @@ class CameraConfig:
 
 
 @dataclass
+class SpecimenConfig:
+    """Which specimen the world holds (its profile's name), the window drilled in it and how the
+    cameras see it. The profile's TOML sets the rest (population, drill, flap) beside it."""
+
+    name: str = field(default="egg", metadata={"choices": ("egg", "mouse-skull")})
+    path_radius_mm: float = field(default=4.0, metadata={"min": 0.5})  # the drilling circle
+    look: str = field(default="eggshell", metadata={"choices": ("eggshell", "bone")})
+
+
+@dataclass
 class WorldConfig:
     physics_hz: float = field(default=100.0, metadata={"min": 10.0})
+    specimen: SpecimenConfig = field(default_factory=SpecimenConfig)
     eggs: EggPopulation = field(default_factory=EggPopulation)
     drill: DrillConfig = field(default_factory=DrillConfig)
     flap: FlapConfig = field(default_factory=FlapConfig)
