@@ -8,8 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ards.arm_guard import ArmGuardConfig
-from ards.config import ConfigError
+from ards.arm_motion import ArmConfig
 
 # Angular resolution of the groove state: 1024 bins on the r = 4 mm path are 24.5 um apart,
 # twenty per 0.5 mm burr diameter.
@@ -66,33 +65,6 @@ class FlapConfig:
     membrane_tear_mm: float = 1.0  # flap pushed this far into the egg tears the membrane
     membrane_tolerance_mm: float = 0.05  # burr deeper than this past the inner surface: damage
     tweezer_force_n: float = 2.5  # load of forcible removal (scorer)
-
-
-@dataclass
-class ArmConfig:
-    max_speed_mm_s: float = field(default=10.0, metadata={"min": 0.0})
-    default_speed_mm_s: float = 5.0
-    max_accel_mm_s2: float = field(default=50.0, metadata={"min": 1e-3})
-    latency_s: float = field(default=0.010, metadata={"min": 0.0})
-    latency_jitter_s: float = field(default=0.004, metadata={"min": 0.0})
-    publish_hz: float = field(default=100.0, metadata={"min": 1.0})
-    velocity_timeout_s: float = 0.5  # velocity mode needs a fresh command this often
-    position_tolerance_mm: float = 0.0005
-    workspace_min_mm: tuple[float, float, float] = (-15.0, -15.0, -3.0)
-    workspace_max_mm: tuple[float, float, float] = (15.0, 15.0, 30.0)
-    safe_height_mm: float = 5.0  # where RETRACT goes
-    start_mm: tuple[float, float, float] = (0.0, 0.0, 5.0)
-    # The arm-side guard (ards.arm_guard) it enforces on a bus; widen it in a WorldConfig TOML
-    # ([arm.guard], `ards up --sim --world-config`) for a host that wakes processes late.
-    guard: ArmGuardConfig = field(default_factory=ArmGuardConfig)
-
-    def validate(self) -> None:
-        if self.guard.safe_height_mm > self.safe_height_mm:
-            raise ConfigError(
-                f"arm.guard.safe_height_mm = {self.guard.safe_height_mm!r}: must be <= "
-                f"arm.safe_height_mm ({self.safe_height_mm!r}), or a retracted arm would sit "
-                "below it and stop when nobody commands it"
-            )
 
 
 @dataclass

@@ -5,7 +5,7 @@ Two layers, each with one job:
 * the task-space reference: the contract's motion law for every mode (HOLD, MOVE_TO on a
   straight line with bounded speed and acceleration, VELOCITY with its 0.5 s watchdog, STOP,
   RETRACT, the spindle, the workspace box) is the one the simulated task-space arm executes, so
-  the bridge runs that same object (``sim_devices.devices.arm.SimArm``, without latency) as its
+  the bridge runs that same object (``ards.arm_motion.TaskSpaceArm``, without latency) as its
   reference generator instead of a second copy of the law;
 * the joint-space tracker: each driver period one step of weighted damped least squares on the
   tip position and the tool axis (kept vertical, burr down), from the last joint *target* (open
@@ -32,6 +32,7 @@ import numpy as np
 from ards_msgs.enums import ArmCommandMode as Mode
 from ards_msgs.enums import ArmStateFault as Fault
 
+from ards.arm_motion import ArmConfig, TaskSpaceArm
 from ards.bridge.guard import ArmGuard, ArmGuardConfig
 from ards.bridge.kinematics import Kinematics
 from ards.bridge.model import ControlConfig
@@ -40,11 +41,10 @@ DOWN = np.array([0.0, 0.0, -1.0])  # the tool axis the controller keeps: burr po
 MOTION_MODES = (Mode.MOVE_TO, Mode.VELOCITY)
 
 
-def make_reference(cfg: ControlConfig, clock: Callable[[], float], start_mm: np.ndarray) -> Any:
+def make_reference(
+    cfg: ControlConfig, clock: Callable[[], float], start_mm: np.ndarray
+) -> TaskSpaceArm:
     """The contract's task-space motion law, without latency (see the module docstring)."""
-    from sim_devices.devices.arm import SimArm
-    from sim_devices.params import ArmConfig
-
     arm_cfg = ArmConfig(
         max_speed_mm_s=cfg.max_speed_mm_s,
         default_speed_mm_s=cfg.default_speed_mm_s,
@@ -57,7 +57,7 @@ def make_reference(cfg: ControlConfig, clock: Callable[[], float], start_mm: np.
         safe_height_mm=cfg.safe_height_mm,
         start_mm=(float(start_mm[0]), float(start_mm[1]), float(start_mm[2])),
     )
-    return SimArm(arm_cfg, clock=clock)
+    return TaskSpaceArm(arm_cfg, clock=clock)
 
 
 class TaskController:
