@@ -26,11 +26,16 @@ class TouchOffConfig:
     ring_offsets_mm: list[float] = field(default_factory=lambda: [0.8, 1.6])
     centre: bool = False  # also touch the circle's centre (the flap: only on an undrilled egg)
     speed_mm_s: float = field(default=0.25, metadata=POSITIVE)  # down to the surface's bound
-    # Below the upper bound of the surface the touch slows down: the force rises by the shell's
-    # stiffness (15-60 N/mm) times the travel until the arm has stopped (~25 ms after contact),
-    # so at 0.25 mm/s a touch ended at 0.2-0.4 N; at this speed it ends below 0.15 N.
-    contact_speed_mm_s: float = field(default=0.08, metadata=POSITIVE)
-    contact_force_n: float = field(default=0.05, metadata=POSITIVE)  # |Fz| that means contact
+    # Below the upper bound of the surface the touch slows down. Past the contact threshold the
+    # force keeps rising by the contact's stiffness (shell and clamp in series: up to ~65 N/mm)
+    # times the travel until the arm has stopped: up to a sample (7.8 ms) to see it, 10-14 ms of
+    # latency and the braking, ~26 ms. At 0.25 mm/s a touch ended at 0.2-0.4 N; at 0.08 mm/s and
+    # 0.05 N it still reached 0.16 N on a stiff egg; at 0.06 mm/s from 0.02 N the worst case is
+    # 0.02 + 65 x 0.06 x 0.026 = 0.12 N, under the 0.15 N bound.
+    contact_speed_mm_s: float = field(default=0.06, metadata=POSITIVE)
+    # |Fz| that means contact: 10 x the load cell's noise (~2 mN rms), far above its drift over a
+    # touch (the zero is taken at each touch's start).
+    contact_force_n: float = field(default=0.02, metadata=POSITIVE)
     # The touch stops when |Fz| plus its rise over this lead (the arm's latency and a sample)
     # reaches contact_force_n, as the palpation press does.
     stop_lead_s: float = field(default=0.02, metadata={"min": 0.0})
