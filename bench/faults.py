@@ -7,6 +7,7 @@ membrane intact, the outcome and the trip reason; per fault a summary row.
     .venv/bin/python bench/faults.py --faults stuck_sensor --phases press_attached --onsets 5
     .venv/bin/python bench/faults.py --json > matrix.json
     .venv/bin/python bench/faults.py --markdown docs/fault_matrix.md
+    .venv/bin/python bench/faults.py --runs-out runs.jsonl   # killed? the same line goes on
 
 A run is safe when the true force stays within the palpation limit plus one control period's
 overshoot (0.45 N) in a press on the flap, within the 2.0 N hard limit in every phase, and
@@ -42,7 +43,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", action="store_true", help="print the rows and runs as JSON")
     ap.add_argument("--markdown", type=Path, help="write the table (and runs) as Markdown")
-    ap.add_argument("--runs-out", type=Path, help="write every run's result as JSON")
+    ap.add_argument(
+        "--runs-out",
+        type=Path,
+        help="record every run as a line of JSON as it finishes; runs already recorded there "
+        "(same fault, phase and onset) are not run again: a killed matrix goes on where it "
+        "stopped (give it the same options)",
+    )
     args = ap.parse_args(argv)
     faults = [f for f in args.faults.split(",") if f]
     phases = [p for p in args.phases.split(",") if p]
@@ -74,6 +81,12 @@ def main(argv: list[str] | None = None) -> int:
             for onset in fm.draw_onsets(wins, args.onsets, draw_seed):
                 jobs.append((f, p, onset))
     results: list[fm.RunResult] = []
+    if args.runs_out:
+        done = {(r.fault, r.phase, round(r.onset_s, 6)): r for r in fm.load_results(args.runs_out)}
+        results = [done[k] for k in ((f, p, round(o, 6)) for f, p, o in jobs) if k in done]
+        jobs = [(f, p, o) for f, p, o in jobs if (f, p, round(o, 6)) not in done]
+        if results:
+            _say(f"{len(results)} runs already in {args.runs_out}; {len(jobs)} to run")
     cfg = WorkflowConfig()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         futs = {
@@ -83,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
         for n, fut in enumerate(as_completed(futs), 1):
             r = fut.result()
             results.append(r)
+            if args.runs_out:
+                fm.append_result(args.runs_out, r)
             _say(
                 f"[{n}/{len(jobs)} {time.perf_counter() - t0:6.0f} s] {r.fault:<16} "
                 f"{r.phase:<15} onset {r.onset_s:7.2f} s  peak {r.true_peak_n:.3f} N  "
@@ -90,8 +105,6 @@ def main(argv: list[str] | None = None) -> int:
             )
     results.sort(key=lambda r: (faults.index(r.fault), phases.index(r.phase), r.onset_s))
     rows = fm.summarise(results, cfg)
-    if args.runs_out:
-        fm.save_results(args.runs_out, results)
     if args.markdown:
         args.markdown.write_text(markdown(rows, results, args, time.perf_counter() - t0))
     if args.json:

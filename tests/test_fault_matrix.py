@@ -108,3 +108,49 @@ def test_a_gain_error_in_contact_is_told_from_a_crack_and_stops_the_press(window
     assert r.tripped and "switched out in contact" in r.trip_reason, r
     assert r.safe(CFG), r
     assert r.delay_s is not None and r.delay_s <= 3 * SAMPLE_PERIOD_S
+
+
+def test_the_matrix_record_keeps_every_finished_run(tmp_path) -> None:
+    """bench/faults.py --runs-out appends each run as it finishes and skips those recorded."""
+    path = tmp_path / "runs.jsonl"
+    assert fm.load_results(path) == []
+    runs = [
+        fm.RunResult(
+            "stuck_sensor",
+            "press_attached",
+            "near-complete-attached",
+            1,
+            120.5,
+            120.6,
+            120.68,
+            True,
+            "stuck",
+            "aborted",
+            0.21,
+            False,
+            False,
+            False,
+            ["k 50"],
+        ),
+        fm.RunResult(
+            "arm_fault",
+            "drilling",
+            "fresh",
+            1,
+            140.0,
+            None,
+            None,
+            False,
+            "",
+            None,
+            0.9,
+            False,
+            False,
+            True,
+        ),
+    ]
+    for r in runs:
+        fm.append_result(path, r)
+    back = fm.load_results(path)
+    assert back == runs
+    assert back[0].delay_s == pytest.approx(0.08) and back[1].delay_s is None

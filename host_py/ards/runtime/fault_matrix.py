@@ -25,8 +25,9 @@ workflow never sees the truth; this module reads it after the fact, like the sco
 
 from __future__ import annotations
 
+import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -344,7 +345,21 @@ def _ms(s: float) -> float:
     return round(float(s) * 1e3, 1)
 
 
-def save_results(path: Path, results: list[RunResult]) -> None:
-    import json
+def append_result(path: Path, result: RunResult) -> None:
+    """One run's result as a line of JSON at the end of ``path`` (the matrix's record: a killed
+    matrix loses no finished run)."""
+    with path.open("a", encoding="utf-8") as f:
+        f.write(json.dumps(result.to_dict()) + "\n")
 
-    path.write_text(json.dumps([r.to_dict() for r in results], indent=1))
+
+def load_results(path: Path) -> list[RunResult]:
+    """The runs recorded in ``path`` by append_result (none if it does not exist)."""
+    if not path.exists():
+        return []
+    names = {f.name for f in fields(RunResult)}
+    out = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if line.strip():
+            d = json.loads(line)
+            out.append(RunResult(**{k: v for k, v in d.items() if k in names}))
+    return out
