@@ -20,6 +20,8 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise CliError(f"--seed {args.seed}: must be >= 0")
     cfg = load_config(args.config)  # ConfigError: one line naming the field
+    if args.strategy:
+        cfg.palpation.strategy = args.strategy
     rt = LockstepConfig(
         vision_monitor_hz=args.monitor_hz,
         max_sim_time_s=args.max_sim_time,
@@ -75,6 +77,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
     p.add_argument("--config", help="workflow TOML (default: the paper's values)")
     p.add_argument("--out", help="report directory (default out/trial-SCENARIO-SEED)")
+    p.add_argument(
+        "--strategy",
+        choices=("deflection", "stiffness"),
+        help="the palpation decision rule (overrides the config's palpation.strategy)",
+    )
     p.add_argument(
         "--monitor-hz",
         type=float,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -153,3 +154,55 @@ def plot_all(
     plt.close(fig)
     paths.append(p)
     return paths
+
+
+def plot_presses(presses: list[dict[str, Any]], out: Path, *, per_row: int = 4) -> Path:
+    """Per press, the force against the tip's travel (every FORCE sample) and against the
+    flap's |dD| (every DEFLECTION frame, at the force of its capture time), with the fitted
+    stiffness lines at the decision and the decision point marked."""
+    plt = _pyplot()
+    n = len(presses)
+    cols = min(per_row, n)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.8 * rows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    for ax, p in zip(axes.ravel(), presses):
+        s = np.asarray(p.get("samples") or [], dtype=float).reshape(-1, 3)
+        fr = np.asarray(p.get("frames") or [], dtype=float).reshape(-1, 3)
+        i = int(p.get("decision_index", -1))
+        if s.size:
+            x_um = 1e3 * s[:, 1]
+            ax.plot(x_um, s[:, 2], ".", ms=2, color="k", label="tip travel")
+            k = p.get("k_tip_n_mm")
+            if k is not None and 0 <= i < len(s):
+                # The fitted line through the decision point, over the samples before it.
+                xs = x_um[: i + 1]
+                ax.plot(xs, s[i, 2] + k * (xs - x_um[i]) / 1e3, "-", color="tab:blue", lw=1,
+                        label=f"k {k:.1f} N/mm")  # fmt: skip
+        if fr.size:
+            d_um = 1e3 * np.abs(fr[:, 2])
+            ax.plot(d_um, fr[:, 1], "o", ms=2.5, mfc="none", color="tab:orange", label="|dD|")
+            c = p.get("c_flap_mm_n")
+            if c is not None and abs(c) > 1e-9:
+                fs = np.linspace(0.0, float(np.nanmax(fr[:, 1])), 2)
+                ax.plot(1e3 * abs(c) * fs, fs, "--", color="tab:orange", lw=1,
+                        label=f"flap {1 / abs(c):.1f} N/mm")  # fmt: skip
+        dec = p.get("decision")
+        if dec and dec.get("force_n") is not None and dec.get("travel_mm") is not None:
+            ax.plot(1e3 * dec["travel_mm"], dec["force_n"], "*", ms=11, color="r",
+                    label=f"decided ({p.get('rule', '')})")  # fmt: skip
+        ax.set_title(
+            f"round {p['round']} at {p.get('angle_deg', 0):.0f} deg: "
+            f"{'free' if p['result'] == 'detachable' else 'attached'}",
+            fontsize=8,
+        )
+        ax.set_xlabel("travel / |dD| (um)", fontsize=7)
+        ax.set_ylabel("force (N)", fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.legend(fontsize=5, loc="lower right")
+    fig.tight_layout()
+    path = out / "presses.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

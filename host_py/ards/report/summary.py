@@ -12,6 +12,28 @@ from ards.report.record import TrialRecord
 from ards.workflow.machine import OUTCOME, STOPPED, Phase
 
 RESULT_NAMES = {0: "pending", 1: "detachable", 2: "non_detachable"}
+# What the summary keeps of each press (presses.json in the report has the samples too).
+PRESS_KEYS = (
+    "round",
+    "point",
+    "angle_deg",
+    "result",
+    "rule",
+    "reason",
+    "peak_force_n",
+    "k_tip_n_mm",
+    "k_tip_sd_n_mm",
+    "c_flap_mm_n",
+    "c_flap_sd_mm_n",
+    "confidence",
+    "stiffness_state",
+    "decided_by",
+    "decision",
+)
+
+
+def press_summary(press: dict[str, Any]) -> dict[str, Any]:
+    return {k: press[k] for k in PRESS_KEYS if k in press}
 
 
 @dataclass
@@ -60,6 +82,9 @@ class TrialSummary:
     max_touch_force_n: float = 0.0
     timeline: list[PhaseSpan] = field(default_factory=list)
     palpation: list[PalpationRound] = field(default_factory=list)
+    # Per press (the supervisor's record, without its samples): round, point, result, the rule
+    # that decided, the peak force and the fitted stiffness (PRESS_KEYS).
+    presses: list[dict[str, Any]] = field(default_factory=list)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -114,6 +139,7 @@ def summarise(
     verdict: dict[str, Any] | None = None,
     wall_time_s: float = 0.0,
     extra: dict[str, Any] | None = None,
+    presses: list[dict[str, Any]] | None = None,
 ) -> TrialSummary:
     spans, t0, t1 = timeline(rec)
     last = rec.workflow[-1] if rec.workflow else None
@@ -157,6 +183,7 @@ def summarise(
         message=end_msg if phase is not None else "",
         timeline=spans,
         palpation=palpation_rounds(rec, t0),
+        presses=[press_summary(p) for p in presses or []],
         extra=dict(extra or {}),
     )
 
@@ -183,4 +210,6 @@ def summary_from_dict(d: dict[str, Any]) -> TrialSummary:
         wall_time_s=float(d.get("wall_time_s", 0.0)),
         message=d.get("message", ""),
         case=d.get("case"),
+        presses=[press_summary(p) for p in d.get("presses") or []],
+        extra={"strategy": d["strategy"]} if "strategy" in d else {},
     )

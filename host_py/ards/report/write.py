@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ards.report.plots import plot_all
+from ards.report.plots import plot_all, plot_presses
 from ards.report.record import TrialRecord
 from ards.report.summary import TrialSummary, summarise, timeline
 from ards.report.table import trial_table
@@ -47,11 +47,35 @@ def report_markdown(s: TrialSummary, plots: list[Path], notes: list[str] | None 
             lines.append(
                 f"| {r.round} | {r.start_s:.1f} | {', '.join(r.results)} | {r.detachable} |"
             )
+    if s.presses:
+        lines += ["", "### Presses", "", *press_table(s.presses)]
     if notes:
         lines += ["", "## Notes", ""] + [f"* {n}" for n in notes]
     if plots:
         lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots]
     return "\n".join(lines) + "\n"
+
+
+def _num(v: Any, fmt: str) -> str:
+    return "–" if v is None else format(v, fmt)
+
+
+def press_table(presses: list[dict[str, Any]]) -> list[str]:
+    """Per press: which rule decided, the peak force, the fitted stiffness at the decision."""
+    lines = [
+        "| round | point (deg) | result | decided by | peak force (N) | tip k (N/mm) | "
+        "flap |dD|/F (mm/N) | reason |",
+        "|---:|---:|---|---|---:|---:|---:|---|",
+    ]
+    for p in presses:
+        k = f"{_num(p.get('k_tip_n_mm'), '.2f')} ± {_num(p.get('k_tip_sd_n_mm'), '.2f')}"
+        c = p.get("c_flap_mm_n")
+        c_txt = "–" if c is None else f"{abs(c):.3f} ± {_num(p.get('c_flap_sd_mm_n'), '.3f')}"
+        lines.append(
+            f"| {p['round']} | {p.get('angle_deg', 0):.0f} | {p['result']} | {p['rule']} | "
+            f"{_num(p.get('peak_force_n'), '.3f')} | {k} | {c_txt} | {p.get('reason', '')} |"
+        )
+    return lines
 
 
 def write_report(
@@ -68,6 +92,7 @@ def write_report(
     suffix: str = "",
     force_limit_n: float = 0.40,
     key: bytes | None = None,
+    presses: list[dict[str, Any]] | None = None,
 ) -> TrialSummary:
     """``key``: the run's key, so that only its own authenticated messages are reported (another
     rig on the same multicast group is in the logger's file too)."""
@@ -75,7 +100,13 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     rec = TrialRecord.load(log_path, suffix, key)
     s = summarise(
-        rec, scenario=scenario, seed=seed, verdict=verdict, wall_time_s=wall_time_s, extra=extra
+        rec,
+        scenario=scenario,
+        seed=seed,
+        verdict=verdict,
+        wall_time_s=wall_time_s,
+        extra=extra,
+        presses=presses,
     )
     if verdict is not None:
         s.extra.setdefault("verdict", verdict)
@@ -84,6 +115,10 @@ def write_report(
     if plots:
         spans, t0, _ = timeline(rec)
         pngs = plot_all(rec, spans, t0, out, force_limit_n=force_limit_n)
+        if presses:
+            pngs.append(plot_presses(presses, out))
+    if presses:  # with the samples: what the plot of the presses is drawn from
+        (out / "presses.json").write_text(json.dumps(presses) + "\n")
     (out / "summary.json").write_text(json.dumps(s.to_dict(), indent=2, default=str) + "\n")
     (out / "report.md").write_text(report_markdown(s, pngs, notes))
     return s

@@ -12,6 +12,7 @@ from typing import Any
 from ards.report import write_report
 from ards.runtime.lockstep import LockstepConfig, LockstepTrial
 from ards.workflow import WorkflowConfig, load_config
+from ards.workflow.palpation import press_dict
 
 JSON_KEYS = (
     "scenario",
@@ -85,7 +86,9 @@ def run_trial(
         "removable": verdict.get("removable"),
         "true_average_completion": verdict.get("average_completion"),
         "world_events": verdict.get("events", []),
+        "strategy": cfg.palpation.strategy,
     }
+    presses = [press_dict(p) for p in result.supervisor.presses]
     summary = write_report(
         out / "trial.lcmlog",
         out,
@@ -97,6 +100,7 @@ def run_trial(
         notes=result.notes,
         plots=plots,
         force_limit_n=cfg.palpation.force_limit_n,
+        presses=presses,
     )
     d = summary.to_dict()
     obj = {k: d[k] for k in JSON_KEYS}
@@ -108,6 +112,7 @@ def run_trial(
             "max_palpation_force_n": d["max_palpation_force_n"],
             "max_touch_force_n": d["max_touch_force_n"],
             "message": d["message"],
+            "presses": d["presses"],
             "report": str(out / "report.md"),
             "log": str(out / "trial.lcmlog"),
             **extra,

@@ -117,6 +117,54 @@ class DrillingConfig:
 
 
 @dataclass
+class StiffnessConfig:
+    """The stiffness rule (``palpation.strategy = "stiffness"``, ards.workflow.stiffness): the
+    press stops once the flap is judged free or attached from its online stiffness with at least
+    ``confidence``. The defaults are the egg's; a specimen's workflow profile sets its own."""
+
+    # The tip's stiffness (force against the tip's travel) is the flap's in series with the
+    # egg's support (clamp, load cell, shell: 30-80 N/mm, sim_devices/params.py). An attached
+    # flap reads 25-35 N/mm in the lockstep runtime (near-complete-attached); a free one rests
+    # on its membrane (heave 1.2-2.4 N/mm, tilt 1.0-1.5 x a Winkler foundation: 0.5-1.2 N/mm at
+    # the press point, 1.6 mm inside the path). Attached above 8 N/mm, free below 4: a decade
+    # from either; between them nothing is decided and the paper's rule and the force limit
+    # end the press.
+    attached_k_n_mm: float = field(default=8.0, metadata=POSITIVE)
+    free_k_n_mm: float = field(default=4.0, metadata=POSITIVE)
+    # The flap's own compliance, |dD| against the force at the frame's time: a free egg flap
+    # heaves 1 / (1.2-2.4 N/mm) = 0.4-0.8 mm/N; an attached one does not move (< 0.02 mm/N).
+    free_compliance_mm_n: float = field(default=0.2, metadata=POSITIVE)
+    # P(k beyond its threshold) under the estimate's Gaussian that decides.
+    confidence: float = field(default=0.99, metadata={"min": 0.5, "max": 0.999999})
+    # Per FORCE sample (128 /s): older samples weigh forgetting^age, a memory of ~1 / (1 - f)
+    # = 33 samples (0.26 s, 13 um of travel at 0.05 mm/s); per DEFLECTION frame (20 /s): 10.
+    forgetting: float = field(default=0.97, metadata={"min": 0.5, "max": 1.0})
+    flap_forgetting: float = field(default=0.9, metadata={"min": 0.5, "max": 1.0})
+    # Fewest samples (frames) before a fit's slope counts: a line through 3 noisy points says
+    # little about its own noise.
+    min_samples: int = field(default=5, metadata={"min": 3})
+    min_frames: int = field(default=4, metadata={"min": 3})
+    # The tip fit starts at the first sample above this (7 x the 2 mN noise), before the
+    # contact threshold: an attached flap gains 0.05 N in ~2 samples, and every sample counts.
+    fit_from_force_n: float = field(default=0.015, metadata=POSITIVE)
+    # Least noise the fits assume: the force's (the press's own air noise when larger) and
+    # dD's (the detector's noise over a flap at rest is ~1-3 um).
+    min_noise_n: float = field(default=0.001, metadata=POSITIVE)
+    min_deflection_noise_mm: float = field(default=0.003, metadata=POSITIVE)
+
+    def validate(self) -> None:
+        if self.free_k_n_mm > self.attached_k_n_mm:
+            raise ConfigError(
+                f"palpation.stiffness.free_k_n_mm = {self.free_k_n_mm!r}: above "
+                f"attached_k_n_mm ({self.attached_k_n_mm!r})"
+            )
+
+
+POINT_CHOICES = ("lowest_completion", "fixed")
+STRATEGY_CHOICES = ("deflection", "stiffness")
+
+
+@dataclass
 class PalpationConfig:
     speed_mm_s: float = field(default=0.05, metadata=POSITIVE)  # |v_z| of the press
     force_limit_n: float = field(default=0.40, metadata=POSITIVE)  # |Fz|_max
@@ -127,12 +175,14 @@ class PalpationConfig:
     depth_threshold_mm: float = field(default=0.12, metadata=POSITIVE)  # |dD|_max
     num_points: int = field(default=4, metadata={"min": 1})
     min_detachable: int = field(default=3, metadata={"min": 1})  # 3 of 4: the flap is free
-    # lowest_completion: the circle is cut into num_points equal sectors (starting at
-    # sector_offset_deg); in each, the press goes to the sample point rated least complete,
-    # inset_mm inside the path, on the flap. fixed: the angles in fixed_angles_deg.
-    strategy: str = field(
-        default="lowest_completion", metadata={"choices": ("lowest_completion", "fixed")}
-    )
+    # The decision rule: "deflection", the paper's (|dD| > depth_threshold_mm over
+    # detachable_frames: detachable; the force limit: not); "stiffness" adds the earlier
+    # decision of the online stiffness ([palpation.stiffness]), every check of the press kept.
+    strategy: str = "deflection"
+    # Where to press: lowest_completion: the circle is cut into num_points equal sectors
+    # (starting at sector_offset_deg); in each, the press goes to the sample point rated least
+    # complete, inset_mm inside the path, on the flap. fixed: the angles in fixed_angles_deg.
+    points: str = field(default="lowest_completion", metadata={"choices": POINT_CHOICES})
     fixed_angles_deg: list[float] = field(default_factory=lambda: [45.0, 135.0, 225.0, 315.0])
     sector_offset_deg: float = 0.0
     # The detector measures the flap's mean deflection; a free flap pressed near its edge mostly
@@ -151,14 +201,26 @@ class PalpationConfig:
     # flap on its membrane rises at ~2 % of the shell's stiffness, so 0.3 % never misfires).
     held_min_advance_mm: float = field(default=0.03, metadata=POSITIVE)
     held_stiffness_ratio: float = field(default=0.003, metadata={"min": 0.0})  # 0 = off
+    stiffness: StiffnessConfig = field(default_factory=StiffnessConfig)
 
     def validate(self) -> None:
+        if self.strategy in POINT_CHOICES:
+            raise ConfigError(
+                f"palpation.strategy = {self.strategy!r}: the press points are "
+                f"palpation.points now (points = {self.strategy!r}); strategy is the decision "
+                f"rule: one of {', '.join(STRATEGY_CHOICES)}"
+            )
+        if self.strategy not in STRATEGY_CHOICES:
+            raise ConfigError(
+                f"palpation.strategy = {self.strategy!r}: must be one of "
+                f"{', '.join(STRATEGY_CHOICES)}"
+            )
         if self.min_detachable > self.num_points:
             raise ConfigError(
                 f"palpation.min_detachable = {self.min_detachable}: "
                 f"more than num_points ({self.num_points})"
             )
-        if self.strategy == "fixed" and len(self.fixed_angles_deg) != self.num_points:
+        if self.points == "fixed" and len(self.fixed_angles_deg) != self.num_points:
             raise ConfigError(
                 f"palpation.fixed_angles_deg = {self.fixed_angles_deg!r}: "
                 f"need num_points ({self.num_points}) angles"

@@ -55,6 +55,29 @@ class ForceHistory:
             return slope
         return 0.0
 
+    def _force_at(self, t: float) -> float:
+        """The force at sample time ``t``, interpolated between the samples around it (NaN
+        outside the history: a DEFLECTION frame is paired with the force at its capture)."""
+        h = self._force_hist
+        if not h or t < h[0][0] or t > h[-1][0]:
+            return math.nan
+        for i in range(len(h) - 1, -1, -1):  # the frame is recent: search from the end
+            t1, f1 = h[i]
+            if t1 <= t:
+                if i == len(h) - 1 or t1 == t:
+                    return f1
+                t2, f2 = h[i + 1]
+                return f1 + (f2 - f1) * (t - t1) / (t2 - t1) if t2 > t1 else f1
+        return math.nan
+
+    def _force_noise(self, window_s: float) -> float:
+        """The standard deviation of the force over the last ``window_s`` (0 with < 3)."""
+        if not self._force_hist:
+            return 0.0
+        since = self._force_hist[-1][0] - window_s
+        vals = [f for t, f in self._force_hist if t >= since]
+        return float(np.std(vals, ddof=1)) if len(vals) >= 3 else 0.0
+
     def _force_zero(self, window_s: float) -> float:
         """The mean force over the last ``window_s`` of samples (by their sample times)."""
         if not self._force_hist:

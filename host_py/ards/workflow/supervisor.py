@@ -117,6 +117,7 @@ class Supervisor(BaselineActivity, DrillingActivity, PalpationActivity):
         # (sample time, force_n): slopes and means are taken over the samples' own times, which
         # a late or bursty delivery (a loaded host, a network hiccup) does not distort.
         self._force_hist: deque[tuple[float, float]] = deque(maxlen=512)
+        self._force_count = 0  # samples taken into the history so far
         self._air_zero = 0.0
         self._air_zero_taken = False
         # While the tip is pressed into the specimen (a touch-off, a palpation press): what the
@@ -225,6 +226,7 @@ class Supervisor(BaselineActivity, DrillingActivity, PalpationActivity):
             return  # the shunt resistor switched during this conversion: not a force
         self.force_n = float(msg.force_n)
         self._force_hist.append((msg.utime_sample * 1e-6, self.force_n))
+        self._force_count += 1
         if reason is None and self.safety.armed:
             reason = self._implausible_force(msg)
         if reason and self.state.phase not in STOPPED:
