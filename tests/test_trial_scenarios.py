@@ -64,6 +64,9 @@ def test_near_complete_attached_is_judged_attached_repeat_drills_and_ends_done(
     assert r["repeat_drilling_rounds"] >= 1
     assert r["outcome"] == "done"
     assert summary["palpation"][-1]["detachable"] >= 3
+    # The default strategy is the paper's rule: the stiffness estimator only records.
+    assert r["strategy"] == "deflection"
+    assert {p["rule"] for p in r["presses"]} <= {"deflection", "force_limit", "floor"}
 
 
 def test_over_drilled_is_reported_as_failed(tmp_path: Path) -> None:

@@ -136,6 +136,14 @@ class Plan:
         return cls(**d)
 
 
+def with_strategy(workflow: dict[str, Any], strategy: str | None) -> tuple[dict[str, Any], str]:
+    """The resolved workflow with ``--strategy`` over its palpation.strategy, and the strategy
+    the cell runs (the store's column)."""
+    if strategy is not None:
+        workflow = _merge(workflow, {"palpation": {"strategy": strategy}})
+    return workflow, str(workflow.get("palpation", {}).get("strategy", STRATEGY))
+
+
 def population_seeds(seed: int, trials: int) -> list[int]:
     from sim_devices.scenarios.catalog import population
 
@@ -173,18 +181,21 @@ def single_plan(
     max_sim_time_s: float = DEFAULT_MAX_SIM_TIME_S,
     plots: bool = True,
     scenario: str = "population",
+    strategy: str | None = None,
 ) -> Plan:
     """``ards campaign --trials N --seed S``: one cell, the population drawn from the seed."""
     from ards.workflow import load_config
 
+    workflow, strat = with_strategy(to_mapping(load_config(config)), strategy)
     cell = Cell(
         name="this campaign",
         param_set="default",
         population="eggs",
         scenario=scenario,
         seeds=population_seeds(seed, trials),
-        workflow=to_mapping(load_config(config)),
+        workflow=workflow,
         world=_world({}, "world"),
+        strategy=strat,
     )
     title = f"{trials} simulated trials (population seed {seed})"
     return Plan(
@@ -205,8 +216,10 @@ def plan_from_sweep(
     monitor_hz: float | None = None,
     max_sim_time_s: float | None = None,
     plots: bool = True,
+    strategy: str | None = None,
 ) -> Plan:
-    """Every parameter set of the sweep on every population; CLI values win over [campaign]."""
+    """Every parameter set of the sweep on every population; CLI values win over [campaign]
+    (``strategy``: every cell's palpation.strategy)."""
     from ards.campaign.sweep import PopulationSpec, load_sweep
     from ards.workflow import WorkflowConfig
     from sim_devices.scenarios.catalog import SCENARIOS
@@ -229,7 +242,8 @@ def plan_from_sweep(
                 )
             world = _world(spec.world, f"{where}.world")
             seeds = list(spec.seeds) if spec.seeds else population_seeds(spec.seed, spec.trials)
-            for name, workflow in resolved.items():
+            for name, resolved_workflow in resolved.items():
+                workflow, strat = with_strategy(resolved_workflow, strategy)
                 if len(params) == 1 and len(pops) == 1:
                     label = "this campaign"
                 elif len(params) == 1:
@@ -238,7 +252,9 @@ def plan_from_sweep(
                     label = name
                 else:
                     label = f"{name} / {pname}"
-                cells.append(Cell(label, name, pname, spec.scenario, seeds, workflow, world))
+                cells.append(
+                    Cell(label, name, pname, spec.scenario, seeds, workflow, world, strategy=strat)
+                )
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
     c = sweep.campaign

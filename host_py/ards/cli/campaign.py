@@ -15,7 +15,17 @@ from ards.cli import CliError
 from ards.cli.output import JSON_PARENT, emit
 
 # Arguments that define the plan; a resumed campaign takes its plan from the store instead.
-PLAN_ARGS = ("trials", "seed", "config", "sweep", "monitor_hz", "max_sim_time", "no_plots", "out")
+PLAN_ARGS = (
+    "trials",
+    "seed",
+    "config",
+    "sweep",
+    "monitor_hz",
+    "max_sim_time",
+    "no_plots",
+    "out",
+    "strategy",
+)
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +49,7 @@ def _plan(args: argparse.Namespace):  # -> Plan
             monitor_hz=args.monitor_hz,
             max_sim_time_s=args.max_sim_time,
             plots=not args.no_plots,
+            strategy=args.strategy,
         )
     trials = 12 if args.trials is None else args.trials
     seed = 0 if args.seed is None else args.seed
@@ -54,6 +65,7 @@ def _plan(args: argparse.Namespace):  # -> Plan
         monitor_hz=DEFAULT_MONITOR_HZ if args.monitor_hz is None else args.monitor_hz,
         max_sim_time_s=DEFAULT_MAX_SIM_TIME_S if args.max_sim_time is None else args.max_sim_time,
         plots=not args.no_plots,
+        strategy=args.strategy,
     )
 
 
@@ -177,6 +189,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--config", help="workflow TOML (default: the paper's values)")
     p.add_argument("--out", help="campaign directory (default out/campaign-SEED)")
+    p.add_argument(
+        "--strategy",
+        choices=("deflection", "stiffness"),
+        help="the palpation decision rule of every cell (overrides palpation.strategy)",
+    )
     p.add_argument("--monitor-hz", type=float, help="detector rate outside palpation (default 1)")
     p.add_argument(
         "--max-sim-time", type=float, help="simulated seconds before a trial gives up (8000)"

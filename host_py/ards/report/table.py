@@ -64,26 +64,49 @@ def _pct_ci(k: int, n: int) -> str:
     return f"{100 * k / n:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
+def press_peaks(s: TrialSummary, result: str) -> list[float]:
+    """The peak force of each press of the trial judged ``result`` (detachable: free;
+    non_detachable: attached)."""
+    return [
+        float(p["peak_force_n"])
+        for p in s.presses
+        if p.get("result") == result and p.get("peak_force_n") is not None
+    ]
+
+
+def _peaks(values: list[float]) -> str:
+    return " ".join(f"{v:.2f}" for v in values) or "–"
+
+
 def trial_table(summaries: list[TrialSummary]) -> str:
-    """Markdown in the layout of Table 1: No., Successful, Detachable, Time total / palpation."""
+    """Markdown in the layout of Table 1: No., Successful, Detachable, Time total / palpation;
+    then the palpation rule and each press's peak force (N), attached and free."""
     lines = [
-        "| No. | Scenario | Seed | Outcome | Successful | Detachable | Total (s) | Palpation (s) |",
-        "|---:|---|---:|---|:---:|:---:|---:|---:|",
+        "| No. | Scenario | Seed | Outcome | Successful | Detachable | Total (s) | Palpation (s) "
+        "| Rule | Press peaks, attached (N) | Press peaks, free (N) |",
+        "|---:|---|---:|---|:---:|:---:|---:|---:|---|---|---|",
     ]
     for i, s in enumerate(summaries, 1):
         lines.append(
             f"| {i} | {s.scenario} | {s.seed} | {s.outcome} | {mark(s.successful)} | "
             f"{mark(s.detachable)} | {s.total_time_s:.0f} | "
-            f"{s.palpation_time_s:.0f} ({_pct(s.palpation_share)}) |"
+            f"{s.palpation_time_s:.0f} ({_pct(s.palpation_share)}) | "
+            f"{s.extra.get('strategy', '–')} | {_peaks(press_peaks(s, 'non_detachable'))} | "
+            f"{_peaks(press_peaks(s, 'detachable'))} |"
         )
     if len(summaries) > 1:
         c = campaign_figures(summaries)
         lines.append(
             f"| Avg. | | | | {_pct(c['successful_ratio'])} | {_pct(c['detachable_ratio'])} | "
             f"{c['mean_total_time_s']:.0f} | {c['mean_palpation_time_s']:.0f} "
-            f"({_pct(c['palpation_share'])}) |"
+            f"({_pct(c['palpation_share'])}) | | {_num(c['max_attached_press_force_n'])} max | "
+            f"{_num(c['max_free_press_force_n'])} max |"
         )
     return "\n".join(lines)
+
+
+def _num(v: float | None) -> str:
+    return "–" if v is None else f"{v:.2f}"
 
 
 def campaign_figures(summaries: list[TrialSummary]) -> dict[str, Any]:
@@ -100,6 +123,9 @@ def campaign_figures(summaries: list[TrialSummary]) -> dict[str, Any]:
     outcomes: dict[str, int] = {}
     for s in summaries:
         outcomes[s.outcome] = outcomes.get(s.outcome, 0) + 1
+    attached = [v for s in summaries for v in press_peaks(s, "non_detachable")]
+    free = [v for s in summaries for v in press_peaks(s, "detachable")]
+    strategies = sorted({str(s.extra["strategy"]) for s in summaries if "strategy" in s.extra})
     return {
         "trials": n,
         "successful_count": sum(known_s),
@@ -117,6 +143,14 @@ def campaign_figures(summaries: list[TrialSummary]) -> dict[str, Any]:
         # The peaks over the campaign: a touch-off's (bound 0.15 N) and a press's (0.40 N).
         "max_touch_force_n": max((s.max_touch_force_n for s in summaries), default=0.0),
         "max_palpation_force_n": max((s.max_palpation_force_n for s in summaries), default=0.0),
+        # Each press's peak, by how it was judged (the stiffness rule's goal: attached <= 0.20 N).
+        "strategy": ", ".join(strategies),
+        "attached_presses": len(attached),
+        "free_presses": len(free),
+        "max_attached_press_force_n": max(attached) if attached else None,
+        "mean_attached_press_force_n": sum(attached) / len(attached) if attached else None,
+        "max_free_press_force_n": max(free) if free else None,
+        "mean_free_press_force_n": sum(free) / len(free) if free else None,
     }
 
 
@@ -132,6 +166,7 @@ def sweep_table(columns: list[tuple[str, dict[str, Any]]]) -> str:
         **PAPER,
         "successful_known": PAPER["trials"],
         "detachable_known": PAPER["trials"],
+        "strategy": "deflection",
     }
     cols = [*columns, ("the paper", paper)]
 
@@ -149,7 +184,16 @@ def sweep_table(columns: list[tuple[str, dict[str, Any]]]) -> str:
             f"{f['mean_palpation_time_s']:.0f} s ({_pct(f['palpation_share'])})",
         )
 
+    def press(f: dict[str, Any], what: str) -> str:
+        if f.get(f"max_{what}_press_force_n") is None:
+            return "–"
+        return (
+            f"{f[f'max_{what}_press_force_n']:.3f} N (mean {f[f'mean_{what}_press_force_n']:.3f}, "
+            f"{f[f'{what}_presses']} presses)"
+        )
+
     rows = [
+        ["palpation rule", *(str(f.get("strategy") or "–") for _, f in cols)],
         ["successful", *(ratios(f, "successful") for _, f in cols)],
         ["detachable", *(ratios(f, "detachable") for _, f in cols)],
         ["mean total time", *(times(f)[0] for _, f in cols)],
@@ -162,6 +206,8 @@ def sweep_table(columns: list[tuple[str, dict[str, Any]]]) -> str:
         ("max_palpation_force_n", "peak press force"),
     ):
         rows.append([name, *(f"{f[key]:.3f} N" if key in f else "–" for _, f in cols)])
+    rows.append(["peak force of an attached press", *(press(f, "attached") for _, f in cols)])
+    rows.append(["peak force of a free press", *(press(f, "free") for _, f in cols)])
     if any(f.get("errors") for _, f in columns):
         rows.append(["errors (not in the ratios)", *(str(f.get("errors", 0)) for _, f in cols)])
         rows[-1][-1] = ""

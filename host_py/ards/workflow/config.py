@@ -124,21 +124,24 @@ class StiffnessConfig:
 
     # The tip's stiffness (force against the tip's travel) is the flap's in series with the
     # egg's support (clamp, load cell, shell: 30-80 N/mm, sim_devices/params.py). An attached
-    # flap reads 25-35 N/mm in the lockstep runtime (near-complete-attached); a free one rests
-    # on its membrane (heave 1.2-2.4 N/mm, tilt 1.0-1.5 x a Winkler foundation: 0.5-1.2 N/mm at
-    # the press point, 1.6 mm inside the path). Attached above 8 N/mm, free below 4: a decade
-    # from either; between them nothing is decided and the paper's rule and the force limit
-    # end the press.
+    # flap reads 30-33 N/mm in the lockstep runtime (near-complete-attached, seed 1): attached
+    # above 8 N/mm. A flap on its membrane alone (heave K_h 1.2-2.4 N/mm, tilt 1.0-1.5 x a
+    # Winkler foundation) gives 1 / (1/K_h + x^2 / k_tilt) = 0.45-1.15 N/mm at the press point
+    # (x = 2.4 mm from the centre): free below 1.5 N/mm. Between the two (thin ligaments still
+    # hold it: 1.3-2.6 N/mm measured) nothing is decided, and the press goes on to the paper's
+    # rule or the force limit (which often snap those ligaments: the flap then comes free).
     attached_k_n_mm: float = field(default=8.0, metadata=POSITIVE)
-    free_k_n_mm: float = field(default=4.0, metadata=POSITIVE)
+    free_k_n_mm: float = field(default=1.5, metadata=POSITIVE)
     # The flap's own compliance, |dD| against the force at the frame's time: a free egg flap
-    # heaves 1 / (1.2-2.4 N/mm) = 0.4-0.8 mm/N; an attached one does not move (< 0.02 mm/N).
-    free_compliance_mm_n: float = field(default=0.2, metadata=POSITIVE)
+    # heaves 1 / K_h = 0.42-0.83 mm/N; an attached one does not move (< 0.02 mm/N measured).
+    free_compliance_mm_n: float = field(default=0.35, metadata=POSITIVE)
     # P(k beyond its threshold) under the estimate's Gaussian that decides.
     confidence: float = field(default=0.99, metadata={"min": 0.5, "max": 0.999999})
     # Per FORCE sample (128 /s): older samples weigh forgetting^age, a memory of ~1 / (1 - f)
-    # = 33 samples (0.26 s, 13 um of travel at 0.05 mm/s); per DEFLECTION frame (20 /s): 10.
-    forgetting: float = field(default=0.97, metadata={"min": 0.5, "max": 1.0})
+    # = 20 samples (0.16 s, 8 um of travel at 0.05 mm/s); per DEFLECTION frame (20 /s): 10.
+    # A bridge that cracks without a fall of the force (a fall restarts the fit), 30 -> 1 N/mm:
+    # the estimate is half-way after ~33 samples, confidently free after ~96 (tests).
+    forgetting: float = field(default=0.95, metadata={"min": 0.5, "max": 1.0})
     flap_forgetting: float = field(default=0.9, metadata={"min": 0.5, "max": 1.0})
     # Fewest samples (frames) before a fit's slope counts: a line through 3 noisy points says
     # little about its own noise.
