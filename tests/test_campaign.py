@@ -70,6 +70,23 @@ def test_a_sweep_is_every_parameter_set_on_every_population(tmp_path: Path) -> N
     ]
 
 
+def test_strategy_overrides_every_cell_and_names_it_in_the_store(tmp_path: Path) -> None:
+    sweep = write(tmp_path, SWEEP + '\n[params.stiff]\npalpation.strategy = "stiffness"\n')
+    plan = plan_from_sweep(sweep, config=None, out=tmp_path / "c")
+    strategies = {c.param_set: c.strategy for c in plan.cells}
+    assert strategies == {"paper": "deflection", "soft": "deflection", "stiff": "stiffness"}
+    assert all(c.workflow["palpation"]["strategy"] == c.strategy for c in plan.cells)
+    forced = plan_from_sweep(sweep, config=None, out=tmp_path / "d", strategy="stiffness")
+    assert {c.strategy for c in forced.cells} == {"stiffness"}
+    assert {c.workflow["palpation"]["strategy"] for c in forced.cells} == {"stiffness"}
+    one = single_plan(seed=0, trials=1, config=None, out="x", strategy="stiffness")
+    assert one.cells[0].strategy == "stiffness" and one.jobs()[0].strategy == "stiffness"
+    assert one.cells[0].workflow["palpation"]["strategy"] == "stiffness"
+    # a different rule is a different config: its own hash
+    base = single_plan(seed=0, trials=1, config=None, out="x")
+    assert base.jobs()[0].config_hash != one.jobs()[0].config_hash
+
+
 @pytest.mark.parametrize(
     "text, message",
     [

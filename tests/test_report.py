@@ -174,3 +174,42 @@ def test_report_of_a_recorded_fake_trial(tmp_path: Path) -> None:
     # the log replays: every event's channel is a registered channel
     names = {ev.channel for ev in lcm.EventLog(str(log), "r")}
     assert names <= set(channels.registry())
+
+
+def test_report_shows_each_press_with_its_rule_fit_and_decision(tmp_path: Path) -> None:
+    from ards.workflow.palpation import press_dict
+    from workflow_fakes import fast_config
+
+    cfg = fast_config(palpation={"strategy": "stiffness"})
+    rig = FakeRig(cfg=cfg, egg=FakeEgg(initial_fraction=1.0, k_contact=60.0))
+    log = tmp_path / "trial.lcmlog"
+    with EventLogRecorder(rig.bus, log, rig.clock):
+        assert rig.run_trial(200) == "done"
+    presses = [press_dict(p) for p in rig.sup.presses]
+    s = write_report(
+        log, tmp_path / "report", scenario="fake", seed=1, presses=presses,
+        verdict={"successful": True, "detachable": True, "case": 1},
+        extra={"strategy": "stiffness"},
+    )  # fmt: skip
+    out = tmp_path / "report"
+    assert (out / "presses.png").stat().st_size > 5000
+    stored = json.loads((out / "presses.json").read_text())
+    assert len(stored) == 4 and all(len(p["samples"]) >= 5 for p in stored)
+    assert all(0 <= p["decision_index"] < len(p["samples"]) for p in stored)
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["presses"]) == 4 and "samples" not in summary["presses"][0]
+    for p in summary["presses"]:
+        assert p["rule"] == "stiffness" and p["result"] == "detachable"
+        assert 0 < p["peak_force_n"] < 0.40 and 0 < p["k_tip_n_mm"] < 1.5
+    md = (out / "report.md").read_text()
+    assert "| round | point (deg) | result | decided by |" in md
+    assert md.count("| detachable | stiffness |") == 4
+    assert "![presses](presses.png)" in md
+    # the campaign's figures: the press peaks by how each press was judged
+    c = campaign_figures([s])
+    assert c["free_presses"] == 4 and c["attached_presses"] == 0
+    assert c["max_free_press_force_n"] == max(p["peak_force_n"] for p in summary["presses"])
+    assert c["strategy"] == "stiffness"
+    text = comparison_table(c)
+    assert "| palpation rule | stiffness | deflection |" in text
+    assert "| peak force of an attached press | – | – |" in text

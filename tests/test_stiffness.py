@@ -174,3 +174,45 @@ def test_config_errors_name_the_field(tmp_path, toml: str, message: str) -> None
     p.write_text(toml)
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(".", r"\.")):
         load_config(p)
+
+
+# --- the press on the fake rig (tests/workflow_fakes): the rule in the supervisor ---------------
+
+
+def fake_round(strategy: str, initial_fraction: float, **egg):
+    from ards.workflow import Phase
+    from workflow_fakes import FakeEgg, FakeRig, fast_config
+
+    cfg = fast_config(palpation={"strategy": strategy})
+    rig = FakeRig(cfg=cfg, egg=FakeEgg(initial_fraction=initial_fraction, **egg))
+    rig.sup.start()
+    rig.run(300, until=lambda: rig.sup.phase is Phase.REPEAT_DRILLING or rig.sup.finished)
+    return rig, rig.sup.presses
+
+
+@pytest.mark.parametrize("strategy", ["deflection", "stiffness"])
+def test_attached_press_stops_early_only_with_the_stiffness_rule(strategy: str) -> None:
+    # attached: 60 N/mm contact in series with a 300 N/mm flap (50 N/mm at the tip)
+    rig, presses = fake_round(strategy, 0.9, k_contact=60.0, k_attached=300.0)
+    assert len(presses) == 4 and all(p.result == 2 for p in presses)  # non-detachable
+    peaks = [p.record.peak_force_n for p in presses]
+    if strategy == "stiffness":
+        assert all(p.rule == "stiffness" for p in presses)
+        assert all(p.record.state == "attached" and p.record.confidence >= 0.99 for p in presses)
+        assert all(k.record.k_tip_n_mm == pytest.approx(50.0, rel=0.2) for k in presses)
+        assert max(peaks) <= 0.20
+    else:
+        assert all(p.rule == "force_limit" for p in presses)
+        assert min(peaks) >= 0.30  # the limit less its 30 ms lead at 2.5 N/s
+        # the estimator still records its fit (the report's plot), deciding nothing
+        assert all(p.record.k_tip_n_mm == pytest.approx(50.0, rel=0.2) for p in presses)
+
+
+def test_free_press_is_decided_before_the_deflection_rule_would_fire() -> None:
+    # a cut-through flap on a 1 N/mm membrane behind a 60 N/mm shell contact
+    rig, presses = fake_round("stiffness", 1.0, k_contact=60.0)
+    assert rig.sup.phase.name == "DONE"
+    assert len(presses) == 4 and all(p.result == 1 for p in presses)  # detachable
+    assert all(p.rule == "stiffness" and p.record.state == "free" for p in presses)
+    # the fake's |dD| is 0.8 x the flap's deflection: under the 0.12 mm threshold at the stop
+    assert all(abs(p.d_mean_mm) < 0.12 for p in presses)
