@@ -176,8 +176,8 @@ def plot_presses(presses: list[dict[str, Any]], out: Path, *, per_row: int = 4) 
             ax.plot(x_um, s[:, 2], ".", ms=2, color="k", label="tip travel")
             k = p.get("k_tip_n_mm")
             if k is not None and 0 <= i < len(s):
-                # The fitted line through the decision point, over the samples before it.
-                xs = x_um[: i + 1]
+                # The fitted line through the decision point, over the samples it remembers.
+                xs = x_um[max(0, i + 1 - int(p.get("fit_memory", i + 1))) : i + 1]
                 ax.plot(xs, s[i, 2] + k * (xs - x_um[i]) / 1e3, "-", color="tab:blue", lw=1,
                         label=f"k {k:.1f} N/mm")  # fmt: skip
         if fr.size:
@@ -187,7 +187,7 @@ def plot_presses(presses: list[dict[str, Any]], out: Path, *, per_row: int = 4) 
             if c is not None and abs(c) > 1e-9:
                 fs = np.linspace(0.0, float(np.nanmax(fr[:, 1])), 2)
                 ax.plot(1e3 * abs(c) * fs, fs, "--", color="tab:orange", lw=1,
-                        label=f"flap {1 / abs(c):.1f} N/mm")  # fmt: skip
+                        label=f"flap {abs(c):.3f} mm/N")  # fmt: skip
         dec = p.get("decision")
         if dec and dec.get("force_n") is not None and dec.get("travel_mm") is not None:
             ax.plot(1e3 * dec["travel_mm"], dec["force_n"], "*", ms=11, color="r",

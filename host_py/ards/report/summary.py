@@ -188,6 +188,12 @@ def summarise(
     )
 
 
+def _strategy(d: dict[str, Any]) -> str | None:
+    """The palpation rule of a trial's ``--json`` object or its summary.json."""
+    v = d.get("strategy") or (d.get("extra") or {}).get("strategy")
+    return str(v) if v else None
+
+
 def summary_from_dict(d: dict[str, Any]) -> TrialSummary:
     """A TrialSummary back from its ``to_dict()`` or a trial's ``--json`` object (the fields a
     campaign table needs; the timeline and palpation rounds are kept if present)."""
@@ -211,5 +217,5 @@ def summary_from_dict(d: dict[str, Any]) -> TrialSummary:
         message=d.get("message", ""),
         case=d.get("case"),
         presses=[press_summary(p) for p in d.get("presses") or []],
-        extra={"strategy": d["strategy"]} if "strategy" in d else {},
+        extra={"strategy": strategy} if (strategy := _strategy(d)) else {},
     )

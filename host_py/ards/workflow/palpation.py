@@ -95,6 +95,11 @@ class PressRecord:
             d["frames"] = [[round(v, 6) for v in s] for s in est.frames]
             d["decision_index"] = self.decision_index
             d["decision_frame"] = self.decision_frame
+            # The samples the tip fit still weighs (the plot's line): ~3 forgetting lengths.
+            lam = est.th.forgetting
+            d["fit_memory"] = (
+                est.tip.samples if lam >= 1 else min(est.tip.samples, int(3 / (1 - lam)))
+            )
         return d
 
 
