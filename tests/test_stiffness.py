@@ -106,9 +106,14 @@ CLS = dict(attached_k_n_mm=8.0, free_k_n_mm=4.0, free_compliance_mm_n=0.2, confi
 def test_classifier_states_and_confidence() -> None:
     d = classify(est(30.0, 2.0), UNDETERMINED, **CLS)
     assert (d.state, d.by) == ("attached", "tip") and d.confidence > 0.999
-    d = classify(est(1.0, 0.5), UNDETERMINED, **CLS)
+    d = classify(est(1.0, 0.25), UNDETERMINED, **CLS)
     assert (d.state, d.by) == ("free", "tip")
-    assert d.confidence == pytest.approx(1 - 0.5 * math.erfc(3.0 / 0.5 / math.sqrt(2)))
+    # P(0 < k < 4) under N(1, 0.25^2)
+    phi = lambda z: 0.5 * math.erfc(-z / math.sqrt(2))  # noqa: E731
+    assert d.confidence == pytest.approx(phi(3.0 / 0.25) - phi(-1.0 / 0.25))
+    assert classify(est(1.0, 0.5), UNDETERMINED, **CLS).state == "undecided"  # P(k < 0) 2 %
+    # A force falling as the tip advances (a bridge giving way) is no stiffness: undecided.
+    assert classify(est(-3.5, 0.3), UNDETERMINED, **CLS).state == "undecided"
     # Between the thresholds, or too uncertain: undecided.
     assert classify(est(6.0, 0.1), UNDETERMINED, **CLS).state == "undecided"
     assert classify(est(12.0, 3.0), UNDETERMINED, **CLS).state == "undecided"

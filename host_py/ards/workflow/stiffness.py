@@ -26,8 +26,8 @@ a bridge cracks and the stiffness drops, the estimate follows within a few such 
 
 ``classify`` turns the two estimates into a decision: attached when the tip stiffness is above
 ``attached_k_n_mm`` with probability >= ``confidence`` under its Gaussian (and the flap's
-compliance does not say free); free when the tip stiffness is below ``free_k_n_mm``, or the
-flap's compliance above ``free_compliance_mm_n``, with that probability. Between the two
+compliance does not say free); free when the tip stiffness is between 0 and ``free_k_n_mm``, or
+the flap's compliance above ``free_compliance_mm_n``, with that probability. Between the two
 thresholds nothing is decided and the press goes on (the deflection rule and the force limit
 still end it). The thresholds are the workflow config's ([palpation.stiffness]), set per
 specimen by its workflow profile.
@@ -162,7 +162,9 @@ def classify(
     whatever the tip feels (the support's own compliance is in series with the tip), and the
     deflection rule would call it detachable too."""
     p_free_flap = flap.p_beyond(free_compliance_mm_n)
-    p_free_tip = 1.0 - tip.p_above(free_k_n_mm)
+    # A free flap is soft, not negative: a force that falls as the tip advances is a bridge
+    # giving way, and the fit is no stiffness until it has followed the drop.
+    p_free_tip = tip.p_above(0.0) - tip.p_above(free_k_n_mm)
     if p_free_flap >= confidence:
         return Decision("free", p_free_flap, "flap")
     if p_free_tip >= confidence:
