@@ -120,8 +120,12 @@ def test_classifier_states_and_confidence() -> None:
     # The flap's deflection following the force says free whatever the tip feels (either sign).
     d = classify(est(12.0, 0.5), est(-0.6, 0.05), **CLS)
     assert (d.state, d.by) == ("free", "flap")
-    # A flap that does not move does not object to attached.
+    # A flap that does not move does not object to attached, nor does one not yet determined
+    # (the first frames: the force has hardly moved, |c| is all uncertainty).
     assert classify(est(30.0, 2.0), est(0.001, 0.01), **CLS).state == "attached"
+    assert classify(est(30.0, 2.0), est(-0.03, 5.0), **CLS).state == "attached"
+    # A flap whose deflection follows the force, but not yet confidently, holds it back.
+    assert classify(est(30.0, 2.0), est(0.3, 0.1), **CLS).state == "undecided"
 
 
 def test_press_estimator_on_synthetic_attached_and_free_presses() -> None:
@@ -138,6 +142,29 @@ def test_press_estimator_on_synthetic_attached_and_free_presses() -> None:
                 break
         assert decided is not None and decided < within, (k, decided)
         assert pe.decision().state == want
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_stiff_flap_is_decided_attached_with_the_first_frames_still_undetermined(
+    seed: int,
+) -> None:
+    """60 N/mm at the tip (3 N/s at 0.05 mm/s): decided within 6 samples of the fit's start,
+    although the 20 Hz frames seen by then were captured on the 2 s descent before contact,
+    at ~0 N (their compliance is all uncertainty and must not hold the decision back)."""
+    th = thresholds(StiffnessConfig())
+    rng = np.random.default_rng(seed)
+    pe = PressEstimator(th, NOISE_N)
+    for j in range(40):  # the descent's frames: the flap at rest, the force noise about 0
+        pe.add_frame(j / 20, rng.normal(0.0, NOISE_N), rng.normal(0.0, 0.002))
+    x, f = press(60.0, 40, rng)
+    decided = None
+    for i, (xi, fi) in enumerate(zip(x, f)):
+        pe.add_force(2.0 + i / 128, xi, fi)
+        if pe.decision().state != "undecided":
+            decided = i
+            break
+    assert decided is not None and decided <= 6
+    assert pe.decision().state == "attached"
 
 
 def test_flap_fit_pairs_frames_and_decides_free() -> None:

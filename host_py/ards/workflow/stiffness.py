@@ -170,9 +170,12 @@ def classify(
     if p_free_tip >= confidence:
         return Decision("free", p_free_tip, "tip")
     p_att = tip.p_above(attached_k_n_mm)
-    # An attached decision also needs the flap's compliance not to say free (an unknown one is
-    # 0.5 and does not object).
-    if p_att >= confidence and p_free_flap <= 0.5:
+    # An attached decision also needs the flap's compliance not to say free. Only an estimate
+    # that can tell the two apart objects (sd below the threshold): over the first frames the
+    # force has hardly moved, the compliance is all uncertainty, and |c| > threshold is likely
+    # under so wide a Gaussian whatever the flap does.
+    informative = flap.sd < free_compliance_mm_n
+    if p_att >= confidence and not (informative and p_free_flap > 0.5):
         return Decision("attached", p_att, "tip")
     p = max(p_att, p_free_tip, p_free_flap)
     return Decision("undecided", p, "")
