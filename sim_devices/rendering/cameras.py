@@ -28,22 +28,33 @@ from typing import Any
 
 import cv2
 import numpy as np
+from ards.config import ConfigError
 
 from sim_devices.params import RING_BINS
+from sim_devices.rendering.coverage import ANIMATE_MARGIN_MM as ANIMATE_MARGIN_BEYOND_CROP_MM
+from sim_devices.rendering.coverage import CROP_MARGIN_MM, clipped, scene_grid
 from sim_devices.rendering.drill import DrillBit
 from sim_devices.rendering.mscs_rig import simulated_calibration
+from sim_devices.rendering.overview_look import EggSurface
 from sim_devices.rendering.overview_renderer import OverviewRenderer
 from sim_devices.rendering.stereo import StereoRenderer, union_regions
-from sim_devices.rendering.task_grid import TaskGrid
-from sim_devices.rendering.textures import shell_texture
+from sim_devices.rendering.textures import bone_texture, shell_texture
 from sim_devices.state import GrooveState, WorldView
 
 GROOVE_SHALLOW_BGR = np.array([205.0, 208.0, 212.0], np.float32)  # cut bone, chalky
 GROOVE_DEEP_BGR = np.array([138.0, 132.0, 150.0], np.float32)  # membrane through thin bone
-ROI_RADIUS_MM = 4.8
-# The detector's 5.5 mm crop half side plus its window padding (0.4 mm); the renderer redraws
-# the pixels seeing 1 mm around this square, which covers SGBM's disparity range (+-1 mm) too.
-ANIMATE_HALF_MM = 6.0
+# Bone: the dura shows pink-red through the thinning floor (hue outside the detector's shell
+# band, so the cut is never taken for the surface).
+GROOVE_DEEP_BONE_BGR = np.array([128.0, 112.0, 176.0], np.float32)
+# The region recomputed per frame reaches this far past the path (4.8 mm at r = 4 mm): the
+# groove's outer half and its walls.
+ROI_MARGIN_MM = 0.8
+# The square rendered anew per frame: the detector's crop (r + 1.5 mm half side,
+# ards.vision.config.detector_config_for_radius) plus its window padding (0.4 mm), 6.0 mm at
+# r = 4 mm; the renderer redraws the pixels seeing 1 mm around it, which covers SGBM's
+# disparity range (+-1 mm) too.
+ANIMATE_MARGIN_MM = CROP_MARGIN_MM + ANIMATE_MARGIN_BEYOND_CROP_MM
+AUTO = "auto"
 # The egg's sinking on its clamp, and the flap's pose, are redrawn when some point of them moved
 # by this much since they were last drawn: the renderer's own tolerance (mscs.CONVERGED_MM), and
 # a twentieth of the detector's 0.02 mm accuracy. A whole-egg shift moves the flap and the shell
@@ -122,23 +133,30 @@ class StereoScene:
         x, y = grid.coords()
         state = world.state()
         geo = state.geometry
-        self.base_height = np.asarray(geo.surface_z(x, y), np.float32)
-        self.base_colour = shell_texture(grid, seed=seed)
+        # The specimen down to the holder's floor (coverage.clipped: the view of a strongly
+        # curved surface; no egg of the default population reaches the floor).
+        self.base_height = np.asarray(clipped(geo.surface_z)(x, y), np.float32)
+        bone = world.config.specimen.look == "bone"
+        self.base_colour = (bone_texture if bone else shell_texture)(grid, seed=seed)
+        self.groove_deep_bgr = GROOVE_DEEP_BONE_BGR if bone else GROOVE_DEEP_BGR
         self.height = self.base_height.copy()
         self.colour = self.base_colour.copy()
         self._shift = 0.0
+        g = state.groove
         # The region that changes: a box around the window.
         res = grid.res_mm
-        c0 = max(int((-ROI_RADIUS_MM - grid.x0_mm) / res), 0)
-        c1 = min(int((ROI_RADIUS_MM - grid.x0_mm) / res) + 2, grid.shape[1])
-        r0 = max(int((-ROI_RADIUS_MM - grid.y0_mm) / res), 0)
-        r1 = min(int((ROI_RADIUS_MM - grid.y0_mm) / res) + 2, grid.shape[0])
+        # The groove lies at the physics' radius; the specimen's may differ only in a world
+        # whose physics does not follow its profile yet: cover both.
+        roi_mm = max(float(g.r), world.config.specimen.path_radius_mm) + ROI_MARGIN_MM
+        c0 = max(int((-roi_mm - grid.x0_mm) / res), 0)
+        c1 = min(int((roi_mm - grid.x0_mm) / res) + 2, grid.shape[1])
+        r0 = max(int((-roi_mm - grid.y0_mm) / res), 0)
+        r1 = min(int((roi_mm - grid.y0_mm) / res) + 2, grid.shape[0])
         self.roi = (slice(r0, r1), slice(c0, c1))
         rx = x[:, c0:c1]
         ry = y[r0:r1, :]
         rx, ry = np.broadcast_arrays(rx, ry)
         rr = np.hypot(rx, ry)
-        g = state.groove
         self.inside = rr < g.r  # moves with the flap (the groove's inner half too)
         self._flap_reach_mm = float(g.r)  # how far a flap cell lies from the tilt axes, at most
         self.rx = rx[self.inside].astype(np.float32)
@@ -236,7 +254,7 @@ class StereoScene:
         d = depth[sel]
         frac = np.clip(d / g.thickness[b], 0.0, 1.0).astype(np.float32)[:, None]
         alpha = np.clip(d / 0.02, 0.0, 1.0).astype(np.float32)[:, None]  # visible from 20 um
-        tone = GROOVE_SHALLOW_BGR * (1 - frac) + GROOVE_DEEP_BGR * frac
+        tone = GROOVE_SHALLOW_BGR * (1 - frac) + self.groove_deep_bgr * frac
         tone *= self.band_grain[sel, None]
         tone[g.fractured[b]] *= 0.8  # a hairline crack darkens the cut
         out = self.band_shell[sel] * (1 - alpha) + tone * alpha
@@ -256,18 +274,22 @@ class StereoCameraSource:
         grid: Any = None,
         seed: int | None = None,
         noise_sigma: float | None = None,
-        animate_half_mm: float | None = ANIMATE_HALF_MM,
+        animate_half_mm: float | str | None = AUTO,
     ) -> None:
         """``animate_half_mm``: after the first frame, only the pixels that see the square of this
         half side around the window are rendered anew (the renderer's changed-region path: ray
         traced where the scene changed, fresh lighting and noise over the whole square); the
         rest of the image keeps the first frame's pixels. The Deflection Detector reads only its
-        crop (5.5 mm half side by default, plus the disparity margin), so this saves ~3/4 of the
-        render without changing what it sees. None renders every pixel of every frame; a rig
-        whose detector crop is larger must raise it."""
+        crop (r + 1.5 mm half side by default, plus the disparity margin), so this saves ~3/4 of
+        the render without changing what it sees. "auto": the path radius plus
+        ANIMATE_MARGIN_MM (6.0 mm at r = 4 mm); None renders every pixel of every frame; a rig
+        whose detector crop is larger must raise it.
+
+        ``grid``: the scene grid, by default sized from the surface's view
+        (``coverage.scene_grid``); a surface the renderer cannot draw raises ConfigError."""
         self.world = world
         self.calibration = calibration or simulated_calibration()
-        self.grid = grid or TaskGrid.covering(self.calibration)
+        self.grid = grid or self._scene_grid(world)
         seed = world.seed if seed is None else seed
         self.scene = StereoScene(world, self.grid, seed)
         self.renderer = StereoRenderer(
@@ -275,7 +297,10 @@ class StereoCameraSource:
         )
         self._animate: tuple[slice, slice] | None = None
         self._rendered_once = False
+        if animate_half_mm == AUTO:
+            animate_half_mm = world.config.specimen.path_radius_mm + ANIMATE_MARGIN_MM
         if animate_half_mm is not None:
+            animate_half_mm = float(animate_half_mm)
             g = self.grid
             c0 = max(int((-animate_half_mm - g.x0_mm) / g.res_mm), 0)
             c1 = min(int((animate_half_mm - g.x0_mm) / g.res_mm) + 2, g.shape[1])
@@ -288,6 +313,18 @@ class StereoCameraSource:
         self._gain = 1.0
         self._pace = _Pacing(world, fps)
         self.drill_radius_mm = world.config.drill.burr_radius_mm
+
+    def _scene_grid(self, world: WorldView) -> Any:
+        geo = world.state().geometry
+        try:
+            return scene_grid(self.calibration, geo.surface_z)
+        except ValueError as exc:
+            p = geo.params
+            raise ConfigError(
+                f"eggs: this world's specimen (seed {world.seed}: curvature radii "
+                f"{p.radius_minor_mm:.1f} and {p.radius_major_mm:.1f} mm, slope "
+                f"({p.slope_x:.3f}, {p.slope_y:.3f})) cannot be rendered: {exc}"
+            ) from None
 
     def write_calibration(self, path: str | Path) -> Path:
         """The calibration YAML the vision core reads (``StereoCalibration.load``)."""
@@ -342,8 +379,23 @@ class OverviewCameraSource:
 
     def __init__(self, world: WorldView, *, fps: float = 30.0, renderer: Any = None) -> None:
         self.world = world
-        self.renderer = renderer or OverviewRenderer.random_egg(world.seed)
+        self.renderer = renderer or self._renderer(world)
         self._pace = _Pacing(world, fps)
+
+    @staticmethod
+    def _renderer(world: WorldView) -> OverviewRenderer:
+        """The specimen's overview: an egg as ever (``random_egg``); bone with the specimen's
+        own curvature; the path radius and look from ``world.config.specimen``."""
+        spec = world.config.specimen
+        surface = None
+        if spec.look == "bone":
+            p = world.state().geometry.params
+            surface = EggSurface.of_geometry(
+                p.radius_minor_mm, p.radius_major_mm, (p.slope_x, p.slope_y)
+            )
+        return OverviewRenderer.for_specimen(
+            world.seed, path_radius_mm=spec.path_radius_mm, look=spec.look, surface=surface
+        )
 
     @property
     def calibration(self) -> Any:

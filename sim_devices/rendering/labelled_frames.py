@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from ards.completion.calibration import OverviewCalibration, sample_points_px
 from ards.completion.ring import periodic_interp
+from ards.drill_path import RADIUS_MM as PATH_RADIUS_MM
 from ards.drill_path import sample_angles
 
 from sim_devices.rendering.completion_states import random_state, random_thickness
@@ -59,8 +60,13 @@ def labelled_frames(
     images_per_egg: int = 2,
     point_jitter_mm: float = 0.0,
     drill_fraction: float = 0.25,
+    *,
+    look: str = "eggshell",
+    path_radius_mm: float = PATH_RADIUS_MM,
 ) -> Iterator[LabelledFrame]:
-    """``count`` frames of random eggs in random completion states, ``images_per_egg`` per egg.
+    """``count`` frames of random eggs in random completion states, ``images_per_egg`` per egg;
+    ``look`` and ``path_radius_mm``: another specimen (``OverviewRenderer.for_specimen``:
+    "bone" and 2.0 for mouse skulls).
 
     In ``drill_fraction`` of them the drill is in view, raised over the flap (within 1.5 mm of
     the centre, 1 to 15 mm up) as it is while the overview is rated: its shank stays clear of
@@ -71,13 +77,15 @@ def labelled_frames(
         egg_index, frame_index = divmod(i, images_per_egg)
         egg = egg_seed_for(seed, egg_index)
         if renderer is None or frame_index == 0:
-            renderer = OverviewRenderer.random_egg(egg)
+            renderer = OverviewRenderer.for_specimen(egg, path_radius_mm=path_radius_mm, look=look)
             thickness = random_thickness(np.random.default_rng([egg, 0x7C]))
         rng = np.random.default_rng([egg, frame_index, 0x57A7E])
         comp, kind = random_state(rng)
         tip = None
         if rng.random() < drill_fraction:
-            a, r = rng.uniform(0, 2 * math.pi), 1.5 * math.sqrt(rng.random())
+            # Over the flap: within 1.5 mm of the centre on the egg's r = 4 mm path.
+            reach = 1.5 * path_radius_mm / PATH_RADIUS_MM
+            a, r = rng.uniform(0, 2 * math.pi), reach * math.sqrt(rng.random())
             tip = np.array([r * math.cos(a), r * math.sin(a), rng.uniform(1.0, 15.0)])
         image = renderer.render(comp, thickness, drill_tip_mm=tip, frame_seed=frame_index)
         angles = sample_angles(renderer.calib.num_points)
@@ -89,11 +97,21 @@ def labelled_frames(
 
 
 def dataset_info(
-    seed: int, images: int, images_per_egg: int = 2, point_jitter_mm: float = 0.0
+    seed: int,
+    images: int,
+    images_per_egg: int = 2,
+    point_jitter_mm: float = 0.0,
+    *,
+    look: str = "eggshell",
+    path_radius_mm: float = PATH_RADIUS_MM,
 ) -> dict[str, object]:
-    """How ``labelled_frames(seed, images, images_per_egg, point_jitter_mm)`` was made, for
-    dataset.json."""
+    """How ``labelled_frames(seed, images, images_per_egg, point_jitter_mm, look=...,
+    path_radius_mm=...)`` was made, for dataset.json (an egg's keeps today's keys)."""
+    specimen: dict[str, object] = {}
+    if look != "eggshell" or path_radius_mm != PATH_RADIUS_MM:
+        specimen = {"look": look, "path_radius_mm": path_radius_mm}
     return {
+        **specimen,
         "generator": "sim_devices.rendering.labelled_frames",
         "seed": seed,
         "images": images,

@@ -11,6 +11,7 @@ import math
 
 import cv2
 import numpy as np
+from ards import drill_path
 from ards.completion.calibration import OverviewCalibration
 
 IMAGE_SIZE = (3840, 2160)  # width, height
@@ -29,12 +30,18 @@ def default_camera() -> OverviewCalibration:
     )
 
 
-def random_camera(rng: np.random.Generator) -> OverviewCalibration:
+def random_camera(
+    rng: np.random.Generator,
+    pixels_per_mm: float = PIXELS_PER_MM,
+    radius_mm: float = drill_path.RADIUS_MM,
+) -> OverviewCalibration:
     """The nominal camera with the variation between eggs and set-ups: the egg placed up to a
-    few mm off centre, a few degrees of yaw and tilt, and +-3 % working distance."""
+    few mm off centre, a few degrees of yaw and tilt, and +-3 % working distance.
+    ``pixels_per_mm``: the lens's scale (a longer lens for a smaller specimen); ``radius_mm``:
+    the drilling circle the calibration is made for."""
     w, h = IMAGE_SIZE
     dist_mm = WORKING_DISTANCE_MM * rng.uniform(0.97, 1.03)
-    f = PIXELS_PER_MM * WORKING_DISTANCE_MM * rng.uniform(0.99, 1.01)
+    f = pixels_per_mm * WORKING_DISTANCE_MM * rng.uniform(0.99, 1.01)
     cx = (w - 1) / 2 + rng.normal(0, 8)
     cy = (h - 1) / 2 + rng.normal(0, 8)
     K = np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
@@ -45,6 +52,9 @@ def random_camera(rng: np.random.Generator) -> OverviewCalibration:
     R_tilt, _ = cv2.Rodrigues(np.array([tilt[0], tilt[1], 0.0]))
     R = R_tilt @ R_down @ R_yaw
     rvec, _ = cv2.Rodrigues(R)
-    offset = rng.normal(0, 1.2, size=2)  # where the task origin sits in the camera's view, mm
+    # Where the task origin sits in the camera's view, mm (less off centre in a zoomed view).
+    offset = rng.normal(0, 1.2, size=2) * min(1.0, PIXELS_PER_MM / pixels_per_mm)
     tvec = np.array([offset[0], offset[1], dist_mm])
-    return OverviewCalibration(IMAGE_SIZE, K, np.zeros(5), rvec.ravel(), tvec)
+    return OverviewCalibration(
+        IMAGE_SIZE, K, np.zeros(5), rvec.ravel(), tvec, radius_mm=float(radius_mm)
+    )

@@ -1,4 +1,5 @@
-"""The look of one egg in the overview camera: its shell, the lighting and its curvature."""
+"""The look of one specimen in the overview camera: its shell or bone, the lighting and its
+curvature."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from sim_devices.rendering.bone import Suture, random_sutures
 
 
 @dataclass
@@ -50,6 +53,36 @@ class ShellLook:
             see_through_bgr=see,  # type: ignore[arg-type]
             see_through_strength=float(rng.uniform(0.8, 0.92)),
             dust=float(rng.uniform(0.0, 0.5)),
+        )
+
+
+@dataclass
+class BoneLook(ShellLook):
+    """A mouse skull's look: ivory bone with a pinkish vascular tint, a fine porous texture
+    and sutures (thin darker seams, ``sim_devices.rendering.bone``); the dura and brain, pink
+    and red, show through the thinning floor of the groove."""
+
+    base_bgr: tuple[float, float, float] = (178.0, 203.0, 228.0)
+    vascular: float = 0.06  # strength of the pink tint patches
+    sutures: tuple[Suture, ...] = ()
+
+    @classmethod
+    def random_bone(cls, rng: np.random.Generator, path_radius_mm: float) -> BoneLook:  # type: ignore[override]
+        v = rng.uniform(200, 235)
+        base = (v - rng.uniform(38, 55), v - rng.uniform(15, 28), v)  # ivory, warm
+        dim = rng.uniform(0.5, 0.62)
+        see = (base[0] * dim * 0.85, base[1] * dim * 0.7, base[2] * dim * 1.15)  # dura: pink-red
+        return cls(
+            base_bgr=tuple(float(min(c, 250.0)) for c in base),  # type: ignore[arg-type]
+            mottle=float(rng.uniform(0.03, 0.07)),
+            grain=float(rng.uniform(0.04, 0.07)),  # porous: finer and stronger than shell
+            pores_per_mm2=float(rng.uniform(25.0, 50.0)),
+            speckles_per_mm2=0.0,
+            see_through_bgr=see,  # type: ignore[arg-type]
+            see_through_strength=float(rng.uniform(0.8, 0.92)),
+            dust=float(rng.uniform(0.1, 0.5)),
+            vascular=float(rng.uniform(0.04, 0.09)),
+            sutures=random_sutures(rng, path_radius_mm),
         )
 
 
@@ -101,6 +134,16 @@ class EggSurface:
     @classmethod
     def random(cls, rng: np.random.Generator) -> EggSurface:
         return cls(float(rng.uniform(17.0, 25.0)), tuple(rng.normal(0, 2.5, size=2)))  # type: ignore[arg-type]
+
+    @classmethod
+    def of_geometry(
+        cls, radius_minor_mm: float, radius_major_mm: float, slope: tuple[float, float]
+    ) -> EggSurface:
+        """The sphere that matches a specimen's surface at the window: the mean curvature's
+        radius, its apex where the surface's slope at the origin points (z = -|p - a|^2 / 2R
+        has gradient a / R at the origin)."""
+        r = 2.0 / (1.0 / radius_minor_mm + 1.0 / radius_major_mm)
+        return cls(float(r), (float(r * slope[0]), float(r * slope[1])))
 
     def normals(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Unit normals (..., 3) at task-plane points."""

@@ -32,9 +32,15 @@ from ards.completion.calibration import OverviewCalibration
 from ards.completion.ring import periodic_interp
 from ards.drill_path import RADIUS_MM as PATH_RADIUS_MM
 
+from sim_devices.rendering.bone import suture_shade, vascular_tint
 from sim_devices.rendering.drill import DrillBit
-from sim_devices.rendering.overview_camera import IMAGE_SIZE, default_camera, random_camera
-from sim_devices.rendering.overview_look import EggSurface, Lighting, ShellLook
+from sim_devices.rendering.overview_camera import (
+    IMAGE_SIZE,
+    PIXELS_PER_MM,
+    default_camera,
+    random_camera,
+)
+from sim_devices.rendering.overview_look import BoneLook, EggSurface, Lighting, ShellLook
 from sim_devices.rendering.textures import smooth_noise
 
 NOMINAL_THICKNESS_MM = 0.35  # the groove is drawn for this thickness (see _draw_groove)
@@ -89,6 +95,42 @@ class OverviewRenderer:
             seed=seed,
         )
 
+    @classmethod
+    def for_specimen(
+        cls,
+        seed: int,
+        *,
+        path_radius_mm: float = PATH_RADIUS_MM,
+        look: str = "eggshell",
+        surface: EggSurface | None = None,
+    ) -> OverviewRenderer:
+        """A specimen drawn from ``seed``: ``random_egg(seed)`` itself for an eggshell with the
+        egg's path radius; otherwise the same draw with the ``look`` ("eggshell" or "bone"),
+        the camera zoomed in by 4 mm / r for a path smaller than the egg's (a 17.5 mm field
+        for r = 2 mm, a mouse skull's width and a half), a calibration made for that path and
+        ``surface`` (the specimen's own curvature; default: a random egg's, or for bone a
+        random skull's, 5-10 mm)."""
+        if look == "eggshell" and path_radius_mm == PATH_RADIUS_MM and surface is None:
+            return cls.random_egg(seed)
+        if look not in ("eggshell", "bone"):
+            raise ValueError(f"look = {look!r}: one of eggshell, bone")
+        rng = np.random.default_rng([seed, 0x0E66])
+        zoom = max(1.0, PATH_RADIUS_MM / path_radius_mm)
+        calib = random_camera(rng, PIXELS_PER_MM * zoom, radius_mm=path_radius_mm)
+        shell = ShellLook.random(rng)
+        lighting = Lighting.random(rng)
+        egg_surface = EggSurface.random(rng)
+        if look == "bone" and surface is None:  # a mouse skull's curvature, 5-10 mm
+            egg_surface = EggSurface(float(rng.uniform(5.0, 10.0)), tuple(rng.normal(0, 0.6, 2)))  # type: ignore[arg-type]
+        return cls(
+            calib=calib,
+            look=BoneLook.random_bone(rng, path_radius_mm) if look == "bone" else shell,
+            lighting=lighting,
+            surface=surface or egg_surface,
+            seed=seed,
+            path_radius_mm=path_radius_mm,
+        )
+
     # --- geometry helpers -------------------------------------------------------------------
     def _pixels_to_task(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Hi = self._H_inv
@@ -133,6 +175,12 @@ class OverviewRenderer:
             light.tint_bgr, np.float32
         )
         img = (shade * mottle)[..., None] * colour
+        if isinstance(look, BoneLook):
+            # The skull's sutures and the pink of its vessels (a stream of their own, so a
+            # bone look leaves the rest of the draw as a shell's).
+            vessels = smooth_noise(np.random.default_rng([self.seed, 0xB0E]), (h, w), 30)
+            img *= suture_shade(x, y, look.sutures)[..., None]
+            img *= vascular_tint(vessels, look.vascular)
         # Brown-egg speckles: soft spots of the speckle colour.
         px_per_mm_low = self.calib.pixels_per_mm() / LOWRES
         area_mm2 = (W * H) / self.calib.pixels_per_mm() ** 2

@@ -13,7 +13,7 @@ Typical use::
 
     calib = simulated_calibration()  # sim_devices.rendering.mscs_rig
     calib.write_yaml("mscs.yaml")
-    grid = TaskGrid.covering(calib)
+    grid = TaskGrid.covering(calib)  # or coverage.scene_grid(calib, surface) for a curved one
     base = np.zeros(grid.shape, np.float32)
     renderer = StereoRenderer(calib, grid, base, seed=1)
     colour = shell_texture(grid, seed=1)  # sim_devices.rendering.textures
@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 from ards.vision.mscs_calibration import MscsCalibration
 
+from sim_devices.rendering.coverage import FIXED_POINT_STEPS
 from sim_devices.rendering.drill import DrillBit
 from sim_devices.rendering.mscs_rig import pixel_rays
 from sim_devices.rendering.task_grid import TaskGrid
@@ -82,7 +83,9 @@ class _CameraPrecomp:
         self.inv_dz = (1.0 / self.dirs[..., 2]).astype(np.float32)
         # Hit with the base surface: fixed point t = (h(p(t)) - Cz) / dz from the plane z = 0.
         t = (-self.cz * self.inv_dz).astype(np.float32)
-        for _ in range(12):
+        # A curved surface's edges converge slower (coverage.MAX_CONTRACTION); a flat one stops
+        # after a few steps.
+        for _ in range(FIXED_POINT_STEPS):
             gx, gy = self.grid_xy(t)
             hz = cv2.remap(base, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             t_new = (hz - self.cz) * self.inv_dz
@@ -103,7 +106,7 @@ class _CameraPrecomp:
                 f"camera {cam}'s view of the base surface leaves the scene grid "
                 f"(grid columns 0..{cols - 1}, view {self.gx0.min():.0f}..{self.gx0.max():.0f}; "
                 f"rows 0..{rows - 1}, view {self.gy0.min():.0f}..{self.gy0.max():.0f}); "
-                "use TaskGrid.covering(calib)"
+                "use sim_devices.rendering.coverage.scene_grid(calib, surface)"
             )
 
     def grid_xy(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,4 +1,4 @@
-"""Band-limited noise and the eggshell colour map the stereo scene is painted with.
+"""Band-limited noise and the eggshell and bone colour maps the stereo scene is painted with.
 
 Colour map guidance for scene authors: keep it band-limited (no detail sharper than about two
 image pixels, 0.06 mm) as a real lens would; sharper detail aliases and costs depth precision.
@@ -12,6 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from sim_devices.rendering.bone import random_sutures, suture_shade, vascular_tint
 from sim_devices.rendering.task_grid import TaskGrid
 
 
@@ -55,4 +56,34 @@ def shell_texture(
     out = np.empty((rows, cols, 3), np.float32)
     for c, b in enumerate(base_bgr):
         out[..., c] = b * shade * (1.0 + (c - 1) * hue)
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
+def bone_texture(
+    grid: TaskGrid,
+    seed: int = 0,
+    base_bgr: tuple[int, int, int] = (150, 182, 214),
+    path_radius_mm: float = 4.0,
+) -> np.ndarray:
+    """A band-limited mouse-skull colour map (uint8 BGR on ``grid``): ivory bone with a fine
+    porous speckle, pink vascular patches and two sutures beside the path
+    (``sim_devices.rendering.bone``). It stays inside the detector's default shell band
+    (H 8..30, S >= 60, V >= 110), as ``shell_texture`` does, so the Deflection Detector
+    segments bone as it segments shell."""
+    rng = np.random.default_rng([seed, 0xB0E])
+    rows, cols = grid.shape
+    sig = max(0.07 / grid.res_mm, 0.5)  # porous speckle, ~0.07 mm
+    fine = smooth_noise(rng, grid.shape, sig, reduced=True)
+    coarse = smooth_noise(rng, grid.shape, 5.0 * sig, reduced=True)
+    vessels = smooth_noise(rng, grid.shape, 1.0 / grid.res_mm, reduced=True)
+    # Pores: sparse dark dots, blurred to the lens's two-pixel limit.
+    pores = np.zeros(grid.shape, np.float32)
+    n = int(40 * rows * cols * grid.res_mm**2)  # ~40 per mm^2
+    pores[rng.integers(0, rows, n), rng.integers(0, cols, n)] = 1.0
+    pores = cv2.GaussianBlur(pores, (0, 0), max(0.03 / grid.res_mm, 0.8))
+    pores /= max(float(pores.max()), 1e-6)
+    x, y = grid.coords()
+    sutures = random_sutures(rng, path_radius_mm)
+    shade = (1.0 + 0.12 * fine + 0.08 * coarse - 0.25 * pores) * suture_shade(x, y, sutures)
+    out = shade[..., None] * np.asarray(base_bgr, np.float32) * vascular_tint(vessels, 0.035)
     return np.clip(out, 0, 255).astype(np.uint8)

@@ -36,13 +36,18 @@ def render_worker(
     overview_hz: float,
 ) -> None:
     set_normal()  # a spawned child inherits the world's SCHED_FIFO: rendering must not have it
-    world = World(scenario, seed, config=config)
-    world.faults = FaultSchedule(list(faults))  # the same faults (camera_freeze) as the world
     pumps = []
-    if stereo_shm:
-        pumps.append(CameraPump(world.stereo_camera(fps=20.0), stereo_shm, stereo=True))
-    if overview_shm:
-        pumps.append(CameraPump(world.overview_camera(fps=overview_hz), overview_shm, stereo=False))
+    try:
+        world = World(scenario, seed, config=config)
+        world.faults = FaultSchedule(list(faults))  # the same faults (camera_freeze) as the world
+        if stereo_shm:
+            pumps.append(CameraPump(world.stereo_camera(fps=20.0), stereo_shm, stereo=True))
+        if overview_shm:
+            camera = world.overview_camera(fps=overview_hz)
+            pumps.append(CameraPump(camera, overview_shm, stereo=False))
+    except Exception as exc:  # the world side raises it (RenderProcess.pump), not an EOFError
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        return
     try:
         while True:
             snap = conn.recv()
@@ -63,6 +68,10 @@ def render_worker(
     finally:
         for p in pumps:
             p.close()
+
+
+class RenderProcessError(RuntimeError):
+    """The camera process could not start; the message says why."""
 
 
 class RenderProcess:
@@ -110,9 +119,18 @@ class RenderProcess:
         self._sender.start()
 
     def pump(self) -> None:
+        """Send a snapshot when one is due; raises RenderProcessError once the renderer said it
+        could not start (a world its cameras cannot draw)."""
         w = self.world
         if w.t < self._next:
             return
+        if self.conn.poll():
+            try:
+                msg = self.conn.recv()
+            except EOFError:
+                msg = ("error", "the camera process ended (its traceback is on stderr)")
+            if isinstance(msg, tuple) and msg and msg[0] == "error":
+                raise RenderProcessError(f"the simulated cameras could not start: {msg[1]}")
         self._next = w.t + self.period
         snap = self._snapshots.take(w)
         with self._wake:

@@ -43,6 +43,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--margin-mm", type=float, default=2.0, help="crop margin beyond the points")
     d.add_argument("--format", choices=("png", "jpg"), default="png", help="image format")
     d.add_argument(
+        "--look", choices=("eggshell", "bone"), default="eggshell", help="specimen's look"
+    )
+    d.add_argument(
+        "--path-radius-mm", type=float, default=4.0, help="drilling circle (mouse skull: 2.0)"
+    )
+    d.add_argument(
         "--point-jitter-mm", type=float, default=0.03, help="annotation error of the points (sd)"
     )
     d.set_defaults(func=run_dataset)
@@ -124,12 +130,15 @@ def run_dataset(args: argparse.Namespace) -> int:
     from sim_devices.rendering.labelled_frames import dataset_info, labelled_frames
 
     per_egg, jitter = args.images_per_egg, args.point_jitter_mm
+    if args.path_radius_mm <= 0:
+        raise CliError(f"--path-radius-mm {args.path_radius_mm}: must be > 0")
+    specimen = {"look": args.look, "path_radius_mm": args.path_radius_mm}
     report = _progress("images", args)
     try:
         summary = write_dataset(
             args.out,
-            labelled_frames(args.seed, args.images, per_egg, jitter),
-            dataset_info(args.seed, args.images, per_egg, jitter),
+            labelled_frames(args.seed, args.images, per_egg, jitter, **specimen),
+            dataset_info(args.seed, args.images, per_egg, jitter, **specimen),
             crop_margin_mm=None if args.full_frame else args.margin_mm,
             ext="." + args.format,
             progress=lambda n: report(n, args.images),

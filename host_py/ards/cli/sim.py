@@ -38,7 +38,10 @@ def _world(args: argparse.Namespace, start_time: float = 0.0) -> Any:
 
     if args.scenario not in SCENARIOS:
         raise CliError(f"unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}")
+    from sim_devices.rendering.coverage import check_renderable
+
     config = load_toml(WorldConfig, args.config) if args.config else WorldConfig()
+    check_renderable(config)  # a world its cameras cannot draw is refused before it starts
     world = World(args.scenario, args.seed, config=config, start_time=start_time)
     for text in getattr(args, "fault", None) or []:
         try:

@@ -20,6 +20,14 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise CliError(f"--seed {args.seed}: must be >= 0")
     cfg = load_config(args.config)  # ConfigError: one line naming the field
+    world_config = None
+    if args.world_config:
+        from ards.config import load_toml
+        from sim_devices.params import WorldConfig
+        from sim_devices.rendering.coverage import check_renderable
+
+        world_config = load_toml(WorldConfig, args.world_config)
+        check_renderable(world_config)  # refused before the trial starts, in one line
     rt = LockstepConfig(
         vision_monitor_hz=args.monitor_hz,
         max_sim_time_s=args.max_sim_time,
@@ -43,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
             runtime=rt,
             progress=None if args.quiet else show,
             plots=not args.no_plots,
+            world_config=world_config,
         )
     finally:
         bar.close()
@@ -75,6 +84,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
     p.add_argument("--config", help="workflow TOML (default: the paper's values)")
     p.add_argument("--out", help="report directory (default out/trial-SCENARIO-SEED)")
+    p.add_argument(
+        "--world-config", help="TOML over sim_devices.params.WorldConfig for the simulated world"
+    )
     p.add_argument(
         "--monitor-hz",
         type=float,

@@ -240,8 +240,9 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("give exactly one of --sim (emulated devices) or --config RIG.toml")
     if args.sim and args.world_config:  # refused here in one line, not in the world's log
         from sim_devices.params import WorldConfig
+        from sim_devices.rendering.coverage import check_renderable
 
-        load_toml(WorldConfig, args.world_config)
+        check_renderable(load_toml(WorldConfig, args.world_config))
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.out or f"out/up-{stamp}").resolve()
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -26,6 +26,7 @@ class LiveRater:
     ) -> None:
         self.read_image = read_image
         self.points = sample_points_px(calib)
+        self.radius_mm, self.num_points = calib.radius_mm, calib.num_points
         self.tip_mm = tip_mm
         self.rater = rater or CompletionRater()
         self.previous = np.zeros(len(self.points))
@@ -40,7 +41,8 @@ class LiveRater:
             self.missing_frames += 1
             return [float(v) for v in self.previous]
         levels = self.rater.rate(image, self.points)
-        clear = points_clear_of_tool(np.asarray(self.tip_mm(), dtype=float))
+        tip = np.asarray(self.tip_mm(), dtype=float)
+        clear = points_clear_of_tool(tip, self.radius_mm, self.num_points)
         levels = np.where(clear, levels, self.previous)
         self.previous[:] = levels
         self.ratings += 1

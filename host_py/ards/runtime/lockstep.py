@@ -125,7 +125,10 @@ class LockstepTrial:
         self.scenario = scenario
         self.seed = seed
         self.progress = progress
+        from sim_devices.rendering.coverage import check_renderable
+
         self.world = world if world is not None else World(scenario, seed)
+        check_renderable(self.world.config)  # refused here, not in the vision process mid-trial
         self.clock = SimClock(self.world.t)
         self.tick_s = 1.0 / self.world.config.physics_hz
         self.bus = Bus("memq://", "", clock=self.clock)
@@ -200,10 +203,10 @@ class LockstepTrial:
     def _make_vision(self) -> Any:
         from ards.runtime.vision_pipeline import PipelinedVision
         from ards.vision import DEFAULT_CONFIG_PATH, load_detector_config
+        from ards.vision.config import for_radius
 
-        dcfg = load_detector_config(DEFAULT_CONFIG_PATH)
+        dcfg = for_radius(load_detector_config(DEFAULT_CONFIG_PATH), self.cfg.planner.radius_mm)
         dcfg.classifier.threshold_mm = self.cfg.palpation.depth_threshold_mm
-        dcfg.path.radius_mm = self.cfg.planner.radius_mm
         self.detector_config = dcfg
         calib_path = Path(self._tmp.name) / "mscs.yaml"
         record_dir, record_every = self._record or (None, 20)

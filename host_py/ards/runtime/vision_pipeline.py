@@ -58,11 +58,15 @@ def _worker(
     from sim_devices.world import World
 
     scenario, seed, config, faults = world_args
-    world = World(scenario, seed, config=config)
-    world.faults = FaultSchedule(list(faults))  # camera_freeze as the main world has it
-    camera = world.stereo_camera(fps=20.0)
-    camera.write_calibration(calib_path)
-    detector = DeflectionDetector(StereoCalibration.load(calib_path), detector_config)
+    try:
+        world = World(scenario, seed, config=config)
+        world.faults = FaultSchedule(list(faults))  # camera_freeze as the main world has it
+        camera = world.stereo_camera(fps=20.0)
+        camera.write_calibration(calib_path)
+        detector = DeflectionDetector(StereoCalibration.load(calib_path), detector_config)
+    except Exception as exc:  # the main process raises it, rather than an EOFError
+        results.send(("error", f"{type(exc).__name__}: {exc}"))
+        return
     recorder = (
         None if record is None else FrameRecorder(Path(record[0]), record[1], Path(calib_path))
     )
@@ -104,6 +108,10 @@ def _worker(
     results.send(stats)
 
 
+class VisionProcessError(RuntimeError):
+    """The vision process could not start or died; the message says why."""
+
+
 class PipelinedVision:
     def __init__(
         self,
@@ -141,8 +149,19 @@ class PipelinedVision:
         self._proc.start()
         commands_in.close()
         results_out.close()
-        if not self._results.poll(120.0) or self._results.recv() != "ready":
-            raise RuntimeError("the lockstep vision process did not start")
+        reply: Any = None
+        if self._results.poll(120.0):
+            try:
+                reply = self._results.recv()
+            except EOFError:
+                reply = None
+        if isinstance(reply, tuple) and reply[0] == "error":
+            self._proc.join(timeout=5.0)
+            raise VisionProcessError(f"the lockstep vision process could not start: {reply[1]}")
+        if reply != "ready":
+            raise VisionProcessError(
+                "the lockstep vision process did not start (its traceback is above on stderr)"
+            )
 
     @property
     def stats(self) -> VisionStats:

@@ -144,6 +144,35 @@ class DetectorConfig:
             )
 
 
+# How the crop and the segmentation margins follow the path radius r (the shipped values are
+# r = 4 mm's): the crop's half side is r plus the outer ring's room (1.5 mm, so the outer area
+# keeps its width in mm); the margins keep the groove (0.5 mm wide, set by the burr, not by r)
+# out of the inner and outer areas and scale with r down to MIN_MARGIN_MM.
+DEFAULT_RADIUS_MM = drill_path.RADIUS_MM
+CROP_BEYOND_PATH_MM = 1.5
+MIN_MARGIN_MM = 0.5
+
+
+def for_radius(config: DetectorConfig, radius_mm: float) -> DetectorConfig:
+    """``config`` for a drilling circle of ``radius_mm`` (in place; returned): path.radius_mm,
+    crop.half_size_mm and the segmentation margins derived from the radius where they are the
+    shipped defaults, kept where a file set them otherwise. At r = 4 mm nothing changes."""
+    if radius_mm <= 0:
+        raise ConfigError(f"path.radius_mm = {radius_mm!r}: must be > 0")
+    d = DetectorConfig()
+    scale = radius_mm / DEFAULT_RADIUS_MM
+    seg = config.segmentation
+    if config.crop.half_size_mm == d.crop.half_size_mm:
+        config.crop.half_size_mm = radius_mm + CROP_BEYOND_PATH_MM
+    if seg.inner_margin_mm == d.segmentation.inner_margin_mm:
+        seg.inner_margin_mm = max(MIN_MARGIN_MM, d.segmentation.inner_margin_mm * scale)
+    if seg.outer_margin_mm == d.segmentation.outer_margin_mm:
+        seg.outer_margin_mm = max(MIN_MARGIN_MM, d.segmentation.outer_margin_mm * scale)
+    config.path.radius_mm = float(radius_mm)
+    config.validate()
+    return config
+
+
 def load_detector_config(path: str | Path | None = None) -> DetectorConfig:
     """The detector settings from ``path`` over the defaults (the defaults when None)."""
     return load_toml(DetectorConfig, path)
