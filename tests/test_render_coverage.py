@@ -207,3 +207,27 @@ def test_detector_config_for_radius():
 def test_occlusion_patch_scales_with_radius():
     assert patch_half_diagonal_mm(4.0) == PATCH_HALF_DIAGONAL_MM
     assert patch_half_diagonal_mm(2.0) == pytest.approx(PATCH_HALF_DIAGONAL_MM / 2)
+
+
+def test_rig_camera_process_failure_surfaces_its_message():
+    """The simulated rig's camera process (ards sim arm): its start-up failure comes back as
+    its message on the world side's next pump."""
+    import time
+
+    from sim_devices.rig.render_process import RenderProcess, RenderProcessError
+
+    cfg = WorldConfig()
+    cfg.eggs.curvature_radius_minor_mm = (0.3, 0.5)
+    cfg.eggs.curvature_radius_major_mm = (0.3, 0.5)
+    world = World("detachable", 1, config=cfg)
+    proc = RenderProcess(world, stereo_shm="ards-test-rend16-none", overview_shm=None)
+    try:
+        proc.proc.join(timeout=120.0)  # it ends as soon as it has said why
+        assert not proc.proc.is_alive()
+        with pytest.raises(RenderProcessError, match=r"could not start: ConfigError: eggs: "):
+            for _ in range(50):
+                world.step(0.05)
+                proc.pump()
+                time.sleep(0.01)
+    finally:
+        proc.close()
