@@ -10,7 +10,8 @@ import pytest
 from ards.completion import CompletionModelError, CompletionRater, default_model_path
 from ards.completion.calibration import sample_points_px
 from ards.completion.metrics import band_metrics, format_table
-from ards.completion.patches import extract_patches, to_input
+from ards.completion.patches import PatchSpec, extract_patches, to_input
+from ards.completion.rater import _parse_metadata, model_metadata
 
 from sim_devices.rendering.labelled_frames import labelled_frames
 
@@ -81,6 +82,33 @@ def test_rating_is_one_batch_per_frame(rater: CompletionRater) -> None:
     assert calls == [(32, 3, 32, 32)]
     assert levels.shape == (32,) and levels.dtype == np.float64
     assert np.all((levels >= 0) & (levels <= 1))
+
+
+def test_patch_side_in_mm_from_the_metadata(rater: CompletionRater) -> None:
+    """The shipped model states its patch as 0.4 of the egg's r = 4 mm: 1.6 mm. A model written
+    now states the side in mm."""
+    assert rater.spec == PatchSpec(32, 1.6)
+    path = Path("m.onnx")
+    assert _parse_metadata(path, model_metadata(PatchSpec(24, 1.2)))[1] == PatchSpec(24, 1.2)
+    with pytest.raises(CompletionModelError, match="bad patch metadata"):
+        _parse_metadata(path, {**model_metadata(PatchSpec()), "ards.patch_side_mm": "wide"})
+
+
+def test_bone_at_two_mm_with_the_patch_in_mm(rater: CompletionRater) -> None:
+    """Fresh bone frames on a skull's r = 2 mm path (seeds used nowhere else): with the egg's
+    1.6 mm patch the shipped model rates them about as well as eggs; with a 0.4 r patch
+    (0.8 mm) it rated deep grooves as uncut (model card, "Mouse skull")."""
+    true, mm, share = [], [], []
+    for fr in labelled_frames(HELD_OUT_SEED + 3, 8, look="bone", path_radius_mm=2.0):
+        pts = sample_points_px(fr.calib)
+        true.append(fr.levels)
+        mm.append(rater.rate(fr.image, pts, fr.calib.radius_mm))
+        share.append(rater.rate_patches(extract_patches(fr.image, pts, PatchSpec(32, 0.8), 2.0)))
+    t = np.concatenate(true)
+    below = t < 0.8
+    assert below.sum() > 100
+    assert np.abs(np.concatenate(mm) - t)[below].mean() < 0.1
+    assert np.abs(np.concatenate(share) - t)[below].mean() > 0.2
 
 
 def test_rater_runs_the_model_on_the_extracted_patches() -> None:

@@ -57,7 +57,7 @@ def test_patch_covers_a_fixed_share_of_the_radius() -> None:
     a = extract_patches(big, pts_big).astype(np.float32)
     b = extract_patches(small, pts_small).astype(np.float32)
     assert float(np.abs(a - b).mean()) < 6.0
-    wider = extract_patches(big, pts_big, PatchSpec(side_over_radius=0.6)).astype(np.float32)
+    wider = extract_patches(big, pts_big, PatchSpec(side_mm=2.4)).astype(np.float32)
     assert float(np.abs(a - wider).mean()) > 8.0  # and the comparison has teeth
 
 
@@ -75,8 +75,31 @@ def test_rotating_the_image_rotates_nothing_in_the_patches() -> None:
 
 def test_patch_size_follows_the_spec() -> None:
     img, pts = scene()
-    out = extract_patches(img, pts, PatchSpec(size=24, side_over_radius=0.5))
+    out = extract_patches(img, pts, PatchSpec(size=24, side_mm=2.0))
     assert out.shape == (32, 24, 24, 3)
+
+
+def test_patch_side_stays_in_mm_whatever_the_radius() -> None:
+    """The egg's default is unchanged (0.4 r at r = 4 mm); a skull's r = 2 mm path seen at the
+    same pixels per mm gets patches just as wide in pixels, so the groove (the burr's width, not
+    r's) fills the same share of them."""
+    spec = PatchSpec()
+    assert spec.side_mm == 1.6 and spec.side_px(440.0) == 0.4 * 440.0  # egg: bit for bit
+    assert spec.side_px(220.0, 2.0) == spec.side_px(440.0, 4.0) == 176.0
+    big, pts_big = scene(1.0)  # r = 4 mm at 110 px/mm
+    small, pts_small = scene(0.5)  # the same ring half as wide: r = 2 mm at 110 px/mm
+    egg = extract_patches(big, pts_big)
+    skull = extract_patches(small, pts_small, radius_mm=2.0)
+    # The bright marker sits 60 px outward in the egg's scene and 30 px in the half one: at
+    # the same pixels per patch pixel it lands half as far from the centre row.
+    step = 0.4 * 440 / 32
+    for patches, px in ((egg, 60), (skull, 30)):
+        rows = [np.unravel_index(np.argmax(g.mean(axis=2)), g.shape[:2])[0] for g in patches]
+        assert np.all(np.abs(np.array(rows) - (15.5 + px / step)) <= 1)
+    with pytest.raises(ValueError, match="side_mm"):
+        PatchSpec(side_mm=0.0)
+    with pytest.raises(ValueError, match="radius"):
+        extract_patches(big, pts_big, radius_mm=-1.0)
 
 
 def test_to_input_layout() -> None:
@@ -122,3 +145,8 @@ def test_points_clear_of_tool() -> None:
     hidden = np.flatnonzero(~on_path)
     assert 0 in hidden and 16 not in hidden
     assert set(hidden) == {30, 31, 0, 1, 2}  # 2 mm reach / 0.785 mm spacing: 2 each side
+    # A skull's r = 2 mm path: the 1.6 mm patches reach to 1.2 mm from the centre, clear of the
+    # 1.17 mm shank over the centre (their circumscribed circles would not be).
+    assert points_clear_of_tool(np.array([0.0, 0.0, 5.0]), radius_mm=2.0).all()
+    off = points_clear_of_tool(np.array([0.3, 0.0, 5.0]), radius_mm=2.0)
+    assert not off[0] and off[16]  # the bit 0.3 mm towards point 0 hides it, not its opposite

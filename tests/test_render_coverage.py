@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from ards.completion.calibration import sample_points_px
 from ards.completion.occlusion import PATCH_HALF_DIAGONAL_MM, patch_half_diagonal_mm
+from ards.completion.patches import PatchSpec
 from ards.config import ConfigError
 from ards.vision.config import DetectorConfig, for_radius
 
@@ -204,9 +205,12 @@ def test_detector_config_for_radius():
         for_radius(DetectorConfig(), 0.0)
 
 
-def test_occlusion_patch_scales_with_radius():
-    assert patch_half_diagonal_mm(4.0) == PATCH_HALF_DIAGONAL_MM
-    assert patch_half_diagonal_mm(2.0) == pytest.approx(PATCH_HALF_DIAGONAL_MM / 2)
+def test_occlusion_patch_stays_in_mm():
+    """The CNN's patch keeps the egg's 1.6 mm on a skull (the groove's share of it is what the
+    model learnt), and the occlusion check uses that patch."""
+    assert PatchSpec().side_mm == 1.6
+    assert patch_half_diagonal_mm() == PATCH_HALF_DIAGONAL_MM == pytest.approx(0.8 * 2**0.5)
+    assert patch_half_diagonal_mm(0.8) == pytest.approx(PATCH_HALF_DIAGONAL_MM / 2)
 
 
 def test_rig_camera_process_failure_surfaces_its_message():

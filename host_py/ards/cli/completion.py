@@ -19,6 +19,7 @@ import numpy as np
 
 from ards.cli import CliError
 from ards.cli.output import JSON_PARENT, emit, progress_bar
+from ards.drill_path import RADIUS_MM
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -73,6 +74,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     src.add_argument("--calibration", type=Path, help="overview calibration JSON")
     r.add_argument("--model", type=Path, help="ONNX model (default: the shipped one)")
+    r.add_argument(
+        "--path-radius-mm",
+        type=float,
+        help="drilling circle of --points (default 4; a --calibration's)",
+    )
     r.add_argument("--threads", type=int, default=2, help="onnxruntime threads")
     r.set_defaults(func=run_rate)
 
@@ -83,6 +89,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     e.add_argument("--data", required=True, type=Path, help="dataset directory")
     e.add_argument("--model", type=Path, help="ONNX model (default: the shipped one)")
+    e.add_argument(
+        "--path-radius-mm", type=float, help="drilling circle (default: the dataset.json's, else 4)"
+    )
     e.set_defaults(func=run_evaluate)
 
     g = cmds.add_parser(
@@ -210,13 +219,19 @@ def run_rate(args: argparse.Namespace) -> int:
 
     from ards.completion.calibration import CalibrationError, OverviewCalibration, sample_points_px
 
+    radius_mm = _radius_arg(args.path_radius_mm)
     if args.points is not None:
         pts = _load_points(args.points)
     else:
         try:
-            pts = sample_points_px(OverviewCalibration.load(args.calibration))
+            calib = OverviewCalibration.load(args.calibration)
         except CalibrationError as exc:
             raise CliError(str(exc)) from None
+        if radius_mm is not None and radius_mm != calib.radius_mm:
+            raise CliError(
+                f"--path-radius-mm {radius_mm}: the calibration's path is {calib.radius_mm} mm"
+            )
+        pts, radius_mm = sample_points_px(calib), calib.radius_mm
     if not args.image.is_file():
         raise CliError(f"image {args.image} does not exist")
     img = cv2.imread(str(args.image), cv2.IMREAD_COLOR)
@@ -225,7 +240,7 @@ def run_rate(args: argparse.Namespace) -> int:
     rater = _rater(args.model, args.threads)
     t0 = time.perf_counter()
     try:
-        levels = rater.rate(img, pts)
+        levels = rater.rate(img, pts, RADIUS_MM if radius_mm is None else radius_mm)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     ms = (time.perf_counter() - t0) * 1e3
@@ -242,12 +257,21 @@ def run_rate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _radius_arg(value: float | None) -> float | None:
+    if value is not None and not (np.isfinite(value) and value > 0):
+        raise CliError(f"--path-radius-mm {value}: need a positive length")
+    return value
+
+
 def run_evaluate(args: argparse.Namespace) -> int:
-    from ards.completion.dataset import DatasetError, read_dataset
+    from ards.completion.dataset import DatasetError, dataset_radius_mm, read_dataset
     from ards.completion.metrics import band_metrics, format_table
 
+    radius_mm = _radius_arg(args.path_radius_mm)
     try:
         samples = read_dataset(args.data)
+        if radius_mm is None:
+            radius_mm = dataset_radius_mm(args.data)
     except DatasetError as exc:
         raise CliError(str(exc)) from None
     rater = _rater(args.model)
@@ -255,7 +279,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         report = _progress("images", args)
         true, pred = [], []
         for i, s in enumerate(samples):
-            pred.append(rater.rate(s.load_image(), s.points_px))
+            pred.append(rater.rate(s.load_image(), s.points_px, radius_mm))
             true.append(s.levels)
             report(i + 1, len(samples))
     except (DatasetError, ValueError) as exc:
@@ -267,6 +291,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
         "data": str(args.data),
         "model": str(rater.info.path),
         "images": len(samples),
+        "path_radius_mm": radius_mm,
+        "patch_side_mm": rater.spec.side_mm,
     }
     data["metrics"] = metrics
     data["frame_average"] = {k: averages[k] for k in ("all", "below_80", "above_80")}

@@ -10,7 +10,8 @@ labelled images in it (``ards completion dataset``: the simulator's). One JSON o
 
 Points run around the drilling circle in order (the simulator: point 0 at +x, counter-clockwise
 seen from above). Images are anything OpenCV reads (PNG, JPEG); any size: a crop around the
-path works as well as a full 4K frame. ``dataset.json`` (optional) describes how it was made.
+path works as well as a full 4K frame. ``dataset.json`` (optional) describes how it was made;
+its ``path_radius_mm`` (absent: the egg's 4 mm) is the drilling circle the points lie on.
 """
 
 from __future__ import annotations
@@ -91,6 +92,24 @@ def read_dataset(directory: str | Path) -> list[Sample]:
     if not samples:
         raise DatasetError(f"{ann}: no samples")
     return samples
+
+
+def dataset_radius_mm(directory: str | Path) -> float:
+    """The path radius of a dataset's points: ``dataset.json``'s ``path_radius_mm``, else the
+    egg's (a lab's dataset without the file, or one written before skulls)."""
+    from ards.drill_path import RADIUS_MM
+
+    info = Path(directory) / INFO
+    if not info.is_file():
+        return RADIUS_MM
+    try:
+        value = json.loads(info.read_text()).get("path_radius_mm", RADIUS_MM)
+        radius = float(value)
+    except (json.JSONDecodeError, AttributeError, TypeError, ValueError):
+        raise DatasetError(f"{info}: path_radius_mm must be a number of mm") from None
+    if not radius > 0:
+        raise DatasetError(f"{info}: path_radius_mm = {value!r}: need a positive length")
+    return radius
 
 
 class DatasetWriter:

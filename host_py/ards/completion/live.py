@@ -40,9 +40,11 @@ class LiveRater:
         if image is None:  # no new frame: keep the last levels rather than invent new ones
             self.missing_frames += 1
             return [float(v) for v in self.previous]
-        levels = self.rater.rate(image, self.points)
+        levels = self.rater.rate(image, self.points, self.radius_mm)
         tip = np.asarray(self.tip_mm(), dtype=float)
-        clear = points_clear_of_tool(tip, self.radius_mm, self.num_points)
+        clear = points_clear_of_tool(
+            tip, self.radius_mm, self.num_points, patch_side_mm=self.rater.spec.side_mm
+        )
         levels = np.where(clear, levels, self.previous)
         self.previous[:] = levels
         self.ratings += 1

@@ -1,10 +1,14 @@
 """Patches around the sample points, the CNN's input.
 
-Each patch is a square of side ``side_over_radius * R`` image pixels (R: the path radius in
-pixels, from the points themselves), resampled to ``size`` x ``size`` and turned so that the
-path runs along the patch's x axis and the outward radial direction points down its y axis.
+Each patch is a square of side ``side_mm`` on the specimen (1.6 mm: the shipped model's),
+resampled to ``size`` x ``size`` and turned so that the path runs along the patch's x axis and
+the outward radial direction points down its y axis. Its side in image pixels comes from the
+points themselves (their radius R in pixels) and the path's radius in mm: ``side_mm / r * R``.
 Tying the patch to the path (not to the image axes or the pixel scale) keeps the CNN's input the
-same across camera poses, zoom and image rotation.
+same across camera poses, zoom and image rotation. The side stays in mm, not a share of r,
+because what the CNN sees, the groove, is as wide as the burr whatever the radius: on a skull's
+r = 2 mm path a 0.4 r patch put the groove at twice the share of the patch the model learnt and
+it rated deep grooves as uncut (model card, "Mouse skull"). Neighbouring patches overlap there.
 
 The region around the path is first shrunk by an integer factor with area averaging (cheap,
 and it removes the sensor noise and aliasing a direct resampling of a 4K frame would keep), then
@@ -19,11 +23,28 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ards.drill_path import RADIUS_MM
+
+PATCH_SIDE_MM = 1.6  # the shipped model's (0.4 x the egg's r = 4 mm, what it was trained on)
+
 
 @dataclass(frozen=True)
 class PatchSpec:
     size: int = 32  # patch side in the CNN's input, pixels
-    side_over_radius: float = 0.4  # patch side / path radius: 1.6 mm at r = 4 mm
+    side_mm: float = PATCH_SIDE_MM  # patch side on the specimen, mm, whatever the path radius
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.size, int) and self.size >= 4):
+            raise ValueError(f"PatchSpec.size = {self.size!r}: need an integer >= 4")
+        if not (math.isfinite(self.side_mm) and self.side_mm > 0):
+            raise ValueError(f"PatchSpec.side_mm = {self.side_mm!r}: need a positive length")
+
+    def side_px(self, radius_px: float, radius_mm: float = RADIUS_MM) -> float:
+        """The patch side in image pixels for a path of ``radius_mm`` seen ``radius_px`` wide."""
+        if not (math.isfinite(radius_mm) and radius_mm > 0):
+            raise ValueError(f"path radius {radius_mm!r} mm: need a positive length")
+        # side_mm / r first: 1.6 / 4.0 is exactly 0.4, so an egg's patches stay bit-identical.
+        return self.side_mm / radius_mm * radius_px
 
 
 def _check_points(points_px: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -58,9 +79,13 @@ def patch_frames(points_px: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 def extract_patches(
-    image: np.ndarray, points_px: np.ndarray, spec: PatchSpec | None = None
+    image: np.ndarray,
+    points_px: np.ndarray,
+    spec: PatchSpec | None = None,
+    radius_mm: float = RADIUS_MM,
 ) -> np.ndarray:
-    """Patches (N, size, size, 3) uint8 around each sample point of a BGR image."""
+    """Patches (N, size, size, 3) uint8 around each sample point of a BGR image; the points
+    lie on a path of ``radius_mm`` (the calibration's)."""
     spec = spec or PatchSpec()
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
@@ -68,7 +93,7 @@ def extract_patches(
     height, width = img.shape[:2]
     pts = _check_points(points_px, width, height)
     tangent, radial, radius = patch_frames(pts)
-    side = spec.side_over_radius * radius  # patch side in image pixels
+    side = spec.side_px(radius, radius_mm)  # patch side in image pixels
     step = side / spec.size  # image pixels per patch pixel
     factor = max(1, math.floor(step))
     # The region the patches can reach, whole multiples of the shrink factor.

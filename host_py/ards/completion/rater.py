@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ards.completion.patches import PatchSpec, extract_patches, to_input
+from ards.drill_path import RADIUS_MM
 
 MODEL_FORMAT = "ards.completion"
 MODEL_VERSION = 1  # bump when the input contract (patch geometry, preprocessing) changes
@@ -43,7 +44,7 @@ def model_metadata(spec: PatchSpec, extra: dict[str, str] | None = None) -> dict
         "ards.format": MODEL_FORMAT,
         "ards.version": str(MODEL_VERSION),
         "ards.patch_size": str(spec.size),
-        "ards.patch_side_over_radius": repr(spec.side_over_radius),
+        "ards.patch_side_mm": repr(spec.side_mm),
         "ards.input": "float32 NCHW, BGR / 255, path along x, outward radial along +y",
         "ards.output": "completion level 0..1 per patch (regression)",
     }
@@ -67,7 +68,11 @@ def _parse_metadata(path: Path, meta: dict[str, str]) -> tuple[int, PatchSpec]:
             f"{MODEL_VERSION} (retrain with `ards completion train`)"
         )
     try:
-        spec = PatchSpec(int(meta["ards.patch_size"]), float(meta["ards.patch_side_over_radius"]))
+        if "ards.patch_side_mm" in meta:
+            side_mm = float(meta["ards.patch_side_mm"])
+        else:  # version 1 as first written: a share of the egg's r = 4 mm it was trained on
+            side_mm = float(meta["ards.patch_side_over_radius"]) * RADIUS_MM
+        spec = PatchSpec(int(meta["ards.patch_size"]), side_mm)
     except (KeyError, ValueError) as exc:
         raise CompletionModelError(f"{path}: bad patch metadata: {exc}") from None
     return version, spec
@@ -128,6 +133,9 @@ class CompletionRater:
         (y,) = self._sess.run([OUTPUT_NAME], {INPUT_NAME: x})
         return np.clip(np.asarray(y, dtype=np.float64).reshape(len(x)), 0.0, 1.0)
 
-    def rate(self, image: np.ndarray, points_px: np.ndarray) -> np.ndarray:
-        """Completion levels (N,) 0..1 of the sample points (N, 2) px in a BGR frame."""
-        return self.rate_patches(extract_patches(image, points_px, self.spec))
+    def rate(
+        self, image: np.ndarray, points_px: np.ndarray, radius_mm: float = RADIUS_MM
+    ) -> np.ndarray:
+        """Completion levels (N,) 0..1 of the sample points (N, 2) px in a BGR frame, on a
+        path of ``radius_mm`` (the calibration's)."""
+        return self.rate_patches(extract_patches(image, points_px, self.spec, radius_mm))

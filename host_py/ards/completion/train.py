@@ -23,10 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from ards.completion.dataset import INFO, Sample, read_dataset
+from ards.completion.dataset import INFO, Sample, dataset_radius_mm, read_dataset
 from ards.completion.metrics import band_metrics
 from ards.completion.patches import PatchSpec, extract_patches, to_input
 from ards.completion.rater import INPUT_NAME, OUTPUT_NAME, model_metadata
+from ards.drill_path import RADIUS_MM
 
 _log = logging.getLogger(__name__)
 
@@ -58,12 +59,15 @@ def _import_torch() -> Any:
 
 
 def load_patches(
-    samples: list[Sample], spec: PatchSpec, progress: Callable[[int, int], None] | None = None
+    samples: list[Sample],
+    spec: PatchSpec,
+    progress: Callable[[int, int], None] | None = None,
+    radius_mm: float = RADIUS_MM,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Patches (M, S, S, 3) uint8, levels (M,) and group ids (M,) (the egg, else the image)."""
     xs, ys, groups = [], [], []
     for i, s in enumerate(samples):
-        xs.append(extract_patches(s.load_image(), s.points_px, spec))
+        xs.append(extract_patches(s.load_image(), s.points_px, spec, radius_mm))
         ys.append(s.levels.astype(np.float32))
         groups.append(np.full(len(s.levels), int(s.meta.get("egg_seed", i)), dtype=np.int64))
         if progress:
@@ -135,7 +139,7 @@ def train(
             last[0] = time.monotonic()
             log(f"patches: {i}/{n} images")
 
-    X, y, groups = load_patches(samples, cfg.spec, load_progress)
+    X, y, groups = load_patches(samples, cfg.spec, load_progress, dataset_radius_mm(data_dir))
     rng = np.random.default_rng(cfg.seed)
     uniq = np.unique(groups)
     n_val = round(cfg.val_fraction * len(uniq)) if len(uniq) > 1 else 0
