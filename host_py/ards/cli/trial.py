@@ -22,6 +22,14 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)  # ConfigError: one line naming the field
     if args.strategy:
         cfg.palpation.strategy = args.strategy
+    world_config = None
+    if args.world_config:
+        from ards.config import load_toml
+        from sim_devices.params import WorldConfig
+        from sim_devices.rendering.coverage import check_renderable
+
+        world_config = load_toml(WorldConfig, args.world_config)
+        check_renderable(world_config)  # refused before the trial starts, in one line
     rt = LockstepConfig(
         vision_monitor_hz=args.monitor_hz,
         max_sim_time_s=args.max_sim_time,
@@ -45,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
             runtime=rt,
             progress=None if args.quiet else show,
             plots=not args.no_plots,
+            world_config=world_config,
         )
     finally:
         bar.close()
@@ -81,6 +90,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--strategy",
         choices=("deflection", "stiffness"),
         help="the palpation decision rule (overrides the config's palpation.strategy)",
+    )
+    p.add_argument(
+        "--world-config", help="TOML over sim_devices.params.WorldConfig for the simulated world"
     )
     p.add_argument(
         "--monitor-hz",

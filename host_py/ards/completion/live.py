@@ -26,6 +26,7 @@ class LiveRater:
     ) -> None:
         self.read_image = read_image
         self.points = sample_points_px(calib)
+        self.radius_mm, self.num_points = calib.radius_mm, calib.num_points
         self.tip_mm = tip_mm
         self.rater = rater or CompletionRater()
         self.previous = np.zeros(len(self.points))
@@ -39,8 +40,11 @@ class LiveRater:
         if image is None:  # no new frame: keep the last levels rather than invent new ones
             self.missing_frames += 1
             return [float(v) for v in self.previous]
-        levels = self.rater.rate(image, self.points)
-        clear = points_clear_of_tool(np.asarray(self.tip_mm(), dtype=float))
+        levels = self.rater.rate(image, self.points, self.radius_mm)
+        tip = np.asarray(self.tip_mm(), dtype=float)
+        clear = points_clear_of_tool(
+            tip, self.radius_mm, self.num_points, patch_side_mm=self.rater.spec.side_mm
+        )
         levels = np.where(clear, levels, self.previous)
         self.previous[:] = levels
         self.ratings += 1
