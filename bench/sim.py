@@ -54,7 +54,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sim_devices.devices.arm import MODE_MOVE_TO, MODE_VELOCITY
 from sim_devices.scoring import scorer
-from sim_devices.scripted import Driver, circle_path, drill_pass
+from sim_devices.scripted import Driver, drill_pass, path_below_surface
 from sim_devices.world import World
 
 
@@ -64,15 +64,12 @@ def log(msg: str) -> None:
 
 def bench_drilling(seconds: float) -> dict[str, float]:
     world = World("fresh", 11)
-    n = 64
-    a = np.arange(n) * 2 * math.pi / n
-    zs = scorer.surface_z(world, 4 * np.cos(a), 4 * np.sin(a))
     t_sim = 0.0
     t_wall = 0.0
     depth = 0.0
     while t_sim < seconds:
         depth += 0.04
-        path = circle_path(zs - depth)
+        path = path_below_surface(world, lambda t, d=depth: 0.0 * t + d)
         w0, s0 = time.perf_counter(), world.t
         drill_pass(world, path, feed_mm_s=1.0)
         t_wall += time.perf_counter() - w0

@@ -18,17 +18,33 @@ RING_BINS = 1024
 
 @dataclass
 class EggPopulation:
-    """Ranges that seeded eggs are drawn from (uniform unless stated)."""
+    """Ranges that seeded specimens are drawn from (uniform unless stated). The name is the
+    egg's, the fields serve either specimen (sim_devices/profiles/*.toml give their values):
+    "membrane" is what lies under the bone (the egg's shell membrane, the skull's dura)."""
 
     thickness_mean_mm: tuple[float, float] = (0.32, 0.38)
     thickness_min_mm: float = 0.30  # thickness around the path stays in [min, max]
     thickness_max_mm: float = 0.40
+    # Harmonics k = 1..n of the thickness around the path, amplitude drawn from this / k.
+    thickness_harmonics: int = field(default=4, metadata={"min": 0})
+    thickness_harmonic_mm: tuple[float, float] = (0.005, 0.025)
+    # A suture (a bone ridge along a straight line through the window region): with this
+    # probability a specimen has one, at a random direction and offset from the centre; where it
+    # crosses the path the bone is thicker by suture_ridge_mm over suture_width_mm. 0: none.
+    suture_probability: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0})
+    suture_ridge_mm: tuple[float, float] = (0.0, 0.0)
+    suture_width_mm: tuple[float, float] = (0.3, 0.3)
+    suture_offset_mm: tuple[float, float] = (0.0, 0.0)  # |offset| of the line from the centre
     curvature_radius_minor_mm: tuple[float, float] = (19.0, 24.0)  # across the egg
     curvature_radius_major_mm: tuple[float, float] = (26.0, 34.0)  # along the egg
     tilt_deg: tuple[float, float] = (0.5, 3.0)  # slope of the surface at the circle's centre
     surface_offset_sd_mm: float = 0.03  # true surface at the origin vs the task-frame estimate
     membrane_heave_n_mm: tuple[float, float] = (1.2, 2.4)  # free flap on membrane, heave
     membrane_tilt_ratio: tuple[float, float] = (1.0, 1.5)  # tilt vs a Winkler foundation
+    # Bending of the bone around the window under a press, in series with the flap's bridges
+    # (heave N/mm; tilt in the same ratio as the membrane's). (0, 0): rigid (the egg's shell at
+    # these forces: an attached flap deflects < 1 um).
+    surround_n_mm: tuple[float, float] = (0.0, 0.0)
     clamp_n_mm: tuple[float, float] = (30.0, 80.0)  # egg + clamp + load cell in series
     cut_coeff_scale: tuple[float, float] = (0.8, 1.25)  # egg-to-egg hardness of the bone
     breakthrough_mm: tuple[float, float] = (0.025, 0.040)
@@ -63,8 +79,11 @@ class DrillConfig:
 class FlapConfig:
     young_mpa: float = 30_000.0  # eggshell calcite (published 15-35 GPa)
     ligament_length_mm: float = 0.5  # groove width a bridge spans
-    membrane_tear_mm: float = 1.0  # flap pushed this far into the egg tears the membrane
-    membrane_tolerance_mm: float = 0.05  # burr deeper than this past the inner surface: damage
+    # The flap's edge pushed this far into the specimen damages what is beneath (the egg's
+    # membrane tears; the skull's brain is compressed).
+    membrane_tear_mm: float = 1.0
+    # The burr deeper than this past the inner surface damages the membrane (egg) or dura (skull).
+    membrane_tolerance_mm: float = 0.05
     tweezer_force_n: float = 2.5  # load of forcible removal (scorer)
 
 

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-from ards.drill_path import RADIUS_MM, sample_points
+from ards.drill_path import sample_points
 
 from sim_devices.devices.arm import MODE_MOVE_TO, MODE_STOP, MODE_VELOCITY, make_command
 from sim_devices.world import World
@@ -95,9 +96,21 @@ def press(
     return trace
 
 
-def circle_path(z_of_angle: np.ndarray, radius: float = RADIUS_MM) -> np.ndarray:
-    """(N, 3) points on the drilling circle at the given z per point (ards.drill_path's)."""
+def circle_path(z_of_angle: np.ndarray, radius: float) -> np.ndarray:
+    """(N, 3) points on the drilling circle of ``radius`` (the world's
+    ``config.specimen.path_radius_mm``) at the given z per point (ards.drill_path's)."""
     return np.column_stack([sample_points(radius, len(z_of_angle)), z_of_angle])
+
+
+def path_below_surface(world: World, depth_of_thickness: Any, n: int = 64) -> np.ndarray:
+    """A circle on the world's path whose z is the true surface minus ``depth_of_thickness(t)``
+    (t: the bone's thickness) at each of ``n`` points."""
+    r = world.config.specimen.path_radius_mm
+    a = np.arange(n) * 2 * math.pi / n
+    state = world.state()
+    zs = state.geometry.surface_z(r * np.cos(a), r * np.sin(a))
+    t = np.interp(a, state.geometry.bin_angles, state.groove.thickness, period=2 * math.pi)
+    return circle_path(zs - depth_of_thickness(t), r)
 
 
 def drill_pass(

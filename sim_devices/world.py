@@ -1,6 +1,8 @@
-"""The simulated world: one egg, the drill on the sim arm, the contact force, stepped in time.
+"""The simulated world: one specimen (an egg or a mouse skull, by its profile), the drill on
+the sim arm, the contact force, stepped in time.
 
-``World(scenario, seed)`` builds the egg and its pre-drilled state from a scenario name (see
+``World(scenario, seed, config=WorldConfig)`` (a profile: ``sim_devices.profiles.load``)
+builds the specimen and its pre-drilled state from a scenario name (see
 scenarios.py); ``step(dt)`` advances the physics on the world's own clock (``world.clock``), in
 sub-steps of 1/physics_hz (100 Hz: the burr moves ~10 um per step at a 1 mm/s feed). The world
 exposes device-boundary objects only:
@@ -62,7 +64,7 @@ class World:
         self.scenario = (
             scenario
             if isinstance(scenario, Scenario)
-            else build_scenario(scenario, seed, self.config.eggs)
+            else build_scenario(scenario, seed, self.config)
         )
         self.seed = seed
         self.t = start_time
@@ -72,16 +74,12 @@ class World:
         self._target = start_time  # time asked for; physics runs in whole steps up to it
         self._rng = np.random.default_rng([seed, 0x3D])
         p = self.scenario.egg
-        self._geo = EggGeometry(p, self.config.eggs)
+        self._geo = EggGeometry(
+            p, self.config.eggs, path_radius_mm=self.config.specimen.path_radius_mm
+        )
         self._groove = Groove(self._geo)
         self.scenario.apply_groove(self._groove, self.config.drill.burr_radius_mm)
-        self._flap = FlapModel(
-            self._groove,
-            self.config.flap,
-            p.membrane_heave_n_mm,
-            p.membrane_tilt_ratio,
-            p.strength_mpa,
-        )
+        self._flap = FlapModel.of(self._groove, self.config.flap, p)
         self._contact = DrillContact(self._geo, self._groove, self._flap, p, self.config.drill)
         self._truth = Truth()  # replaced as it changes; the events kept apart
         self._events: list[WorldEvent] = []

@@ -11,7 +11,7 @@ import pytest
 from sim_devices.physics.egg import EggGeometry, EggParams
 from sim_devices.scenarios.catalog import build_scenario
 from sim_devices.scoring import scorer
-from sim_devices.scripted import circle_path, drill_pass, press
+from sim_devices.scripted import drill_pass, path_below_surface, press
 from sim_devices.world import World
 
 PALPATION_POINTS = [(3.3 * math.cos(a), 3.3 * math.sin(a)) for a in (0.4, 2.0, 3.6, 5.2)]
@@ -19,13 +19,7 @@ PALPATION_POINTS = [(3.3 * math.cos(a), 3.3 * math.sin(a)) for a in (0.4, 2.0, 3
 
 def _path_for_depth(world: World, depth_of_thickness, n: int = 64) -> np.ndarray:
     """A circle whose z is the true surface minus ``depth_of_thickness(t)`` at each point."""
-    a = np.arange(n) * 2 * math.pi / n
-    x, y = 4 * np.cos(a), 4 * np.sin(a)
-    zs = scorer.surface_z(world, x, y)
-    t = np.interp(
-        a, world.state().geometry.bin_angles, world.state().groove.thickness, period=2 * math.pi
-    )
-    return circle_path(zs - depth_of_thickness(t))
+    return path_below_surface(world, depth_of_thickness, n)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
@@ -87,7 +81,7 @@ def test_drilling_past_the_membrane_tolerance_damages_it() -> None:
 def _thin_residual_world(seed: int, residual_mm: float) -> World:
     """An egg drilled down to ``residual_mm`` of bone all round (before Repeat Drilling)."""
     sc = build_scenario("fresh", seed)
-    thick = EggGeometry(sc.egg).thickness_mm
+    thick = EggGeometry(sc.egg, path_radius_mm=4.0).thickness_mm
     sc.completion = (thick - residual_mm) / thick
     return World(sc, seed)
 
@@ -152,7 +146,7 @@ def test_crack_moves_the_flap_while_drilling() -> None:
 def test_eggs_differ_and_stay_in_the_stated_band() -> None:
     t_means = []
     for seed in range(12):
-        geo = EggGeometry(EggParams.draw(seed))
+        geo = EggGeometry(EggParams.draw(seed), path_radius_mm=4.0)
         t = geo.thickness_mm
         assert t.min() >= 0.30 and t.max() <= 0.40
         assert np.max(np.abs(np.diff(t))) < 0.002  # smooth around the path

@@ -15,7 +15,9 @@ def test_every_named_scenario_builds_and_is_seeded() -> None:
         a, b, c = World(name, 5), World(name, 5), World(name, 6)
         ra, rb, rc = (scorer.remaining_mm(w) for w in (a, b, c))
         assert np.array_equal(ra, rb), name
-        assert not np.array_equal(ra, rc) or name in ("detachable", "over-drilled"), name
+        assert not np.array_equal(ra, rc) or name in ("detachable", "over-drilled", "stiff-free"), (
+            name
+        )
     with pytest.raises(ValueError, match="unknown scenario 'bogus'"):
         build_scenario("bogus")
 
@@ -40,7 +42,7 @@ def test_tweezers_free_thin_bridges_but_not_thick_ones() -> None:
 
     def ring(residual_mm: float) -> World:
         sc = build_scenario("fresh", 3)
-        t = EggGeometry(sc.egg).thickness_mm
+        t = EggGeometry(sc.egg, path_radius_mm=4.0).thickness_mm
         sc.completion = (t - residual_mm) / t
         return World(sc, 3)
 

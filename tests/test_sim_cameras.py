@@ -265,7 +265,7 @@ def test_attached_flap_stays_non_detachable_at_the_force_limit(tmp_path) -> None
 
 @pytest.mark.slow
 def test_a_crack_while_drilling_shows_as_deflection(tmp_path) -> None:
-    from sim_devices.scripted import circle_path, drill_pass
+    from sim_devices.scripted import drill_pass, path_below_surface
 
     world = World("crack", 3)
     cam = world.stereo_camera()
@@ -274,13 +274,7 @@ def test_a_crack_while_drilling_shows_as_deflection(tmp_path) -> None:
     det.set_baseline(frame.left, frame.right)
     before = det.process(frame.left, frame.right)
     assert abs(before.d_mean_mm) < 0.02
-    n = 64
-    a = np.arange(n) * 2 * np.pi / n
-    zs = scorer.surface_z(world, 4 * np.cos(a), 4 * np.sin(a))
-    t = np.interp(
-        a, world.state().geometry.bin_angles, world.state().groove.thickness, period=2 * np.pi
-    )
-    drill_pass(world, circle_path(zs - 0.75 * t))
+    drill_pass(world, path_below_surface(world, lambda t: 0.75 * t))
     assert scorer.score(world).cracked
     world.step(0.05)
     frame = cam.read()

@@ -1,10 +1,12 @@
-"""One egg: the shell's geometry and material, drawn from a seed.
+"""One specimen (an egg or a mouse skull): the bone's geometry and material, drawn from a seed.
 
-Task frame: mm, z up, origin at the drilling circle's centre on the surface *as estimated*, so
-the true surface sits ``surface_offset_mm`` off it. The outer surface is a tilted elliptic
-paraboloid (an egg's side, principal radii ~21 mm across and ~30 mm along), which puts the path
-0.3-0.6 mm below the centre and 0.1-0.4 mm higher on one side than the other. Shell thickness
-around the path is a smooth low-harmonic function kept inside [0.30, 0.40] mm.
+The names are the egg's (the first specimen); the profile (sim_devices/profiles/*.toml) gives
+the ranges. Task frame: mm, z up, origin at the drilling circle's centre on the surface *as
+estimated*, so the true surface sits ``surface_offset_mm`` off it. The outer surface is a tilted
+elliptic paraboloid (an egg's side, principal radii ~21 mm across and ~30 mm along; a mouse's
+parietal dome, ~5-10 mm), which puts the path 0.3-0.6 mm below the centre on an egg. Thickness
+around the path is a smooth harmonic function (plus, on a skull, a suture's ridge where the
+suture line crosses the path) kept inside the population's [min, max].
 """
 
 from __future__ import annotations
@@ -13,7 +15,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from ards.drill_path import RADIUS_MM as PATH_RADIUS_MM
 
 from sim_devices.params import RING_BINS, EggPopulation
 
@@ -27,6 +28,17 @@ class Flaw:
     completion: float
     drop_mm: float
     arc_rad: float
+
+
+@dataclass(frozen=True)
+class Suture:
+    """A straight suture line n . (x, y) = offset_mm, n = (cos angle, sin angle), along which
+    the bone is thicker by ridge_mm (a Gaussian across the line, full width width_mm)."""
+
+    angle_rad: float
+    offset_mm: float
+    ridge_mm: float
+    width_mm: float
 
 
 @dataclass(frozen=True)
@@ -47,12 +59,17 @@ class EggParams:
     breakthrough_mm: float
     strength_mpa: float
     flaw: Flaw | None
+    suture: Suture | None = None
+    surround_n_mm: float = 0.0  # bending of the bone around the window (0: rigid)
 
     @classmethod
     def draw(
         cls, seed: int, pop: EggPopulation | None = None, *, flaw: bool | None = None
     ) -> EggParams:
-        """A random egg; ``flaw`` forces (True) or forbids (False) a latent flaw."""
+        """A random specimen; ``flaw`` forces (True) or forbids (False) a latent flaw.
+
+        The draws of the egg's original fields come first and in their original order, so an
+        egg of a given seed is the same as before the skull's fields existed."""
         pop = pop or EggPopulation()
         rng = np.random.default_rng([seed, 0xE66])
 
@@ -61,8 +78,8 @@ class EggParams:
 
         tmean = u(pop.thickness_mean_mm)
         harmonics = tuple(
-            (float(rng.uniform(0.005, 0.025) / k), float(rng.uniform(0, 2 * math.pi)))
-            for k in range(1, 5)
+            (float(rng.uniform(*pop.thickness_harmonic_mm) / k), float(rng.uniform(0, 2 * math.pi)))
+            for k in range(1, pop.thickness_harmonics + 1)
         )
         tilt = math.radians(u(pop.tilt_deg))
         tilt_dir = float(rng.uniform(0, 2 * math.pi))
@@ -78,7 +95,7 @@ class EggParams:
         )
         if has_flaw:
             flaw_obj = f
-        return cls(
+        kw = dict(
             seed=seed,
             thickness_mean_mm=tmean,
             thickness_harmonics=harmonics,
@@ -96,19 +113,42 @@ class EggParams:
             strength_mpa=u(pop.strength_mpa),
             flaw=flaw_obj,
         )
+        # The skull's fields, drawn after all of the egg's.
+        has_suture = bool(rng.uniform() < pop.suture_probability)
+        suture = Suture(
+            angle_rad=float(rng.uniform(0, math.pi)),
+            offset_mm=u(pop.suture_offset_mm) * (1.0 if rng.uniform() < 0.5 else -1.0),
+            ridge_mm=u(pop.suture_ridge_mm),
+            width_mm=u(pop.suture_width_mm),
+        )
+        surround = u(pop.surround_n_mm)
+        return cls(
+            **kw,  # type: ignore[arg-type]
+            suture=suture if has_suture and suture.ridge_mm > 0 else None,
+            surround_n_mm=surround,
+        )
 
 
 class EggGeometry:
-    """Surface height and thickness of one egg (static; drilling state lives in Groove)."""
+    """Surface height and thickness of one specimen (static; drilling state lives in Groove),
+    around the drilling circle of ``path_radius_mm`` (the profile's ``specimen.path_radius_mm``)."""
 
-    def __init__(self, params: EggParams, pop: EggPopulation | None = None) -> None:
+    def __init__(
+        self, params: EggParams, pop: EggPopulation | None = None, *, path_radius_mm: float
+    ) -> None:
         pop = pop or EggPopulation()
         self.params = params
-        self.path_radius_mm = PATH_RADIUS_MM
+        self.path_radius_mm = path_radius_mm
         self.bin_angles = (np.arange(RING_BINS) + 0.5) * (2 * math.pi / RING_BINS)
         t = np.full(RING_BINS, params.thickness_mean_mm)
         for k, (amp, phase) in enumerate(params.thickness_harmonics, start=1):
             t += amp * np.cos(k * self.bin_angles + phase)
+        if params.suture is not None:
+            # Distance of each path point from the suture line; a Gaussian ridge across it.
+            su = params.suture
+            dist = path_radius_mm * np.cos(self.bin_angles - su.angle_rad) - su.offset_mm
+            sd = su.width_mm / 2.355  # full width at half maximum -> sd
+            t += su.ridge_mm * np.exp(-0.5 * (dist / sd) ** 2)
         # Keep the smooth profile inside the stated band by squeezing it about its mean.
         lo, hi = pop.thickness_min_mm, pop.thickness_max_mm
         mean = float(t.mean())

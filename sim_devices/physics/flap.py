@@ -6,6 +6,9 @@ shell outside. It is held by
 
 * the membrane and egg contents underneath: heave stiffness K_h (egg-dependent, 1.2-2.4 N/mm)
   and tilt stiffness rho * K_h * a^2 / 4 (a Winkler foundation scaled by rho = 1.0-1.5);
+* on a skull, the bone around the window bends under a press: a stiffness K_s (heave; tilt
+  rho * K_s * a^2 / 4) in series with the ligaments, so an attached flap deflects measurably
+  (K_s = 0: rigid, the egg);
 * every bin whose ligament still has bone (remaining thickness h > 0, not fractured): a short
   beam of span L = 0.5 mm (the groove width) and width b = r * dtheta, clamped at the shell and
   guided at the flap: vertical stiffness kv = E b h^3 / L^3; bending stiffness about the path's
@@ -15,9 +18,9 @@ Failure, checked under every load and cascaded until nothing more fails:
 * a ligament fractures when its vertical load exceeds F_max = sigma_f b h^2 / (3 L);
 * its top cracks (it becomes a hinge) when its rotation exceeds theta_y = sigma_f L / (2 E h).
 
-So a cut-through flap rests on the membrane alone (0.12 mm mean deflection at 0.14-0.29 N); many
-bridges make it stiff (force limit first); one bridge makes it hinge about that bridge; thin
-bridges snap under palpation or tweezers (forcible removal).
+So a cut-through flap rests on the membrane (or dura) alone (an egg's: 0.12 mm mean deflection
+at 0.14-0.29 N); many bridges make it stiff (force limit first); one bridge makes it hinge
+about that bridge; thin bridges snap under palpation or tweezers (forcible removal).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import math
 import numpy as np
 
 from sim_devices.params import RING_BINS, FlapConfig
+from sim_devices.physics.egg import EggParams
 from sim_devices.physics.groove import Groove
 
 
@@ -38,6 +42,7 @@ class FlapModel:
         heave_n_mm: float,
         tilt_ratio: float,
         strength_mpa: float,
+        surround_n_mm: float = 0.0,
     ) -> None:
         self.groove = groove
         self.cfg = config
@@ -45,6 +50,13 @@ class FlapModel:
         self.radius = groove.r - self.L / 2
         self.k_heave = heave_n_mm
         self.k_tilt = tilt_ratio * heave_n_mm * self.radius**2 / 4
+        # The surround's stiffness (heave, tilt, tilt) in series with the ligaments; None: rigid.
+        self._k_sur = (
+            np.diag([surround_n_mm, *(2 * [tilt_ratio * surround_n_mm * self.radius**2 / 4])])
+            if surround_n_mm > 0
+            else None
+        )
+        self._lig_share = np.eye(3)  # ligament deformation = this @ flap displacement
         self.E = config.young_mpa
         self.sigma = strength_mpa
         ang = groove.geometry.bin_angles
@@ -71,16 +83,37 @@ class FlapModel:
         self._kr = np.where(g.hinged, 0.0, self.E * self.b * h3 / (3 * self.L))
         kv, kr, x, y, c, s = self._kv, self._kr, self.x, self.y, self.c, self.s
         kvx, kvy = kv @ x, kv @ y
-        k = np.array(
+        k_lig = np.array(
             [
-                [self.k_heave + kv.sum(), kvx, kvy],
-                [kvx, self.k_tilt + kv @ (x * x) + kr @ (c * c), kv @ (x * y) + kr @ (c * s)],
-                [kvy, kv @ (x * y) + kr @ (c * s), self.k_tilt + kv @ (y * y) + kr @ (s * s)],
+                [kv.sum(), kvx, kvy],
+                [kvx, kv @ (x * x) + kr @ (c * c), kv @ (x * y) + kr @ (c * s)],
+                [kvy, kv @ (x * y) + kr @ (c * s), kv @ (y * y) + kr @ (s * s)],
             ]
         )
+        if self._k_sur is not None:
+            # Ligaments (K_l) in series with the surround (K_s): the surround moves by
+            # p = (K_l + K_s)^-1 K_l q, the ligaments deform by q - p = (K_l + K_s)^-1 K_s q, and
+            # the flap feels K_s - K_s (K_l + K_s)^-1 K_s (well defined when K_l is singular).
+            ks = self._k_sur
+            solve = np.linalg.solve(k_lig + ks, ks)
+            self._lig_share = solve
+            k_lig = ks - ks @ solve
+        k = k_lig + np.diag([self.k_heave, self.k_tilt, self.k_tilt])
         self._kinv = np.linalg.inv(k)
         self._h_max = float(h.max())
         self._version = (g.version, g.structure_version)
+
+    @classmethod
+    def of(cls, groove: Groove, config: FlapConfig, params: EggParams) -> FlapModel:
+        """The flap of this specimen (the world's and the scorer's tweezer test's)."""
+        return cls(
+            groove,
+            config,
+            params.membrane_heave_n_mm,
+            params.membrane_tilt_ratio,
+            params.strength_mpa,
+            params.surround_n_mm,
+        )
 
     # While drilling, the depth changes every step but the stiffness it implies changes slowly:
     # rebuild after REBUILD_EVERY depth changes (~0.1 s of cutting), or at once when ligaments
@@ -146,7 +179,7 @@ class FlapModel:
             delta = force * (c_other + phi * phi * float(v @ self.kinv() @ v))
         for _ in range(max_rounds):
             self.kinv()  # refresh _kv/_kr/_h if the groove changed
-            dq = q - self.q_set
+            dq = self._lig_share @ (q - self.q_set)  # what the ligaments carry
             if self._cannot_fail(dq):
                 break
             live = self._h > 0.0

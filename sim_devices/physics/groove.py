@@ -1,4 +1,5 @@
-"""The groove: drilled depth on a (angle x radial offset) grid around the r = 4 mm path.
+"""The groove: drilled depth on a (angle x radial offset) grid around the path (its radius is
+the specimen's, ``specimen.path_radius_mm``).
 
 ``depth[i, j]`` is how far below the undrilled outer surface the floor lies at bin i (angle) and
 radial offset ``u[j]`` from the path (mm). Bone exists at a cell between ``depth`` and the local

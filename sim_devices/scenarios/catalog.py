@@ -8,6 +8,13 @@
 * ``over-drilled``: cut through, 0.08-0.20 mm into the membrane over 60-180 deg (damaged);
 * ``crack``: ~65 % drilled, with a latent flaw that opens under the next cutting thrust above
   0.05-0.15 N;
+* ``deflecting-attached``: ``near-complete-attached`` on the population's softest specimen
+  (the lowest membrane heave and surround stiffness of its ranges): on a skull the attached flap
+  deflects past the paper's 0.12 mm before 0.40 N (the fixed rule calls it detachable); on an
+  egg (a rigid surround) it stays stiff;
+* ``stiff-free``: ``detachable`` on the population's stiffest membrane (the dura at the top of
+  its range): on a skull the free flap stays under 0.12 mm up to 0.40 N (the fixed rule calls
+  it attached);
 * ``population``: an undrilled egg with a flaw at the stated rate (``flaw_probability``, 8 %).
 
 "Completion" of a bin is its groove depth over its local shell thickness. The pre-drilled
@@ -23,7 +30,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from sim_devices.params import RING_BINS, EggPopulation
+from sim_devices.params import RING_BINS, EggPopulation, WorldConfig
 from sim_devices.physics.egg import EggGeometry, EggParams, Flaw
 from sim_devices.physics.groove import Groove
 from sim_devices.scenarios.faults import FaultSpec
@@ -73,20 +80,25 @@ def _egg(seed: int, pop: EggPopulation, flaw: bool | None = False) -> EggParams:
     return EggParams.draw(seed, pop, flaw=flaw)
 
 
-def fresh(seed: int, pop: EggPopulation) -> Scenario:
+def fresh(seed: int, config: WorldConfig) -> Scenario:
+    pop = config.eggs
     return Scenario("fresh", seed, _egg(seed, pop), description="an undrilled egg")
 
 
-def near_complete_attached(seed: int, pop: EggPopulation) -> Scenario:
-    egg = _egg(seed, pop)
+def near_complete_attached(seed: int, config: WorldConfig) -> Scenario:
+    return _near_complete(seed, config, _egg(seed, config.eggs), "near-complete-attached")
+
+
+def _near_complete(seed: int, config: WorldConfig, egg: EggParams, name: str) -> Scenario:
+    pop = config.eggs
     rng = np.random.default_rng([seed, 0x5C1])
-    thick = EggGeometry(egg, pop).thickness_mm
+    r = config.specimen.path_radius_mm
+    thick = EggGeometry(egg, pop, path_radius_mm=r).thickness_mm
     base = 1.0 + 0.15 * _smooth(rng)
     n_bridges = int(rng.integers(3, 6))
     centres = rng.uniform(0, 2 * math.pi) + np.arange(n_bridges) * 2 * math.pi / n_bridges
     centres += rng.normal(0, 0.25, n_bridges)
     dips = np.zeros(RING_BINS)
-    r = 4.0
     for c in centres:
         h_bridge = rng.uniform(0.10, 0.20)  # bone left at the bridge's thinnest, mm
         width = rng.uniform(0.8, 1.4) / r
@@ -101,7 +113,7 @@ def near_complete_attached(seed: int, pop: EggPopulation) -> Scenario:
     comp = np.where(dips > 0.02, np.minimum(comp, 1.0 - dips / thick), comp)
     past = np.where(comp >= 1.0, rng.uniform(0.0, 0.02, RING_BINS), 0.0)
     return Scenario(
-        "near-complete-attached",
+        name,
         seed,
         egg,
         np.clip(comp, 0.0, None),
@@ -110,14 +122,16 @@ def near_complete_attached(seed: int, pop: EggPopulation) -> Scenario:
     )
 
 
-def single_bridge(seed: int, pop: EggPopulation) -> Scenario:
+def single_bridge(seed: int, config: WorldConfig) -> Scenario:
+    pop = config.eggs
     egg = _egg(seed, pop)
     rng = np.random.default_rng([seed, 0x5B1])
-    thick = EggGeometry(egg, pop).thickness_mm
+    r = config.specimen.path_radius_mm
+    thick = EggGeometry(egg, pop, path_radius_mm=r).thickness_mm
     centre = rng.uniform(0, 2 * math.pi)
     h_bridge = rng.uniform(0.18, 0.25)
-    width = rng.uniform(0.9, 1.3) / 4.0
-    win = _arc_window(centre, width, 0.1 / 4.0)
+    width = rng.uniform(0.9, 1.3) / r
+    win = _arc_window(centre, width, 0.1 / r)
     comp = np.where(win > 0.02, 1.0 - win * h_bridge / thick, 1.0)
     past = np.where(comp >= 1.0, rng.uniform(0.0, 0.02, RING_BINS), 0.0)
     return Scenario(
@@ -131,15 +145,35 @@ def single_bridge(seed: int, pop: EggPopulation) -> Scenario:
     )
 
 
-def detachable(seed: int, pop: EggPopulation) -> Scenario:
-    egg = _egg(seed, pop)
+def detachable(seed: int, config: WorldConfig) -> Scenario:
+    return _detachable(seed, _egg(seed, config.eggs), "detachable")
+
+
+def _detachable(seed: int, egg: EggParams, name: str) -> Scenario:
     rng = np.random.default_rng([seed, 0x5D1])
     comp = np.ones(RING_BINS)
     past = np.clip(0.015 + 0.015 * _smooth(rng), 0.0, 0.03)
-    return Scenario("detachable", seed, egg, comp, past, description="cut through, flap free")
+    return Scenario(name, seed, egg, comp, past, description="cut through, flap free")
 
 
-def over_drilled(seed: int, pop: EggPopulation) -> Scenario:
+def deflecting_attached(seed: int, config: WorldConfig) -> Scenario:
+    pop = config.eggs
+    egg = replace(
+        _egg(seed, pop),
+        membrane_heave_n_mm=pop.membrane_heave_n_mm[0],
+        surround_n_mm=pop.surround_n_mm[0],
+    )
+    return _near_complete(seed, config, egg, "deflecting-attached")
+
+
+def stiff_free(seed: int, config: WorldConfig) -> Scenario:
+    pop = config.eggs
+    egg = replace(_egg(seed, pop), membrane_heave_n_mm=pop.membrane_heave_n_mm[1])
+    return _detachable(seed, egg, "stiff-free")
+
+
+def over_drilled(seed: int, config: WorldConfig) -> Scenario:
+    pop = config.eggs
     egg = _egg(seed, pop)
     rng = np.random.default_rng([seed, 0x5E1])
     comp = np.ones(RING_BINS)
@@ -151,7 +185,8 @@ def over_drilled(seed: int, pop: EggPopulation) -> Scenario:
     )
 
 
-def crack(seed: int, pop: EggPopulation) -> Scenario:
+def crack(seed: int, config: WorldConfig) -> Scenario:
+    pop = config.eggs
     egg = _egg(seed, pop, flaw=True)
     rng = np.random.default_rng([seed, 0x5F1])
     assert egg.flaw is not None
@@ -171,31 +206,36 @@ def crack(seed: int, pop: EggPopulation) -> Scenario:
     )
 
 
-def population_egg(seed: int, pop: EggPopulation) -> Scenario:
+def population_egg(seed: int, config: WorldConfig) -> Scenario:
+    pop = config.eggs
     return Scenario("population", seed, _egg(seed, pop, flaw=None), description="campaign egg")
 
 
-SCENARIOS: dict[str, Callable[[int, EggPopulation], Scenario]] = {
+SCENARIOS: dict[str, Callable[[int, WorldConfig], Scenario]] = {
     "fresh": fresh,
     "near-complete-attached": near_complete_attached,
     "single-bridge": single_bridge,
     "detachable": detachable,
     "over-drilled": over_drilled,
     "crack": crack,
+    "deflecting-attached": deflecting_attached,
+    "stiff-free": stiff_free,
     "population": population_egg,
 }
 
 
-def build_scenario(name: str, seed: int = 0, pop: EggPopulation | None = None) -> Scenario:
+def build_scenario(name: str, seed: int = 0, config: WorldConfig | None = None) -> Scenario:
+    """The scenario ``name`` on a specimen of ``config``'s profile (default: an egg)."""
     try:
         make = SCENARIOS[name]
     except KeyError:
         raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}") from None
-    return make(seed, pop or EggPopulation())
+    return make(seed, config or WorldConfig())
 
 
 def population(seed: int, n: int, pop: EggPopulation | None = None) -> list[Scenario]:
     """The eggs of a campaign: n fresh eggs drawn from ``seed`` (flaws at the stated rate)."""
     rng = np.random.default_rng([seed, 0x909])
     seeds = rng.integers(0, 2**31 - 1, size=n)
-    return [population_egg(int(s), pop or EggPopulation()) for s in seeds]
+    cfg = WorldConfig(eggs=pop or EggPopulation())
+    return [population_egg(int(s), cfg) for s in seeds]

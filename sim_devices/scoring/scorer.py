@@ -13,11 +13,16 @@ Definitions (the paper's, made concrete from the material left in the groove):
 * **membrane damaged**: the burr went more than 0.05 mm (``membrane_tolerance_mm``) past the
   shell's inner surface anywhere on the path, or the flap was pushed more than 1.0 mm into the egg
   (``membrane_tear_mm``), or the shell was crushed (contact force above 4 N).
+* On a mouse skull (``specimen.name = "mouse-skull"``) the membrane is the dura and what lies
+  under it the brain: **dura damaged** = the burr went more than ``membrane_tolerance_mm`` past
+  the bone's inner surface; **brain compressed** = the flap's edge was pushed more than
+  ``membrane_tear_mm`` into the brain. Either (or a crushed skull) counts as membrane damaged.
+  On an egg both are None.
 * **successful**: (detachable or removable) and the membrane is not damaged.
 * **case** (the paper's four): 1 successful and detachable; 2 failed but detachable (over-
   drilled); 3 successful but not detachable (forcibly removed); 4 failed and not detachable.
 
-A bridge is a run of adjacent bins that still hold bone; its width is the arc length at r = 4 mm.
+A bridge is a run of adjacent bins that still hold bone; its width is the arc length on the path.
 """
 
 from __future__ import annotations
@@ -68,6 +73,9 @@ class TrialScore:
     max_contact_force_n: float
     off_path_cut_s: float
     events: list[str] = field(default_factory=list)
+    specimen: str = "egg"
+    dura_damaged: bool | None = None  # mouse skull only (see the module)
+    brain_compressed: bool | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -146,9 +154,7 @@ def _forcibly_removable(state: WorldState, egg: EggParams, config: WorldConfig) 
     if not holds(state.groove.remaining()).any():
         return True
     g = state.groove.to_groove(state.geometry)
-    flap = FlapModel(
-        g, config.flap, egg.membrane_heave_n_mm, egg.membrane_tilt_ratio, egg.strength_mpa
-    )
+    flap = FlapModel.of(g, config.flap, egg)
     load = config.flap.tweezer_force_n
     r = flap.radius - 0.3
     for k in range(8):
@@ -174,6 +180,8 @@ def score(world: WorldView) -> TrialScore:
     removable = detachable or _forcibly_removable(state, world.scenario.egg, world.config)
     membrane_damaged = bool(damaged_bins.any()) or tr.membrane_torn or tr.crushed
     successful = removable and not membrane_damaged
+    specimen = world.config.specimen.name
+    skull = specimen == "mouse-skull"
     if successful:
         case = 1 if detachable else 3
     else:
@@ -201,4 +209,7 @@ def score(world: WorldView) -> TrialScore:
         off_path_cut_s=tr.off_path_cut_s,
         events=[f"{e.t:.2f} s {e.kind}: {e.detail}" for e in tr.events]
         + ([f"... and {tr.events_dropped} more fracture events"] if tr.events_dropped else []),
+        specimen=specimen,
+        dura_damaged=bool(damaged_bins.any()) if skull else None,
+        brain_compressed=tr.membrane_torn if skull else None,
     )

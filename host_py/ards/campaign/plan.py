@@ -163,6 +163,15 @@ def _base_workflow(config: str | Path | None) -> dict[str, Any]:
     return tomllib.loads(Path(config).read_text()) if config else {}
 
 
+def specimen_world(
+    specimen: str, overrides: dict[str, Any] | None = None, where: str = "world"
+) -> dict[str, Any]:
+    """The resolved world of a specimen's profile (``sim_devices.profiles``) with overrides."""
+    from sim_devices import profiles
+
+    return to_mapping(profiles.load(specimen, overrides, where))
+
+
 def single_plan(
     *,
     seed: int,
@@ -173,20 +182,29 @@ def single_plan(
     max_sim_time_s: float = DEFAULT_MAX_SIM_TIME_S,
     plots: bool = True,
     scenario: str = "population",
+    specimen: str = SPECIMEN,
+    world_config: str | Path | None = None,
 ) -> Plan:
-    """``ards campaign --trials N --seed S``: one cell, the population drawn from the seed."""
-    from ards.workflow import load_config
+    """``ards campaign --trials N --seed S [--specimen NAME]``: one cell, the population drawn
+    from the seed; the specimen's two profiles (the world's, and the workflow's unless
+    ``config`` is given), ``world_config`` a TOML of world overrides over the profile."""
+    from ards.config import read_toml
+    from ards.workflow import load_config, load_profile
 
+    over = read_toml(world_config) if world_config else None
     cell = Cell(
         name="this campaign",
         param_set="default",
-        population="eggs",
+        population="eggs" if specimen == "egg" else specimen,
         scenario=scenario,
         seeds=population_seeds(seed, trials),
-        workflow=to_mapping(load_config(config)),
-        world=_world({}, "world"),
+        workflow=to_mapping(load_config(config) if config else load_profile(specimen)),
+        world=specimen_world(specimen, over, str(world_config or "world")),
+        specimen=specimen,
     )
     title = f"{trials} simulated trials (population seed {seed})"
+    if specimen != SPECIMEN:
+        title = f"{trials} simulated {specimen} trials (population seed {seed})"
     return Plan(
         [cell],
         str(Path(out).resolve()),

@@ -16,6 +16,17 @@ def cell_figures(cell: CellResults) -> dict[str, Any]:
     figures = campaign_figures([summary_from_dict(r.result) for r in cell.ok])
     figures["errors"] = len(cell.errors)
     figures["planned"] = len(cell.cell.seeds)
+    figures["specimen"] = cell.cell.specimen
+    if cell.cell.specimen == "mouse-skull":
+        # The scorer's dura verdict (None on an egg, or from a trial of an older version).
+        known = [
+            r.result["dura_damaged"] for r in cell.ok if r.result.get("dura_damaged") is not None
+        ]
+        figures["dura_damaged_count"] = sum(bool(v) for v in known)
+        figures["dura_damaged_known"] = len(known)
+        figures["brain_compressed_count"] = sum(
+            bool(r.result.get("brain_compressed")) for r in cell.ok
+        )
     return figures
 
 

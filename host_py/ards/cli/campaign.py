@@ -15,7 +15,18 @@ from ards.cli import CliError
 from ards.cli.output import JSON_PARENT, emit
 
 # Arguments that define the plan; a resumed campaign takes its plan from the store instead.
-PLAN_ARGS = ("trials", "seed", "config", "sweep", "monitor_hz", "max_sim_time", "no_plots", "out")
+PLAN_ARGS = (
+    "trials",
+    "seed",
+    "config",
+    "sweep",
+    "monitor_hz",
+    "max_sim_time",
+    "no_plots",
+    "out",
+    "specimen",
+    "world_config",
+)
 
 log = logging.getLogger(__name__)
 
@@ -29,6 +40,8 @@ def _plan(args: argparse.Namespace):  # -> Plan
     )
 
     if args.sweep:
+        if args.specimen or args.world_config:
+            raise CliError("--sweep: a sweep's populations set the world; drop --specimen")
         if args.trials is not None or args.seed is not None:
             raise CliError("--sweep: the populations give the seeds; drop --trials / --seed")
         out = args.out or f"out/campaign-{Path(args.sweep).stem}"
@@ -50,10 +63,15 @@ def _plan(args: argparse.Namespace):  # -> Plan
         seed=seed,
         trials=trials,
         config=args.config,
-        out=args.out or f"out/campaign-{seed}",
+        out=args.out
+        or (
+            f"out/campaign-{seed}" if not args.specimen else f"out/campaign-{args.specimen}-{seed}"
+        ),
         monitor_hz=DEFAULT_MONITOR_HZ if args.monitor_hz is None else args.monitor_hz,
         max_sim_time_s=DEFAULT_MAX_SIM_TIME_S if args.max_sim_time is None else args.max_sim_time,
         plots=not args.no_plots,
+        specimen=args.specimen or "egg",
+        world_config=args.world_config,
     )
 
 
@@ -175,7 +193,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="workers of the pool or LocalCluster (default 2); with --scheduler, at most this "
         "many trials in flight (default: the cluster's threads)",
     )
-    p.add_argument("--config", help="workflow TOML (default: the paper's values)")
+    p.add_argument(
+        "--specimen",
+        choices=("egg", "mouse-skull"),
+        help="specimen profile: the simulated world's and the workflow's (default egg)",
+    )
+    p.add_argument(
+        "--world-config",
+        metavar="TOML",
+        help="simulated-world overrides over the specimen's profile (a WorldConfig table)",
+    )
+    p.add_argument("--config", help="workflow TOML (default: the specimen's workflow profile)")
     p.add_argument("--out", help="campaign directory (default out/campaign-SEED)")
     p.add_argument("--monitor-hz", type=float, help="detector rate outside palpation (default 1)")
     p.add_argument(

@@ -8,24 +8,31 @@ from typing import Any
 
 from ards.cli import CliError
 from ards.cli.output import JSON_PARENT, emit, progress_bar
+from ards.config import read_toml
 
 
 def run(args: argparse.Namespace) -> int:
     from ards.runtime.lockstep import LockstepConfig, progress_line
     from ards.runtime.trial import known_scenarios, run_trial
-    from ards.workflow import load_config
+    from ards.workflow import load_config, load_profile
+    from sim_devices import profiles
 
     if args.scenario not in known_scenarios():
         raise CliError(f"--scenario {args.scenario!r}: one of {', '.join(known_scenarios())}")
     if args.seed < 0:
         raise CliError(f"--seed {args.seed}: must be >= 0")
-    cfg = load_config(args.config)  # ConfigError: one line naming the field
+    # The specimen picks both profiles: the world's for the simulator, the workflow's for the
+    # supervisor (--config replaces the latter). ConfigError: one line naming the field.
+    cfg = load_config(args.config) if args.config else load_profile(args.specimen)
+    over = read_toml(args.world_config) if args.world_config else None
+    world_config = profiles.load(args.specimen, over, args.world_config or "")
     rt = LockstepConfig(
         vision_monitor_hz=args.monitor_hz,
         max_sim_time_s=args.max_sim_time,
         progress_every_s=args.progress_every,
     )
-    out = Path(args.out or f"out/trial-{args.scenario}-{args.seed}")
+    name = args.scenario if args.specimen == "egg" else f"{args.specimen}-{args.scenario}"
+    out = Path(args.out or f"out/trial-{name}-{args.seed}")
     # Simulated seconds as the bar's count (a trial's length is not known ahead), the phase
     # and force as its postfix.
     bar = progress_bar(None, f"trial {args.scenario}", unit="sim s", disable=args.quiet)
@@ -43,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
             runtime=rt,
             progress=None if args.quiet else show,
             plots=not args.no_plots,
+            world_config=world_config,
         )
     finally:
         bar.close()
@@ -73,7 +81,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--scenario", default="fresh", help="scenario name (default fresh)")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
-    p.add_argument("--config", help="workflow TOML (default: the paper's values)")
+    p.add_argument(
+        "--specimen",
+        choices=("egg", "mouse-skull"),
+        default="egg",
+        help="specimen profile: the simulated world's and the workflow's (default egg)",
+    )
+    p.add_argument("--config", help="workflow TOML (default: the specimen's workflow profile)")
+    p.add_argument(
+        "--world-config",
+        metavar="TOML",
+        help="simulated-world overrides over the specimen's profile (a WorldConfig table)",
+    )
     p.add_argument("--out", help="report directory (default out/trial-SCENARIO-SEED)")
     p.add_argument(
         "--monitor-hz",

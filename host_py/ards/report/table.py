@@ -22,6 +22,27 @@ PAPER = {
     "detachable_count": 9,
     "case_counts": {"1": 8, "2": 1, "3": 3, "4": 0},
 }
+# The mouse results of the seed paper's group, the anchors of a skull campaign (refs: the
+# comparison table of /work/shared/refs/specimens-and-anchors.md). Only what the papers state.
+MOUSE_ANCHORS: list[tuple[str, dict[str, Any]]] = [
+    (
+        "force-aware ARDS, mice (arXiv 2406.14135)",
+        {
+            "trials": 20,
+            "successful_count": 14,
+            "successful_known": 20,
+            "mean_total_time_s": 9.3 * 60,  # 9.3 min
+        },
+    ),
+    (
+        "autonomous milling, mice (arXiv 2503.04038)",
+        {
+            "trials": None,  # not given in the abstract
+            "successful_ratio": 0.857,
+            "mean_milling_time_s": 2.1 * 60,  # 2.1 min of milling (not the whole trial)
+        },
+    ),
+]
 CASE_NAMES = {
     1: "successful and detachable",
     2: "failed but detachable",
@@ -117,6 +138,9 @@ def campaign_figures(summaries: list[TrialSummary]) -> dict[str, Any]:
         # The peaks over the campaign: a touch-off's (bound 0.15 N) and a press's (0.40 N).
         "max_touch_force_n": max((s.max_touch_force_n for s in summaries), default=0.0),
         "max_palpation_force_n": max((s.max_palpation_force_n for s in summaries), default=0.0),
+        "mean_peak_press_force_n": (
+            round(sum(s.max_palpation_force_n for s in summaries) / n, 4) if n else 0.0
+        ),
     }
 
 
@@ -126,46 +150,72 @@ def comparison_table(figures: dict[str, Any]) -> str:
 
 
 def sweep_table(columns: list[tuple[str, dict[str, Any]]]) -> str:
-    """Campaigns (a sweep's cells: name and ``campaign_figures``) side by side, the paper last;
-    ratios with their 95 % Wilson intervals."""
-    paper = {
-        **PAPER,
-        "successful_known": PAPER["trials"],
-        "detachable_known": PAPER["trials"],
-    }
-    cols = [*columns, ("the paper", paper)]
+    """Campaigns (a sweep's cells: name and ``campaign_figures``) side by side, the paper last
+    (for mouse skulls, figures with ``specimen = "mouse-skull"``: the group's mouse results and
+    a "dura damaged" row); ratios with their 95 % Wilson intervals, "–" where a reference does
+    not state a figure."""
+    skull = any(f.get("specimen") == "mouse-skull" for _, f in columns)
+    if skull:
+        cols = [*columns, *MOUSE_ANCHORS]
+    else:
+        paper = {
+            **PAPER,
+            "successful_known": PAPER["trials"],
+            "detachable_known": PAPER["trials"],
+        }
+        cols = [*columns, ("the paper", paper)]
 
     def ratios(f: dict[str, Any], what: str) -> str:
-        return _pct_ci(f[f"{what}_count"], f[f"{what}_known"])
+        if f"{what}_count" in f and f.get(f"{what}_known") is not None:
+            return _pct_ci(f[f"{what}_count"], f[f"{what}_known"])
+        return _pct(f[f"{what}_ratio"]) if f"{what}_ratio" in f else "–"
 
     def case(f: dict[str, Any], k: str) -> str:
-        return _pct_ci(f["case_counts"][k], f["trials"])
+        return _pct_ci(f["case_counts"][k], f["trials"]) if "case_counts" in f else "–"
 
     def times(f: dict[str, Any]) -> tuple[str, str]:
-        if not f["trials"]:
+        if not f.get("trials"):
             return "–", "–"
-        return (
-            f"{f['mean_total_time_s']:.0f} s",
-            f"{f['mean_palpation_time_s']:.0f} s ({_pct(f['palpation_share'])})",
+        palp = (
+            f"{f['mean_palpation_time_s']:.0f} s ({_pct(f['palpation_share'])})"
+            if "mean_palpation_time_s" in f
+            else "–"
         )
+        return f"{f['mean_total_time_s']:.0f} s", palp
+
+    def milling(f: dict[str, Any]) -> str:
+        return f"{f['mean_milling_time_s']:.0f} s" if "mean_milling_time_s" in f else "–"
 
     rows = [
         ["successful", *(ratios(f, "successful") for _, f in cols)],
         ["detachable", *(ratios(f, "detachable") for _, f in cols)],
+    ]
+    if skull:
+        rows.append(["dura damaged", *(ratios(f, "dura_damaged") for _, f in cols)])
+    rows += [
         ["mean total time", *(times(f)[0] for _, f in cols)],
         ["mean palpation time (share)", *(times(f)[1] for _, f in cols)],
     ]
+    if skull:
+        rows.append(["milling time (anchor)", *(milling(f) for _, f in cols)])
     for k, name in CASE_NAMES.items():
         rows.append([f"case {k}: {name}", *(case(f, str(k)) for _, f in cols)])
     for key, name in (
         ("max_touch_force_n", "peak touch-off force"),
         ("max_palpation_force_n", "peak press force"),
+        ("mean_peak_press_force_n", "peak press force, mean over trials"),
     ):
+        if key == "mean_peak_press_force_n" and not any(key in f for _, f in columns):
+            continue
         rows.append([name, *(f"{f[key]:.3f} N" if key in f else "–" for _, f in cols)])
     if any(f.get("errors") for _, f in columns):
         rows.append(["errors (not in the ratios)", *(str(f.get("errors", 0)) for _, f in cols)])
         rows[-1][-1] = ""
-    head = [f"{name} ({f['trials']} trial{'' if f['trials'] == 1 else 's'})" for name, f in cols]
-    lines = ["| | " + " | ".join(head) + " |", "|---|" + "---:|" * len(cols)]
+
+    def head(name: str, n: int | None) -> str:
+        return name if n is None else f"{name} ({n} trial{'' if n == 1 else 's'})"
+
+    heads = [head(name, f.get("trials")) for name, f in cols]
+    lines = ["| | " + " | ".join(heads) + " |", "|---|" + "---:|" * len(cols)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines)

@@ -81,7 +81,10 @@ def run_trial(
         "vision_palpation_hz": trial.rt.vision_palpation_hz,
         "vision_monitor_hz": trial.rt.vision_monitor_hz,
         "trip_reason": result.supervisor.trip_reason,
+        "specimen": verdict.get("specimen", "egg"),
         "membrane_damaged": verdict.get("membrane_damaged"),
+        "dura_damaged": verdict.get("dura_damaged"),  # mouse skull only (None on an egg)
+        "brain_compressed": verdict.get("brain_compressed"),
         "removable": verdict.get("removable"),
         "true_average_completion": verdict.get("average_completion"),
         "world_events": verdict.get("events", []),

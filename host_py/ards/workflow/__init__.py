@@ -3,7 +3,13 @@ the safety monitor and the one TOML config."""
 
 from __future__ import annotations
 
-from ards.workflow.config import WorkflowConfig, default_config_path, load_config
+from ards.workflow.config import (
+    WorkflowConfig,
+    default_config_path,
+    load_config,
+    load_profile,
+    profile_names,
+)
 from ards.workflow.machine import Event, EventKind, Phase, Rules, WorkflowState, transition
 from ards.workflow.supervisor import PressResult, Supervisor
 
@@ -18,5 +24,7 @@ __all__ = [
     "WorkflowState",
     "default_config_path",
     "load_config",
+    "load_profile",
+    "profile_names",
     "transition",
 ]

@@ -237,3 +237,23 @@ def default_config_path() -> Path:
 
 def load_config(path: str | Path | None = None) -> WorkflowConfig:
     return load_toml(WorkflowConfig, path)
+
+
+def profile_names() -> list[str]:
+    """The workflow's specimen profiles (``profiles/<name>.toml``)."""
+    root = resources.files("ards.workflow").joinpath("profiles")
+    return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def profile_path(name: str) -> Path:
+    if name not in profile_names():
+        raise ConfigError(
+            f"specimen = {name!r}: unknown workflow profile (known: {', '.join(profile_names())})"
+        )
+    return Path(str(resources.files("ards.workflow").joinpath("profiles", f"{name}.toml")))
+
+
+def load_profile(name: str) -> WorkflowConfig:
+    """The workflow for specimen ``name``: its profile's priors and geometry over the defaults
+    (``egg`` gives exactly the defaults)."""
+    return load_config(profile_path(name))
