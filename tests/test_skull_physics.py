@@ -30,7 +30,7 @@ def test_the_skull_world_is_the_profiles() -> None:
     st = w.state()
     assert st.geometry.path_radius_mm == st.groove.r == 2.0
     t = st.groove.thickness
-    assert 0.15 <= t.min() and t.max() <= 0.50 and 0.22 < t.mean() < 0.38
+    assert t.min() >= 0.15 and t.max() <= 0.50 and 0.22 < t.mean() < 0.38
     # More curved than any egg: the surface 2 mm out lies 0.15-0.4 mm below the centre.
     r = 2.0
     a = np.linspace(0, 2 * np.pi, 32, endpoint=False)

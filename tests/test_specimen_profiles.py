@@ -8,9 +8,9 @@ import re
 from pathlib import Path
 
 import pytest
-
 from ards.config import ConfigError
 from ards.workflow import load_config, load_profile, profile_names
+
 from sim_devices import profiles
 from sim_devices.params import WorldConfig
 

@@ -45,8 +45,9 @@ def campaign_markdown(plan: Plan, cells: list[CellResults]) -> str:
             md.append(f"- {missing} of {len(c.cell.seeds)} trials not run yet (`--resume`)")
         if c.errors or missing:
             md.append("")
+    skull = any(c.cell.specimen == "mouse-skull" for c in cells)
     md += [
-        "## Against the paper",
+        "## Against the group's mouse results" if skull else "## Against the paper",
         "",
         sweep_table([(c.cell.name, cell_figures(c)) for c in cells]),
         "",

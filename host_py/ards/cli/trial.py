@@ -63,7 +63,12 @@ def run(args: argparse.Namespace) -> int:
             f"(successful {ok[obj['successful']]}, detachable {ok[obj['detachable']]}), "
             f"{obj['total_time_s']:.0f} s simulated, palpation {obj['palpation_time_s']:.0f} s "
             f"({100 * obj['palpation_share']:.1f} %), max |Fz| {obj['max_force_n']:.3f} N, "
-            f"wall {obj['wall_time_s']:.1f} s\nreport: {obj['report']}"
+            + (
+                f"dura damaged {ok[obj['dura_damaged']]}, "
+                if obj.get("specimen") == "mouse-skull"
+                else ""
+            )
+            + f"wall {obj['wall_time_s']:.1f} s\nreport: {obj['report']}"
         ),
     )
     return 0 if obj["outcome"] is not None and obj["outcome"] != "unfinished" else 1

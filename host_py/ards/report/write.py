@@ -13,6 +13,26 @@ from ards.report.summary import TrialSummary, summarise, timeline
 from ards.report.table import trial_table
 
 
+def damage_lines(extra: dict[str, Any]) -> list[str]:
+    """What the scorer says lies damaged under the bone: the egg's membrane, the skull's dura
+    and brain (``extra``: the trial's extras; nothing without a verdict)."""
+    if extra.get("membrane_damaged") is None:
+        return []
+
+    def yn(v: Any) -> str:
+        return "?" if v is None else ("yes" if v else "no")
+
+    if extra.get("specimen") == "mouse-skull":
+        text = (
+            f"Specimen mouse-skull: dura damaged {yn(extra.get('dura_damaged'))}, brain "
+            f"compressed {yn(extra.get('brain_compressed'))} (scorer)."
+        )
+    else:
+        text = f"Specimen {extra.get('specimen', 'egg')}: membrane damaged "
+        text += f"{yn(extra.get('membrane_damaged'))} (scorer)."
+    return [text, ""]
+
+
 def report_markdown(s: TrialSummary, plots: list[Path], notes: list[str] | None = None) -> str:
     lines = [
         f"# ARDS trial: {s.scenario} (seed {s.seed})",
@@ -26,6 +46,7 @@ def report_markdown(s: TrialSummary, plots: list[Path], notes: list[str] | None 
         f"{100 * s.average_completion:.0f} %, max |Fz| {s.max_force_n:.3f} N (in palpation "
         f"{s.max_palpation_force_n:.3f} N), wall time {s.wall_time_s:.1f} s.",
         "",
+        *damage_lines(s.extra),
         "## Phase timeline",
         "",
         "| phase | start (s) | end (s) | duration (s) | message |",
