@@ -1,4 +1,5 @@
-"""Contact between the burr and the egg: drilling removal, shell flex and the contact force.
+"""Contact between the burr and the specimen (egg or skull): drilling removal, flex and the
+contact force.
 
 The burr is a ball of radius R (0.25 mm) whose lowest point is the arm's tip. At each physics
 step, on the groove cells under the ball:
