@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1] / "sim_devices"
 # Bottom to top; a module may import from its own room and the rooms below it.
 STACK = [
     {"params"},
+    {"profiles"},  # the specimen profiles: WorldConfig TOMLs
     {"physics"},
     {"scenarios"},
     {"state"},
