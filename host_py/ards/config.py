@@ -151,6 +151,15 @@ def load_toml(cls: type[T], path: str | Path | None, section: str | None = None)
         raise ConfigError(f"{p}: {exc}") from None
 
 
+def merge_tables(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over``'s keys over ``base``'s, table by table (TOML overrides over a config's mapping)."""
+    out = dict(base)
+    for k, v in over.items():
+        nested = isinstance(v, dict) and isinstance(out.get(k), dict)
+        out[k] = merge_tables(out[k], v) if nested else v
+    return out
+
+
 def to_mapping(obj: Any) -> dict[str, Any]:
     """The dataclass as plain data (for reports and --json)."""
     return dataclasses.asdict(obj)

@@ -13,7 +13,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ards.config import ConfigError, from_mapping, read_toml, to_mapping
+from ards.config import ConfigError, from_mapping, merge_tables, read_toml, to_mapping
 
 from sim_devices.params import WorldConfig
 
@@ -30,14 +30,6 @@ def path(name: str) -> Path:
     return Path(str(resources.files(__name__).joinpath(f"{name}.toml")))
 
 
-def merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """``over``'s keys over ``base``'s, table by table."""
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def load(name: str, overrides: dict[str, Any] | None = None, where: str = "") -> WorldConfig:
     """The world of specimen ``name``, with ``overrides`` (a WorldConfig table, e.g. a
     ``--world-config`` file's, errors naming ``where``) over the profile; its ``specimen.name``
@@ -49,7 +41,7 @@ def load(name: str, overrides: dict[str, Any] | None = None, where: str = "") ->
         raise ConfigError(f"{p}: {exc}") from None
     if overrides:
         try:
-            cfg = from_mapping(WorldConfig, merged(to_mapping(cfg), overrides))
+            cfg = from_mapping(WorldConfig, merge_tables(to_mapping(cfg), overrides))
         except ConfigError as exc:
             raise ConfigError(f"{where or 'world overrides'}: {exc}") from None
     if cfg.specimen.name != name:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ards.config import ConfigError, from_mapping, to_mapping
+from ards.config import ConfigError, from_mapping, merge_tables, to_mapping
 
 # The only specimen profile and palpation strategy today; every row of the store names them so
 # that campaigns over mouse skulls or other strategies fit the same store later.
@@ -148,13 +148,6 @@ def _world(overrides: dict[str, Any], where: str) -> dict[str, Any]:
     return to_mapping(from_mapping(WorldConfig, overrides, where))
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def _base_workflow(config: str | Path | None) -> dict[str, Any]:
     """The --config file as raw TOML (a sweep's parameter sets override it key by key)."""
     from ards.workflow import load_config
@@ -236,7 +229,9 @@ def plan_from_sweep(
     cells = []
     try:
         resolved = {
-            name: to_mapping(from_mapping(WorkflowConfig, _merge(base, over), f"params.{name}"))
+            name: to_mapping(
+                from_mapping(WorkflowConfig, merge_tables(base, over), f"params.{name}")
+            )
             for name, over in params.items()
         }
         for pname, spec in pops.items():
