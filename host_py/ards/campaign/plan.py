@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ards.config import ConfigError, from_mapping, to_mapping
+from ards.config import ConfigError, from_mapping, merge_tables, to_mapping
 
 # The only specimen profile and palpation strategy today; every row of the store names them so
 # that campaigns over mouse skulls or other strategies fit the same store later.
@@ -156,19 +156,21 @@ def _world(overrides: dict[str, Any], where: str) -> dict[str, Any]:
     return to_mapping(from_mapping(WorldConfig, overrides, where))
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def _base_workflow(config: str | Path | None) -> dict[str, Any]:
     """The --config file as raw TOML (a sweep's parameter sets override it key by key)."""
     from ards.workflow import load_config
 
     load_config(config)  # its own errors first, naming the file
     return tomllib.loads(Path(config).read_text()) if config else {}
+
+
+def specimen_world(
+    specimen: str, overrides: dict[str, Any] | None = None, where: str = "world"
+) -> dict[str, Any]:
+    """The resolved world of a specimen's profile (``sim_devices.profiles``) with overrides."""
+    from sim_devices import profiles
+
+    return to_mapping(profiles.load(specimen, overrides, where))
 
 
 def single_plan(
@@ -182,22 +184,33 @@ def single_plan(
     plots: bool = True,
     scenario: str = "population",
     strategy: str | None = None,
+    specimen: str = SPECIMEN,
+    world_config: str | Path | None = None,
 ) -> Plan:
-    """``ards campaign --trials N --seed S``: one cell, the population drawn from the seed."""
-    from ards.workflow import load_config
+    """``ards campaign --trials N --seed S [--specimen NAME]``: one cell, the population drawn
+    from the seed; the specimen's two profiles (the world's, and the workflow's unless
+    ``config`` is given), ``world_config`` a TOML of world overrides over the profile."""
+    from ards.config import read_toml
+    from ards.workflow import load_config, load_profile
 
-    workflow, strat = with_strategy(to_mapping(load_config(config)), strategy)
+    workflow, strat = with_strategy(
+        to_mapping(load_config(config) if config else load_profile(specimen)), strategy
+    )
+    over = read_toml(world_config) if world_config else None
     cell = Cell(
         name="this campaign",
         param_set="default",
-        population="eggs",
+        population="eggs" if specimen == "egg" else specimen,
         scenario=scenario,
         seeds=population_seeds(seed, trials),
         workflow=workflow,
-        world=_world({}, "world"),
+        world=specimen_world(specimen, over, str(world_config or "world")),
+        specimen=specimen,
         strategy=strat,
     )
     title = f"{trials} simulated trials (population seed {seed})"
+    if specimen != SPECIMEN:
+        title = f"{trials} simulated {specimen} trials (population seed {seed})"
     return Plan(
         [cell],
         str(Path(out).resolve()),
@@ -231,7 +244,9 @@ def plan_from_sweep(
     cells = []
     try:
         resolved = {
-            name: to_mapping(from_mapping(WorkflowConfig, _merge(base, over), f"params.{name}"))
+            name: to_mapping(
+                from_mapping(WorkflowConfig, merge_tables(base, over), f"params.{name}")
+            )
             for name, over in params.items()
         }
         for pname, spec in pops.items():

@@ -16,6 +16,17 @@ def cell_figures(cell: CellResults) -> dict[str, Any]:
     figures = campaign_figures([summary_from_dict(r.result) for r in cell.ok])
     figures["errors"] = len(cell.errors)
     figures["planned"] = len(cell.cell.seeds)
+    figures["specimen"] = cell.cell.specimen
+    if cell.cell.specimen == "mouse-skull":
+        # The scorer's dura verdict (None on an egg, or from a trial of an older version).
+        known = [
+            r.result["dura_damaged"] for r in cell.ok if r.result.get("dura_damaged") is not None
+        ]
+        figures["dura_damaged_count"] = sum(bool(v) for v in known)
+        figures["dura_damaged_known"] = len(known)
+        figures["brain_compressed_count"] = sum(
+            bool(r.result.get("brain_compressed")) for r in cell.ok
+        )
     return figures
 
 
@@ -34,8 +45,9 @@ def campaign_markdown(plan: Plan, cells: list[CellResults]) -> str:
             md.append(f"- {missing} of {len(c.cell.seeds)} trials not run yet (`--resume`)")
         if c.errors or missing:
             md.append("")
+    skull = any(c.cell.specimen == "mouse-skull" for c in cells)
     md += [
-        "## Against the paper",
+        "## Against the group's mouse results" if skull else "## Against the paper",
         "",
         sweep_table([(c.cell.name, cell_figures(c)) for c in cells]),
         "",
