@@ -140,7 +140,7 @@ def with_strategy(workflow: dict[str, Any], strategy: str | None) -> tuple[dict[
     """The resolved workflow with ``--strategy`` over its palpation.strategy, and the strategy
     the cell runs (the store's column)."""
     if strategy is not None:
-        workflow = _merge(workflow, {"palpation": {"strategy": strategy}})
+        workflow = merge_tables(workflow, {"palpation": {"strategy": strategy}})
     return workflow, str(workflow.get("palpation", {}).get("strategy", STRATEGY))
 
 
