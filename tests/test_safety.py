@@ -66,7 +66,14 @@ def test_force_dropout_retracts_within_three_sample_periods(phase: Phase) -> Non
     assert rig.sup.phase is Phase.ABORTED
     assert "no FORCE sample" in rig.sup.state.message
     delay = first_retract_after(rig, t_last) - t_last
-    assert 3 / 128 < delay <= 3 / 128 + rig.dt + 1e-9
+    # After the watchdog's timeout, and within 3 periods of the first sample that did not come
+    # (issue 14's bound: one period after the last one, plus three).
+    assert (
+        rig.sup.cfg.safety.force_timeout_s
+        < delay
+        <= rig.sup.cfg.safety.force_timeout_s + rig.dt + 1e-9
+    )
+    assert delay <= 4 / 128 + 1e-9
 
 
 @pytest.mark.parametrize("phase", PHASES)
@@ -202,8 +209,9 @@ def test_safety_monitor_decisions() -> None:
     assert mon.on_arm_state(a, 0.0) is None
     mon.enter(Phase.PALPATION, 0.0)
     mon.on_deflection(0.0)
-    assert mon.check(3 / 128 - 1e-4) is None
-    assert "no FORCE" in (mon.check(3 / 128 + 1e-4) or "")
+    timeout = mon.cfg.force_timeout_s  # 2.5 periods at 128 Hz
+    assert mon.check(timeout - 1e-4) is None
+    assert "no FORCE" in (mon.check(timeout + 1e-4) or "")
     mon.on_force(sample(0.1), 0.2)
     a2 = ArmState()
     a2.fault, a2.fault_message = 0, ""

@@ -247,7 +247,12 @@ class ExceptionConfig:
 @dataclass
 class SafetyConfig:
     force_rate_hz: float = field(default=128.0, metadata=POSITIVE)
-    force_timeout_periods: float = field(default=3.0, metadata=POSITIVE)
+    # The watchdog is checked at every step (100 Hz), so a stop comes up to a step after the
+    # timeout: 2.5 periods (19.5 ms) keep the stop within 3 periods of the first sample that
+    # does not come (19.5 + 10 - 7.8 = 21.7 ms <= 23.4 ms; with 3 periods a dropout's stop came
+    # 25.4 ms after it), and still let a sample be 11.7 ms late. A host that wakes processes
+    # later widens it (deploy/rig/workflow-slow-host.toml).
+    force_timeout_periods: float = field(default=2.5, metadata=POSITIVE)
     hard_force_limit_n: float = field(default=2.0, metadata=POSITIVE)  # any phase
     palpation_deflection_timeout_s: float = field(default=0.5, metadata=POSITIVE)
     drilling_deflection_timeout_s: float = field(default=5.0, metadata={"min": 0.0})  # 0 = off
