@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     results.sort(key=lambda r: (faults.index(r.fault), phases.index(r.phase), r.onset_s))
     rows = fm.summarise(results, cfg)
     if args.markdown:
-        args.markdown.write_text(markdown(rows, results, args, time.perf_counter() - t0))
+        args.markdown.write_text(markdown(rows, results, args, time.perf_counter() - t0, len(jobs)))
     if args.json:
         print(json.dumps({"rows": rows, "runs": [r.to_dict() for r in results]}, indent=1))
     else:
@@ -133,7 +133,11 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 
 def markdown(
-    rows: list[dict[str, Any]], results: list[fm.RunResult], args: argparse.Namespace, wall: float
+    rows: list[dict[str, Any]],
+    results: list[fm.RunResult],
+    args: argparse.Namespace,
+    wall: float,
+    ran: int,
 ) -> str:
     cfg = WorkflowConfig()
     out = [
@@ -141,8 +145,9 @@ def markdown(
         "",
         f"`.venv/bin/python bench/faults.py --onsets {args.onsets} --seed {args.seed} "
         f"--horizon {args.horizon:g} --markdown docs/fault_matrix.md` "
-        f"({len(results)} runs in {wall / 60:.0f} min on the 2-core VM). Made by bench/faults.py;"
-        " do not edit by hand.",
+        f"({len(results)} runs; {ran} run by this invocation in {wall / 60:.0f} min on the 2-core "
+        f"VM{', the rest read from its --runs-out record' if ran < len(results) else ''}). Made by "
+        "bench/faults.py; do not edit by hand.",
         "",
         table(rows),
         "",
