@@ -100,7 +100,8 @@ def test_health_rates_and_watchdogs() -> None:
     feed(s)
     h = {x["channel"]: x for x in s.health(139.99, None)["streams"]}
     assert h["FORCE"]["rate_hz"] == pytest.approx(100.0, abs=1.0)
-    assert h["FORCE"]["watchdog_s"] == pytest.approx(3 / 128)
+    # the supervisor's own FORCE watchdog (2.5 periods at 128 Hz)
+    assert h["FORCE"]["watchdog_s"] == pytest.approx(WorkflowConfig().safety.force_timeout_s)
     assert not h["FORCE"]["late"]
     later = {x["channel"]: x for x in s.health(141.0, None)["streams"]}
     assert later["FORCE"]["late"] and later["FORCE"]["rate_hz"] < 100
