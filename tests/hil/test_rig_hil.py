@@ -30,6 +30,7 @@ from ards import channels
 from ards.auth import Authenticator, read_log, write_key_file
 from ards.lcm_bus import Bus
 from ards.realtime import wake_latency
+from ards.workflow import WorkflowConfig
 
 pytestmark = pytest.mark.hil
 long_run = pytest.mark.skipif(
@@ -55,9 +56,9 @@ def watchdogs(host_slack_s: float, tmp_path_factory: pytest.TempPathFactory) -> 
     with the sim arm's own guard (FORCE silence, command timeout) to match."""
     path = tmp_path_factory.mktemp("rig") / "workflow.toml"
     if host_slack_s < 0.010:
-        path.write_text("")  # the paper's 3 periods, 0.25 s, 0.5 s
+        path.write_text("")  # the defaults: 2.5 periods, 0.25 s, 0.5 s
         path.with_name("world.toml").write_text("")  # the guard's 3 periods and 0.5 s
-        force_s = 3 * FORCE_PERIOD_S
+        force_s = WorkflowConfig().safety.force_timeout_s
         timeouts = {"sampler": force_s, "vision": 0.5}
         return {
             "config": path,
