@@ -44,6 +44,9 @@ class EggPopulation:
     # (heave N/mm; tilt in the same ratio as the membrane's). (0, 0): rigid (the egg's shell at
     # these forces: an attached flap deflects < 1 um).
     surround_n_mm: tuple[float, float] = (0.0, 0.0)
+    # How far past the path that bending reaches: the bone's deflection falls smoothly from the
+    # rim's (the surround's displacement) to none this far out (the cameras draw it).
+    surround_reach_mm: float = field(default=2.0, metadata={"min": 0.1})
     clamp_n_mm: tuple[float, float] = (30.0, 80.0)  # egg + clamp + load cell in series
     cut_coeff_scale: tuple[float, float] = (0.8, 1.25)  # egg-to-egg hardness of the bone
     breakthrough_mm: tuple[float, float] = (0.025, 0.040)

@@ -58,6 +58,9 @@ class Pose:
     flap_q: np.ndarray  # flap displacement (w0 mm, ax, ay): w(x, y) = w0 + ax x + ay y
     contact_force_n: float  # at the last physics step (no chatter, no knocks)
     clamp_shift_mm: float  # how far the whole egg sits lower on its clamp under that force
+    # The bone around the window, bent by the flap's bridges (w0 mm, ax, ay) at the rim; zero
+    # for a rigid surround (the egg's).
+    surround_q: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 @dataclass(frozen=True)

@@ -84,6 +84,7 @@ class World:
         self._truth = Truth()  # replaced as it changes; the events kept apart
         self._events: list[WorldEvent] = []
         self._q = np.zeros(3)  # flap displacement now (for cameras)
+        self._p = np.zeros(3)  # the surround's displacement now (for cameras)
         self._last = ContactResult()
         self._f_prev = (0.0, 0.0)  # (t, force) at the previous physics step
         self._f_now = (0.0, 0.0)
@@ -191,6 +192,7 @@ class World:
                 observe(self.t, res.force_n)
         if res.region == REGION_NONE:
             self._q = self._flap.q_set.copy()
+            self._p = np.zeros(3)
             return
         if res.force_n > self._truth.max_force_n:
             self._note(max_force_n=res.force_n)
@@ -220,6 +222,7 @@ class World:
                 else:
                     self._note(events_dropped=self._truth.events_dropped + 1)
             self._q = q
+            self._p = self._flap.surround_displacement(q)
             edge = abs(q[0]) + math.hypot(q[1], q[2]) * self._flap.radius
             if edge > self.config.flap.membrane_tear_mm and not self._truth.membrane_torn:
                 self._note(membrane_torn=True)
@@ -228,6 +231,7 @@ class World:
                 )
         else:
             self._q = self._flap.q_set.copy()
+            self._p = np.zeros(3)
         if res.cutting:
             self._maybe_crack(res)
 
@@ -329,6 +333,7 @@ class World:
                 flap_q=frozen_copy(self._q),
                 contact_force_n=self._f_now[1],
                 clamp_shift_mm=self._f_now[1] / self.scenario.egg.clamp_n_mm,
+                surround_q=frozen_copy(self._p),
             ),
             groove=gs,
             geometry=self._geo,

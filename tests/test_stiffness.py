@@ -128,6 +128,38 @@ def test_classifier_states_and_confidence() -> None:
     assert classify(est(30.0, 2.0), est(0.3, 0.1), **CLS).state == "undecided"
 
 
+BENDING = dict(CLS, free_compliance_mm_n=0.15, attached_compliance_mm_n=0.05)
+
+
+def test_where_the_bone_bends_the_flap_against_its_rim_decides() -> None:
+    """A skull: an attached flap in soft bone feels as soft at the tip as a free one."""
+    soft_tip = est(1.8, 0.2)  # confidently below free_k_n_mm
+    # Egg rules: the soft tip alone says free.
+    assert classify(soft_tip, UNDETERMINED, **CLS).state == "free"
+    # Bending bone: the tip's free waits for the flap to move against its rim ...
+    assert classify(soft_tip, UNDETERMINED, **BENDING).state == "undecided"
+    assert classify(soft_tip, est(0.08, 0.05), **BENDING).state == "undecided"
+    d = classify(soft_tip, est(0.12, 0.01), **BENDING)
+    assert (d.state, d.by) == ("free", "tip")
+    # ... and a flap that stays with its rim is attached, however soft the tip.
+    d = classify(soft_tip, est(0.01, 0.01), **BENDING)
+    assert (d.state, d.by) == ("attached", "flap")
+    assert d.confidence == pytest.approx(est(0.01, 0.01).p_within(0.05))
+    # The flap clearly moving against its rim is free, as on an egg.
+    assert classify(est(30.0, 2.0), est(0.3, 0.02), **BENDING).state == "free"
+    # The tip's stiff attached still holds where the flap does not object.
+    assert classify(est(30.0, 2.0), est(0.02, 0.05), **BENDING).state == "attached"
+
+
+def test_attached_compliance_must_stay_below_free_compliance(tmp_path) -> None:
+    f = tmp_path / "w.toml"
+    f.write_text(
+        "[palpation.stiffness]\nfree_compliance_mm_n = 0.1\nattached_compliance_mm_n = 0.2\n"
+    )
+    with pytest.raises(ConfigError, match="attached_compliance_mm_n = 0.2"):
+        load_config(f)
+
+
 def test_press_estimator_on_synthetic_attached_and_free_presses() -> None:
     th = thresholds(StiffnessConfig())
     rng = np.random.default_rng(5)

@@ -175,6 +175,7 @@ PYBIND11_MODULE(_host, m) {
       .def_readwrite("erode_px", &ards::DetectorParams::erode_px)
       .def_readwrite("inner_margin_mm", &ards::DetectorParams::inner_margin_mm)
       .def_readwrite("outer_margin_mm", &ards::DetectorParams::outer_margin_mm)
+      .def_readwrite("outer_width_mm", &ards::DetectorParams::outer_width_mm)
       .def_readwrite("check_right_view", &ards::DetectorParams::check_right_view)
       .def_readwrite("threshold_mm", &ards::DetectorParams::threshold_mm)
       .def_readwrite("min_inner_px", &ards::DetectorParams::min_inner_px)

@@ -92,6 +92,7 @@ void DetectorParams::validate() const {
   if (!(inner_margin_mm >= 0 && inner_margin_mm < path_radius_mm))
     bad("segmentation.inner_margin_mm", inner_margin_mm, "must be 0..radius");
   if (!(outer_margin_mm >= 0)) bad("segmentation.outer_margin_mm", outer_margin_mm, "must be >= 0");
+  if (!(outer_width_mm >= 0)) bad("segmentation.outer_width_mm", outer_width_mm, "must be >= 0");
   if (!(threshold_mm > 0)) bad("classifier.threshold_mm", threshold_mm, "must be > 0");
   if (min_inner_px < 1) bad("classifier.min_inner_px", min_inner_px, "must be >= 1");
   if (min_outer_px < 1) bad("classifier.min_outer_px", min_outer_px, "must be >= 1");
@@ -138,6 +139,13 @@ DeflectionDetector::DeflectionDetector(const StereoCalibration& calib, const Det
   const auto outer_poly = shifted(path_polygon(params_.outer_margin_mm));
   cv::fillPoly(inner_seed_, std::vector<std::vector<cv::Point>>{inner_poly}, cv::Scalar(255));
   cv::fillPoly(outer_seed_, std::vector<std::vector<cv::Point>>{outer_poly}, cv::Scalar(0));
+  outer_keep_ = cv::Mat(region_.out.size(), CV_8U, cv::Scalar(255));
+  if (params_.outer_width_mm > 0) {
+    outer_keep_.setTo(0);
+    const auto rim_poly = shifted(path_polygon(params_.outer_margin_mm + params_.outer_width_mm));
+    cv::fillPoly(outer_keep_, std::vector<std::vector<cv::Point>>{rim_poly}, cv::Scalar(255));
+    outer_seed_ &= outer_keep_;
+  }
   band_ = (cv::boundingRect(outer_poly) + cv::Size(6, 6) - cv::Point(3, 3)) &
           cv::Rect(cv::Point(0, 0), region_.out.size());
 
@@ -360,12 +368,13 @@ DeflectionResult DeflectionDetector::process(const cv::Mat& left, const cv::Mat&
       const float* r = residual.ptr<float>(y);
       uint8_t* im = inner_mask.ptr<uint8_t>(y);
       uint8_t* om = outer_mask.ptr<uint8_t>(y);
+      const uint8_t* keep = outer_keep_.ptr<uint8_t>(y);
       for (int x = 0; x < markers.cols; ++x) {
         if (!s[x] || !std::isfinite(r[x])) continue;
         if (m[x] == 1) {
           inner_v.push_back(r[x]);
           im[x] = 255;
-        } else if (m[x] == 2) {
+        } else if (m[x] == 2 && keep[x]) {
           outer_v.push_back(r[x]);
           om[x] = 255;
         }

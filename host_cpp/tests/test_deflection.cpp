@@ -3,6 +3,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -114,4 +115,30 @@ TEST(Detector, ParamsAreValidatedWithFieldNames) {
   p = ards::DetectorParams();
   p.shell.s_lo = 300;
   EXPECT_THROW(p.validate(), std::invalid_argument);
+}
+
+TEST(Detector, OuterWidthKeepsTheOuterAreaToARimAroundThePath) {
+  ards::DetectorParams wide = params();
+  ards::DetectorParams rim = params();
+  rim.outer_width_mm = 0.6;
+  ards::DeflectionDetector all(ards::test::parallel_rig(), wide), ring(ards::test::parallel_rig(), rim);
+  const Pair p = frame(base_disparity(), 0.0);
+  all.set_baseline(p.left, p.right);
+  ring.set_baseline(p.left, p.right);
+  const auto a = all.process(p.left, p.right, true);
+  const auto r = ring.process(p.left, p.right, true);
+  ASSERT_NE(r.state, ards::kInvalid) << r.reason;
+  EXPECT_LT(r.outer_px, 0.7 * a.outer_px);
+  EXPECT_EQ(r.inner_px, a.inner_px);
+  // Every outer pixel lies within radius + margin + width (one pixel of polygon rounding).
+  const double reach_px = ring.path_radius_px() + (rim.outer_margin_mm + rim.outer_width_mm) * ring.px_per_mm();
+  const cv::Point2d c = ring.path_centre_px() - cv::Point2d(r.crop.tl());
+  double farthest = 0;
+  for (int y = 0; y < r.outer_mask.rows; ++y)
+    for (int x = 0; x < r.outer_mask.cols; ++x)
+      if (r.outer_mask.at<uint8_t>(y, x)) farthest = std::max(farthest, std::hypot(x - c.x, y - c.y));
+  EXPECT_GT(farthest, ring.path_radius_px());
+  EXPECT_LE(farthest, reach_px + 1.5);
+  rim.outer_width_mm = -1;
+  EXPECT_THROW(rim.validate(), std::invalid_argument);
 }

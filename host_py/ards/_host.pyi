@@ -119,6 +119,7 @@ class DetectorParams:
     erode_px: int
     inner_margin_mm: float
     outer_margin_mm: float
+    outer_width_mm: float
     check_right_view: bool
     threshold_mm: float
     min_inner_px: int

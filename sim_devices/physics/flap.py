@@ -214,5 +214,14 @@ class FlapModel:
         rotation = tilt * 2 * self.E * h / (self.sigma * self.L)
         return vertical < 1.0 and rotation < 1.0
 
+    def surround_displacement(self, q: np.ndarray) -> np.ndarray:
+        """p = (w0, ax, ay) of the bone around the window while the flap sits at ``q``: what the
+        ligaments pass on to it (zero with a rigid surround or a free flap)."""
+        if self._k_sur is None:
+            return np.zeros(3)
+        self.kinv()  # refresh _lig_share if the groove changed
+        elastic = q - self.q_set
+        return elastic - self._lig_share @ elastic
+
     def deflection_at(self, q: np.ndarray, x: np.ndarray | float, y: np.ndarray | float):
         return q[0] + q[1] * x + q[2] * y

@@ -9,9 +9,10 @@ frame again (same seq and utime), as a stalled driver does.
 
 Both read the world only through its frozen state (``world.state()``, sim_devices.state). The
 stereo scene is built on the MSCS renderer's task grid (sim_devices.rendering.stereo): height =
-the egg's outer surface - groove depth - flap deflection (inside the path) - the egg's sinking
-on its clamp; colour = a shell texture whose groove turns from chalky white (cut bone) to grey
-membrane with depth (low saturation, which the detector's HSV segmentation keys on), darker
+the egg's outer surface - groove depth - flap deflection (inside the path) - the bending of the
+bone around it (a skull's surround, fading out at its reach) - the egg's sinking on its clamp;
+colour = a shell texture whose groove turns from chalky white (cut bone) to grey membrane with
+depth (low saturation, which the detector's HSV segmentation keys on), darker
 where ligaments have fractured. Only the region around the window is recomputed, and the colour
 only when the groove changed visibly; the scene reports the grid region that changed since the
 last frame (the flap when it moved, the groove cells a cut deepened, everything when the egg
@@ -147,7 +148,13 @@ class StereoScene:
         res = grid.res_mm
         # The groove lies at the physics' radius; the specimen's may differ only in a world
         # whose physics does not follow its profile yet: cover both.
-        roi_mm = max(float(g.r), world.config.specimen.path_radius_mm) + ROI_MARGIN_MM
+        eggs = world.config.eggs
+        # A surround that bends (the skull's) moves the bone out to its reach; a rigid one
+        # (the egg's) leaves it where it was.
+        self._reach_mm = eggs.surround_reach_mm if max(eggs.surround_n_mm) > 0 else 0.0
+        roi_mm = max(float(g.r), world.config.specimen.path_radius_mm) + max(
+            ROI_MARGIN_MM, self._reach_mm
+        )
         c0 = max(int((-roi_mm - grid.x0_mm) / res), 0)
         c1 = min(int((roi_mm - grid.x0_mm) / res) + 2, grid.shape[1])
         r0 = max(int((-roi_mm - grid.y0_mm) / res), 0)
@@ -161,6 +168,16 @@ class StereoScene:
         self._flap_reach_mm = float(g.r)  # how far a flap cell lies from the tilt axes, at most
         self.rx = rx[self.inside].astype(np.float32)
         self.ry = ry[self.inside].astype(np.float32)
+        # The bent surround: the rim's displacement, falling to none at the reach (a cubic with
+        # no slope at either end: the bone leaves the rim level and meets the rest smoothly).
+        self.around = ~self.inside & (rr < g.r + self._reach_mm)
+        t = np.clip((rr[self.around] - g.r) / max(self._reach_mm, 1e-9), 0.0, 1.0)
+        self.around_w = (1.0 - 3.0 * t * t + 2.0 * t * t * t).astype(np.float32)
+        self.ax = rx[self.around].astype(np.float32)
+        self.ay = ry[self.around].astype(np.float32)
+        rows, cols = np.nonzero(self.around)
+        self.around_box = _box(rows + r0, cols + c0)
+        self._surround_reach_total = float(g.r) + self._reach_mm
         u = rr - g.r
         band = np.abs(u) < g.u[-1] - 1e-6
         self.band = band
@@ -186,6 +203,7 @@ class StereoScene:
         self._colour_structure = -1
         self._depth: tuple[int, np.ndarray] | None = None  # (groove version, band depth)
         self._q = np.zeros(3)
+        self._p = np.zeros(3)
         # The grid region whose height or colour the last update changed (None: none of it),
         # and what changed since the camera last took it (take_changed).
         self.changed: tuple[slice, slice] | None = (slice(None), slice(None))
@@ -220,12 +238,23 @@ class StereoScene:
             self._q = np.array(q, dtype=float)
             changed.append(self.inside_box)
         q = self._q  # the pose drawn
+        if self._reach_mm > 0:
+            p_now = state.pose.surround_q
+            dp = np.abs(np.asarray(p_now, dtype=float) - self._p)
+            if dp[0] + (dp[1] + dp[2]) * self._surround_reach_total > MOVE_STEP_MM:
+                self._p = np.array(p_now, dtype=float)
+                changed.append(self.around_box)
+        p = self._p
         if changed or depth is not last_depth:  # else the height map is the last frame's
             roi_h = self.base_roi_h - np.float32(self._shift)
             roi_h[self.band] -= depth
             if abs(q[0]) + abs(q[1]) + abs(q[2]) > 0:
                 roi_h[self.inside] -= (
                     np.float32(q[0]) + np.float32(q[1]) * self.rx + np.float32(q[2]) * self.ry
+                )
+            if abs(p[0]) + abs(p[1]) + abs(p[2]) > 0:
+                roi_h[self.around] -= self.around_w * (
+                    np.float32(p[0]) + np.float32(p[1]) * self.ax + np.float32(p[2]) * self.ay
                 )
             self.height[self.roi] = roi_h
         if self._colour_floor is None or g.structure_version != self._colour_structure:

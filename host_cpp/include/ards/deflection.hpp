@@ -49,6 +49,9 @@ struct DetectorParams {
   int erode_px = 5;               // shrink the shell mask so depth windows stay on the shell
   double inner_margin_mm = 0.8;   // inner marker: shell inside radius - margin
   double outer_margin_mm = 0.8;   // outer marker: shell outside radius + margin
+  // The outer area's width: shell out to radius + margin + width only, the rim the flap is
+  // measured against where the bone around the window bends too (0: out to the crop's edge).
+  double outer_width_mm = 0;
   bool check_right_view = true;   // also exclude pixels whose match in the right image is not shell
   // Classifier.
   double threshold_mm = 0.12;
@@ -114,6 +117,7 @@ class DeflectionDetector {
   cv::Point2d centre_px_;
   double radius_px_ = 0, px_per_mm_ = 0;
   cv::Mat inner_seed_, outer_seed_;  // crop-sized CV_8U geometric marker regions
+  cv::Mat outer_keep_;               // crop-sized CV_8U: where an outer pixel counts (outer_width_mm)
   cv::Rect band_;                    // crop coordinates: the undecided band the watershed floods
   cv::Rect left_roi_, right_roi_;    // work coordinates: what tracking rectifies
   cv::Mat base_disp_, base_depth_, base_shell_;

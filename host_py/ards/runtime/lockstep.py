@@ -207,6 +207,7 @@ class LockstepTrial:
 
         dcfg = for_radius(load_detector_config(DEFAULT_CONFIG_PATH), self.cfg.planner.radius_mm)
         dcfg.classifier.threshold_mm = self.cfg.palpation.depth_threshold_mm
+        dcfg.segmentation.outer_width_mm = self.cfg.palpation.rim_width_mm
         self.detector_config = dcfg
         calib_path = Path(self._tmp.name) / "mscs.yaml"
         record_dir, record_every = self._record or (None, 20)

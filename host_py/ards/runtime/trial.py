@@ -88,6 +88,11 @@ def run_trial(
         "brain_compressed": verdict.get("brain_compressed"),
         "removable": verdict.get("removable"),
         "true_average_completion": verdict.get("average_completion"),
+        # What still holds the flap, and the deepest cut past the bone (the scorer's truth).
+        "bridges": [
+            {k: round(v, 3) for k, v in b.items()} for b in verdict.get("bridges", [])
+        ],
+        "max_cut_past_bone_mm": verdict.get("membrane_max_cut_mm"),
         "world_events": verdict.get("events", []),
         "strategy": cfg.palpation.strategy,
     }

@@ -106,6 +106,9 @@ class SegmentationConfig:
     erode_px: int = field(default=5, metadata={"min": 0, "max": 50})
     inner_margin_mm: float = field(default=0.8, metadata={"min": 0.0})
     outer_margin_mm: float = field(default=0.8, metadata={"min": 0.0})
+    # The outer area reaches radius + margin + width (0: the crop's edge): a narrow rim where
+    # the bone around the window bends under a press, so dD is the flap against its rim.
+    outer_width_mm: float = field(default=0.0, metadata={"min": 0.0})
     check_right_view: bool = True
 
     def validate(self) -> None:

@@ -33,6 +33,7 @@ def detector_params(config: DetectorConfig) -> Any:
     p.erode_px = seg.erode_px
     p.inner_margin_mm = seg.inner_margin_mm
     p.outer_margin_mm = seg.outer_margin_mm
+    p.outer_width_mm = seg.outer_width_mm
     p.check_right_view = seg.check_right_view
     c = config.classifier
     p.threshold_mm = c.threshold_mm

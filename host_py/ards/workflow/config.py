@@ -140,6 +140,10 @@ class StiffnessConfig:
     # The flap's own compliance, |dD| against the force at the frame's time: a free egg flap
     # heaves 1 / K_h = 0.42-0.83 mm/N; an attached one does not move (< 0.02 mm/N measured).
     free_compliance_mm_n: float = field(default=0.35, metadata=POSITIVE)
+    # Where the bone around the window bends (a skull), the flap's compliance against its rim
+    # below this says attached, and a soft tip alone never says free (stiffness.classify);
+    # 0: off (the egg's rigid shell: the tip's stiffness is the flap's).
+    attached_compliance_mm_n: float = field(default=0.0, metadata={"min": 0.0})
     # P(k beyond its threshold) under the estimate's Gaussian that decides.
     confidence: float = field(default=0.99, metadata={"min": 0.5, "max": 0.999999})
     # Per FORCE sample (128 /s): older samples weigh forgetting^age, a memory of ~1 / (1 - f)
@@ -161,6 +165,12 @@ class StiffnessConfig:
     min_deflection_noise_mm: float = field(default=0.003, metadata=POSITIVE)
 
     def validate(self) -> None:
+        if self.attached_compliance_mm_n >= self.free_compliance_mm_n:
+            raise ConfigError(
+                f"palpation.stiffness.attached_compliance_mm_n = "
+                f"{self.attached_compliance_mm_n!r}: must be below free_compliance_mm_n "
+                f"({self.free_compliance_mm_n!r})"
+            )
         if self.free_k_n_mm > self.attached_k_n_mm:
             raise ConfigError(
                 f"palpation.stiffness.free_k_n_mm = {self.free_k_n_mm!r}: above "
@@ -181,6 +191,10 @@ class PalpationConfig:
     # ~0.1 N at an attached flap's ~70 N/mm). 0 = stop only once the sample itself is at 0.40 N.
     stop_lead_s: float = field(default=0.03, metadata={"min": 0.0})
     depth_threshold_mm: float = field(default=0.12, metadata=POSITIVE)  # |dD|_max
+    # dD is the flap against the bone outside the path. Where that bone bends under a press
+    # (a skull), the detector measures against a rim this wide just outside the groove
+    # (detector segmentation.outer_width_mm); 0: the detector's whole outer area (the egg's).
+    rim_width_mm: float = field(default=0.0, metadata={"min": 0.0})
     num_points: int = field(default=4, metadata={"min": 1})
     min_detachable: int = field(default=3, metadata={"min": 1})  # 3 of 4: the flap is free
     # The decision rule: "deflection", the paper's (|dD| > depth_threshold_mm over

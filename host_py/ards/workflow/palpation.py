@@ -134,6 +134,7 @@ def thresholds(c: StiffnessConfig) -> StiffnessThresholds:
         min_frames=c.min_frames,
         min_noise_n=c.min_noise_n,
         min_deflection_noise_mm=c.min_deflection_noise_mm,
+        attached_compliance_mm_n=c.attached_compliance_mm_n,
     )
 
 

@@ -66,6 +66,12 @@ class Estimate:
             return 1.0 if self.slope > threshold else 0.0
         return normal_cdf((self.slope - threshold) / self.sd)
 
+    def p_within(self, threshold: float) -> float:
+        """P(|slope| < threshold); 0.5 when undetermined."""
+        if not math.isfinite(self.sd) or not math.isfinite(self.slope):
+            return 0.5
+        return 1.0 - self.p_beyond(threshold)
+
     def p_beyond(self, threshold: float) -> float:
         """P(|slope| > threshold): a slope of either sign (dD's sign is the camera's); 0.5
         when undetermined."""
@@ -155,18 +161,32 @@ def classify(
     free_k_n_mm: float,
     free_compliance_mm_n: float,
     confidence: float,
+    attached_compliance_mm_n: float = 0.0,
 ) -> Decision:
     """Free or attached from the two estimates, when either is confident enough.
 
     Free wins over attached: a flap whose deflection clearly follows the force is free
     whatever the tip feels (the support's own compliance is in series with the tip), and the
-    deflection rule would call it detachable too."""
+    deflection rule would call it detachable too.
+
+    ``attached_compliance_mm_n`` > 0 is for a specimen whose bone around the window bends (a
+    skull): there a soft tip is no sign of a free flap (an attached flap in soft bone feels as
+    soft), and the flap against its rim decides. Attached when its compliance is below that
+    with the confidence; a soft tip says free only once the flap's compliance is confidently
+    above it as well."""
     p_free_flap = flap.p_beyond(free_compliance_mm_n)
     # A free flap is soft, not negative: a force that falls as the tip advances is a bridge
     # giving way, and the fit is no stiffness until it has followed the drop.
     p_free_tip = tip.p_above(0.0) - tip.p_above(free_k_n_mm)
     if p_free_flap >= confidence:
         return Decision("free", p_free_flap, "flap")
+    bending = attached_compliance_mm_n > 0
+    if bending:
+        p_moves = flap.p_beyond(attached_compliance_mm_n)
+        p_free_tip = min(p_free_tip, p_moves)
+        p_att_flap = flap.p_within(attached_compliance_mm_n)
+        if p_att_flap >= confidence:
+            return Decision("attached", p_att_flap, "flap")
     if p_free_tip >= confidence:
         return Decision("free", p_free_tip, "tip")
     p_att = tip.p_above(attached_k_n_mm)
@@ -195,6 +215,7 @@ class StiffnessThresholds:
     min_frames: int
     min_noise_n: float
     min_deflection_noise_mm: float
+    attached_compliance_mm_n: float = 0.0
 
 
 class PressEstimator:
@@ -234,4 +255,5 @@ class PressEstimator:
             free_k_n_mm=th.free_k_n_mm,
             free_compliance_mm_n=th.free_compliance_mm_n,
             confidence=th.confidence,
+            attached_compliance_mm_n=th.attached_compliance_mm_n,
         )
