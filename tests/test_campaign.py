@@ -70,6 +70,25 @@ def test_a_sweep_is_every_parameter_set_on_every_population(tmp_path: Path) -> N
     ]
 
 
+def test_a_sweep_on_a_specimen_overrides_its_two_profiles(tmp_path: Path) -> None:
+    sweep = write(
+        tmp_path,
+        '[params.deflection]\n[params.stiffness]\npalpation.strategy = "stiffness"\n'
+        "[populations.skulls]\nseed = 0\ntrials = 2\n"
+        "[populations.thin]\nseeds = [4]\nworld.eggs.thickness_min_mm = 0.12\n",
+    )
+    plan = plan_from_sweep(sweep, config=None, out=tmp_path / "c", specimen="mouse-skull")
+    assert {c.specimen for c in plan.cells} == {"mouse-skull"}
+    cells = {(c.param_set, c.population): c for c in plan.cells}
+    skull = cells["stiffness", "skulls"]
+    assert skull.strategy == "stiffness"
+    assert skull.workflow["planner"]["radius_mm"] == 2.0  # the skull's workflow profile
+    assert skull.workflow["palpation"]["rim_width_mm"] > 0
+    assert skull.world["specimen"]["look"] == "bone"  # the skull's world profile
+    assert cells["deflection", "thin"].world["eggs"]["thickness_min_mm"] == 0.12
+    assert all(j.specimen == "mouse-skull" for j in plan.jobs())
+
+
 def test_strategy_overrides_every_cell_and_names_it_in_the_store(tmp_path: Path) -> None:
     sweep = write(tmp_path, SWEEP + '\n[params.stiff]\npalpation.strategy = "stiffness"\n')
     plan = plan_from_sweep(sweep, config=None, out=tmp_path / "c")

@@ -230,15 +230,21 @@ def plan_from_sweep(
     max_sim_time_s: float | None = None,
     plots: bool = True,
     strategy: str | None = None,
+    specimen: str = SPECIMEN,
 ) -> Plan:
     """Every parameter set of the sweep on every population; CLI values win over [campaign]
-    (``strategy``: every cell's palpation.strategy)."""
+    (``strategy``: every cell's palpation.strategy). ``specimen``: the parameter sets override
+    its workflow profile (unless ``config`` is given), the populations' world its world profile."""
     from ards.campaign.sweep import PopulationSpec, load_sweep
     from ards.workflow import WorkflowConfig
     from sim_devices.scenarios.catalog import SCENARIOS
 
     sweep = load_sweep(path)
-    base = _base_workflow(config)
+    from ards.workflow import load_profile
+
+    base = _base_workflow(config) if config or specimen == SPECIMEN else None
+    if base is None:
+        base = to_mapping(load_profile(specimen))
     params = sweep.params or {"default": {}}
     pops = sweep.populations or {"eggs": PopulationSpec()}
     cells = []
@@ -255,7 +261,11 @@ def plan_from_sweep(
                 raise ConfigError(
                     f"{where}.scenario = {spec.scenario!r}: one of {', '.join(SCENARIOS)}"
                 )
-            world = _world(spec.world, f"{where}.world")
+            world = (
+                _world(spec.world, f"{where}.world")
+                if specimen == SPECIMEN
+                else specimen_world(specimen, spec.world, f"{where}.world")
+            )
             seeds = list(spec.seeds) if spec.seeds else population_seeds(spec.seed, spec.trials)
             for name, resolved_workflow in resolved.items():
                 workflow, strat = with_strategy(resolved_workflow, strategy)
@@ -268,7 +278,17 @@ def plan_from_sweep(
                 else:
                     label = f"{name} / {pname}"
                 cells.append(
-                    Cell(label, name, pname, spec.scenario, seeds, workflow, world, strategy=strat)
+                    Cell(
+                        label,
+                        name,
+                        pname,
+                        spec.scenario,
+                        seeds,
+                        workflow,
+                        world,
+                        specimen=specimen,
+                        strategy=strat,
+                    )
                 )
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None

@@ -36,13 +36,14 @@ def _plan(args: argparse.Namespace):  # -> Plan
     from ards.campaign.plan import (
         DEFAULT_MAX_SIM_TIME_S,
         DEFAULT_MONITOR_HZ,
+        SPECIMEN,
         plan_from_sweep,
         single_plan,
     )
 
     if args.sweep:
-        if args.specimen or args.world_config:
-            raise CliError("--sweep: a sweep's populations set the world; drop --specimen")
+        if args.world_config:
+            raise CliError("--sweep: a sweep's populations set the world; drop --world-config")
         if args.trials is not None or args.seed is not None:
             raise CliError("--sweep: the populations give the seeds; drop --trials / --seed")
         out = args.out or f"out/campaign-{Path(args.sweep).stem}"
@@ -54,6 +55,7 @@ def _plan(args: argparse.Namespace):  # -> Plan
             max_sim_time_s=args.max_sim_time,
             plots=not args.no_plots,
             strategy=args.strategy,
+            specimen=args.specimen or SPECIMEN,
         )
     trials = 12 if args.trials is None else args.trials
     seed = 0 if args.seed is None else args.seed

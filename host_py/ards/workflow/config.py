@@ -129,13 +129,14 @@ class StiffnessConfig:
 
     # The tip's stiffness (force against the tip's travel) is the flap's in series with the
     # egg's support (clamp, load cell, shell: 30-80 N/mm, sim_devices/params.py). An attached
-    # flap reads 30-33 N/mm in the lockstep runtime (near-complete-attached, seed 1): attached
-    # above 8 N/mm. A flap on its membrane alone (heave K_h 1.2-2.4 N/mm, tilt 1.0-1.5 x a
+    # flap reads 30-33 N/mm in the lockstep runtime (near-complete-attached, seed 1), one held by
+    # a few bridges down to 6.3 N/mm (which at 8 N/mm went on to the force limit): attached
+    # above 5 N/mm, twice the stiffest flap that thin ligaments hold. A flap on its membrane alone (heave K_h 1.2-2.4 N/mm, tilt 1.0-1.5 x a
     # Winkler foundation) gives 1 / (1/K_h + x^2 / k_tilt) = 0.45-1.15 N/mm at the press point
     # (x = 2.4 mm from the centre): free below 1.5 N/mm. Between the two (thin ligaments still
     # hold it: 1.3-2.6 N/mm measured) nothing is decided, and the press goes on to the paper's
     # rule or the force limit (which often snap those ligaments: the flap then comes free).
-    attached_k_n_mm: float = field(default=8.0, metadata=POSITIVE)
+    attached_k_n_mm: float = field(default=5.0, metadata=POSITIVE)
     free_k_n_mm: float = field(default=1.5, metadata=POSITIVE)
     # The flap's own compliance, |dD| against the force at the frame's time: a free egg flap
     # heaves 1 / K_h = 0.42-0.83 mm/N; an attached one does not move (< 0.02 mm/N measured).
