@@ -156,7 +156,7 @@ def test_attached_compliance_must_stay_below_free_compliance(tmp_path) -> None:
     f.write_text(
         "[palpation.stiffness]\nfree_compliance_mm_n = 0.1\nattached_compliance_mm_n = 0.2\n"
     )
-    with pytest.raises(ConfigError, match="attached_compliance_mm_n = 0.2"):
+    with pytest.raises(ConfigError, match=r"attached_compliance_mm_n = 0\.2"):
         load_config(f)
 
 

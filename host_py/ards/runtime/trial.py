@@ -89,9 +89,7 @@ def run_trial(
         "removable": verdict.get("removable"),
         "true_average_completion": verdict.get("average_completion"),
         # What still holds the flap, and the deepest cut past the bone (the scorer's truth).
-        "bridges": [
-            {k: round(v, 3) for k, v in b.items()} for b in verdict.get("bridges", [])
-        ],
+        "bridges": [{k: round(v, 3) for k, v in b.items()} for b in verdict.get("bridges", [])],
         "max_cut_past_bone_mm": verdict.get("membrane_max_cut_mm"),
         "world_events": verdict.get("events", []),
         "strategy": cfg.palpation.strategy,

@@ -131,9 +131,10 @@ class StiffnessConfig:
     # egg's support (clamp, load cell, shell: 30-80 N/mm, sim_devices/params.py). An attached
     # flap reads 30-33 N/mm in the lockstep runtime (near-complete-attached, seed 1), one held by
     # a few bridges down to 6.3 N/mm (which at 8 N/mm went on to the force limit): attached
-    # above 5 N/mm, twice the stiffest flap that thin ligaments hold. A flap on its membrane alone (heave K_h 1.2-2.4 N/mm, tilt 1.0-1.5 x a
-    # Winkler foundation) gives 1 / (1/K_h + x^2 / k_tilt) = 0.45-1.15 N/mm at the press point
-    # (x = 2.4 mm from the centre): free below 1.5 N/mm. Between the two (thin ligaments still
+    # above 5 N/mm, twice the stiffest flap that thin ligaments hold. A flap on its membrane
+    # alone (heave K_h 1.2-2.4 N/mm, tilt 1.0-1.5 x a Winkler foundation) gives
+    # 1 / (1/K_h + x^2 / k_tilt) = 0.45-1.15 N/mm at the press point (x = 2.4 mm from the
+    # centre): free below 1.5 N/mm. Between the two (thin ligaments still
     # hold it: 1.3-2.6 N/mm measured) nothing is decided, and the press goes on to the paper's
     # rule or the force limit (which often snap those ligaments: the flap then comes free).
     attached_k_n_mm: float = field(default=5.0, metadata=POSITIVE)
