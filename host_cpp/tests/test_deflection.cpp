@@ -131,7 +131,8 @@ TEST(Detector, OuterWidthKeepsTheOuterAreaToARimAroundThePath) {
   EXPECT_LT(r.outer_px, 0.7 * a.outer_px);
   EXPECT_EQ(r.inner_px, a.inner_px);
   // Every outer pixel lies within radius + margin + width (one pixel of polygon rounding).
-  const double reach_px = ring.path_radius_px() + (rim.outer_margin_mm + rim.outer_width_mm) * ring.px_per_mm();
+  const double reach_px =
+      ring.path_radius_px() + (rim.outer_margin_mm + rim.outer_width_mm) * ring.px_per_mm();
   const cv::Point2d c = ring.path_centre_px() - cv::Point2d(r.crop.tl());
   double farthest = 0;
   for (int y = 0; y < r.outer_mask.rows; ++y)

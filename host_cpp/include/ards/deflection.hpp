@@ -52,7 +52,7 @@ struct DetectorParams {
   // The outer area's width: shell out to radius + margin + width only, the rim the flap is
   // measured against where the bone around the window bends too (0: out to the crop's edge).
   double outer_width_mm = 0;
-  bool check_right_view = true;   // also exclude pixels whose match in the right image is not shell
+  bool check_right_view = true;  // also exclude pixels whose match in the right image is not shell
   // Classifier.
   double threshold_mm = 0.12;
   int min_inner_px = 1500;
