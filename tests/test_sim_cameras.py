@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from sim_devices import profiles
 from sim_devices.devices.arm import MODE_VELOCITY
 from sim_devices.rendering import cameras
 from sim_devices.rendering.ground_truth import true_depth_rectified
@@ -16,6 +17,7 @@ from sim_devices.world import World
 
 pytest.importorskip("ards._host", reason="the C++ vision core (ards._host) is not built")
 import ards.vision as vision
+from ards.vision.config import for_radius
 
 
 @pytest.fixture(scope="module")
@@ -280,3 +282,44 @@ def test_a_crack_while_drilling_shows_as_deflection(tmp_path) -> None:
     frame = cam.read()
     after = det.process(frame.left, frame.right)
     assert after.d_mean_mm > 0.08  # the flap has dropped: the monitor sees it
+
+
+@pytest.mark.slow
+def test_a_skull_flap_moving_with_its_bent_rim_reads_still_against_the_rim(tmp_path) -> None:
+    """The bone around a skull window bends under a press (pose.surround_q, drawn out to its
+    reach). A flap moving with it, as an attached flap in soft bone does, reads well under its
+    heave against a narrow rim (segmentation.outer_width_mm) and more against the whole outer
+    area (the egg's setting); a free flap on a still rim reads its heave against either."""
+    world = World("detachable", 1, config=profiles.load("mouse-skull"))
+    cam = world.stereo_camera()
+    calib = cam.write_calibration(tmp_path / "mscs.yaml")
+    rim_cfg = for_radius(vision.load_detector_config(None), 2.0)
+    rim_cfg.segmentation.outer_width_mm = 0.5
+    dets = {
+        "rim": vision.DeflectionDetector(calib, rim_cfg),
+        "all": vision.DeflectionDetector(calib, for_radius(vision.load_detector_config(None), 2.0)),
+    }
+    left, right = cam.render_now()
+    for det in dets.values():
+        det.set_baseline(left, right)
+    state = world.state()
+    heave = np.array([0.06, 0.0, 0.0])
+
+    def read(flap_q, surround_q) -> dict[str, float]:
+        pose = replace(state.pose, flap_q=state.pose.flap_q + flap_q, surround_q=surround_q)
+        world.show(replace(state, pose=pose))
+        left, right = cam.render_now()
+        out = {}
+        for name, det in dets.items():
+            r = det.process(left, right)
+            assert r.state != 2, r.reason  # valid
+            out[name] = abs(r.d_mean_mm)
+        return out
+
+    together = read(heave, heave)  # attached in soft bone: the rim goes down with the flap
+    free = read(heave, np.zeros(3))  # free on the dura: the rim stays
+    # Measured: 0.025 against the rim (0.5-1.0 mm past the path, where the bone has bent
+    # 0.84-0.5 of the edge's heave), 0.046 against all of the outer area; free: 0.063 and 0.063.
+    assert together["rim"] < 0.5 * heave[0]
+    assert together["all"] > together["rim"] + 0.01  # the far bone moves less: seems to deflect
+    assert free["rim"] > 0.8 * heave[0] and free["all"] > 0.8 * heave[0]

@@ -10,8 +10,9 @@
   0.05-0.15 N;
 * ``deflecting-attached``: ``near-complete-attached`` on the population's softest specimen
   (the lowest membrane heave and surround stiffness of its ranges): on a skull the attached flap
-  deflects past the paper's 0.12 mm before 0.40 N (the fixed rule calls it detachable); on an
-  egg (a rigid surround) it stays stiff;
+  deflects past the paper's 0.12 mm before 0.40 N (the fixed rule, measured against distant
+  bone, calls it detachable), the bone around it bending with it (measured against its rim it
+  hardly moves); on an egg (a rigid surround) it stays stiff;
 * ``stiff-free``: ``detachable`` on the population's stiffest membrane (the dura at the top of
   its range): on a skull the free flap stays under 0.12 mm up to 0.40 N (the fixed rule calls
   it attached);
