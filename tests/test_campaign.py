@@ -4,6 +4,7 @@ the engine's retry and error recording on the process pool (with instant trial f
 
 from __future__ import annotations
 
+import json
 import sqlite3
 from pathlib import Path
 
@@ -236,6 +237,28 @@ def test_a_resume_runs_only_what_is_missing(tmp_path: Path, pool) -> None:
     assert tally.done == 3 and tally.total == 3
     assert cell.rows[0].result["total_time_s"] == 7.0  # kept, not run again
     assert [r.result["total_time_s"] for r in cell.rows[1:]] == [1002.0, 1003.0]
+
+
+def test_compare_puts_finished_campaigns_side_by_side(tmp_path: Path, pool, capsys) -> None:
+    engine_run(tmp_path / "a", pool, campaign_fakes.instant, trials=2)
+    sweep = write(tmp_path, SWEEP)
+    plan = plan_from_sweep(sweep, config=None, out=tmp_path / "b")
+    store = StoreWriter.create(plan)
+    for job in plan.jobs()[:2]:  # the first cell's trials only
+        store.record(job, {"outcome": "done", "seed": job.seed, "total_time_s": 5.0}, attempts=1)
+    store.close()
+    a, b = str(tmp_path / "a" / "c"), str(tmp_path / "b")
+    assert run(["campaign", "--compare", a, f"{b}:paper / eggs", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert list(doc["cells"]) == ["c", "b: paper / eggs"]
+    assert doc["cells"]["c"]["trials"] == 2 and doc["cells"]["b: paper / eggs"]["trials"] == 2
+    assert run(["campaign", "--compare", a]) == 0
+    assert "| c (2 trials) |" in capsys.readouterr().out
+    assert run(["campaign", "--compare", f"{b}:nope"]) == 2
+    err = capsys.readouterr().err
+    assert "--compare" in err and "'nope'" in err and "paper / eggs" in err
+    assert run(["campaign", "--compare", a, "--trials", "3"]) == 2
+    assert "--trials" in capsys.readouterr().err
 
 
 def test_the_example_sweep_is_valid() -> None:

@@ -66,3 +66,21 @@ def test_a_single_bridge_holds_with_its_rim_then_comes_free_after_repeat_drillin
     assert r["palpation_rounds"] >= 2
     assert (r["outcome"], r["successful"]) == ("done", True)
     assert r["dura_damaged"] is False
+
+
+@pytest.mark.parametrize("scenario", ["near-complete-attached", "deflecting-attached"])
+def test_an_attached_flap_is_judged_attached_by_its_rim_in_the_first_round(
+    tmp_path: Path, scenario: str
+) -> None:
+    """Pre-drilled to ~85 %, the flap held by 3-5 bridges (deflecting-attached: in the softest
+    bone around it and on the softest dura, where the tip feels it as soft as a free flap). The
+    first round must find it attached, from the flap against its rim, before 0.40 N. (What comes
+    after is not asserted: on a pre-drilled skull the repeat drilling does not reach the bridges,
+    docs/specimens.md.)"""
+    r = _run(tmp_path, scenario, 1, "stiffness", cap_s=600.0)
+    first = [p for p in r["presses"] if p["round"] == 1]
+    assert len(first) == 4
+    attached = [p for p in first if p["result"] == "non_detachable"]
+    assert len(attached) >= 3  # the flap is not called free
+    assert any(p["decided_by"] == "flap" for p in attached)
+    assert all(p["peak_force_n"] < 0.40 for p in attached if p["decided_by"] == "flap")

@@ -4,10 +4,14 @@ cells side by side with the paper's figures (``campaign.md``), and the same as d
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 from ards.campaign.plan import Plan
-from ards.campaign.results import CellResults
+from ards.campaign.results import CellResults, StoreReader
+from ards.campaign.store import STORE_NAME
+from ards.config import ConfigError
 from ards.report import campaign_figures, summary_from_dict, sweep_table, trial_table
 from ards.report.table import CASE_NAMES, PAPER
 
@@ -31,7 +35,34 @@ def cell_figures(cell: CellResults) -> dict[str, Any]:
 
 
 def campaign_markdown(plan: Plan, cells: list[CellResults]) -> str:
-    md = [f"# ARDS campaign: {plan.title}", ""]
+    return cells_markdown(plan.title, cells)
+
+
+def compared_cells(specs: list[str]) -> list[CellResults]:
+    """The cells of finished campaigns, for one table: each ``DIR`` (all its cells) or
+    ``DIR:CELL`` (that one), named ``DIR`` when the campaign has one cell, else ``DIR: CELL``."""
+    out = []
+    for spec in specs:
+        directory, _, wanted = spec.partition(":")
+        if not (Path(directory) / STORE_NAME).exists():
+            raise ConfigError(f"--compare {spec}: no campaign store in {directory}")
+        with StoreReader(directory) as reader:
+            cells = reader.by_cell()
+        single = len(cells) == 1
+        if wanted:
+            names = [c.cell.name for c in cells]
+            cells = [c for c in cells if c.cell.name == wanted]
+            if not cells:
+                raise ConfigError(f"--compare {spec}: no cell {wanted!r} (cells: {names})")
+        label = Path(directory).name
+        for c in cells:
+            name = label if single else f"{label}: {c.cell.name}"
+            out.append(CellResults(replace(c.cell, name=name), c.rows))
+    return out
+
+
+def cells_markdown(title: str, cells: list[CellResults]) -> str:
+    md = [f"# ARDS campaign: {title}", ""]
     for c in cells:
         if len(cells) > 1:
             md += [f"## {c.cell.name}", ""]

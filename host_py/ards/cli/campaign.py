@@ -100,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
     from ards.campaign.store import STORE_NAME, StoreWriter
     from ards.campaign.worker import remove_partials
 
+    if args.compare:
+        return _compare(args)
     if args.jobs is not None and args.jobs < 1:
         raise CliError(f"--jobs {args.jobs}: must be >= 1")
     if args.scheduler and args.executor == "pool":
@@ -163,6 +165,22 @@ def run(args: argparse.Namespace) -> int:
     return 0 if not tally.failed and not any(c.errors for c in cells) else 1
 
 
+def _compare(args: argparse.Namespace) -> int:
+    """``--compare``: finished campaigns' cells in one table; no trial is run."""
+    from ards.campaign.report import cell_figures, cells_markdown, compared_cells
+
+    given = [a for a in (*PLAN_ARGS, "resume") if getattr(args, a) not in (None, False)]
+    if given:
+        flag = "--" + given[0].replace("_", "-")
+        raise CliError(f"{flag}: --compare reports finished campaigns, it runs none")
+    cells = compared_cells(args.compare)  # a ConfigError names the directory or the cell
+    title = "compared: " + ", ".join(c.cell.name for c in cells)
+    md = cells_markdown(title, cells)
+    doc = {"cells": {c.cell.name: cell_figures(c) for c in cells}}
+    emit(args, doc, md, default=str)
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "campaign",
@@ -181,6 +199,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="named parameter sets x populations (docs/examples/sweep.toml)",
     )
     p.add_argument("--resume", metavar="DIR", help="run what the campaign in DIR has not finished")
+    p.add_argument(
+        "--compare",
+        nargs="+",
+        metavar="DIR[:CELL]",
+        help="report finished campaigns' cells side by side in one table (runs no trials)",
+    )
     p.add_argument(
         "--executor",
         choices=("pool", "dask"),
