@@ -3,7 +3,8 @@
 Runs each scenario on a seed and prints, per trial, the summary with its wall time removed and
 a SHA-256 of it (every simulated time, force, palpation row and timeline entry). Two commits'
 outputs compared side by side (``--json`` into two files, then ``diff``) say whether any trial
-moved. Usage: ``python bench/trial_fingerprint.py [--seed 1] [--scenario NAME ...] [--json]``.
+moved (``--ignore KEY`` leaves out a summary field the newer commit added). Usage:
+``python bench/trial_fingerprint.py [--seed 1] [--scenario NAME ...] [--ignore KEY] [--json]``.
 """
 
 from __future__ import annotations
@@ -20,17 +21,24 @@ from ards.runtime.lockstep import LockstepConfig
 from ards.runtime.trial import known_scenarios, run_trial
 
 
-def _without_wall(obj: Any) -> Any:
+def _without_wall(obj: Any, ignore: frozenset[str] = frozenset()) -> Any:
     """The summary without its wall-clock figures, at any depth (``wall_time_s``, and
-    ``extra.phase_wall_s``, which made the hash differ between two runs of one commit)."""
+    ``extra.phase_wall_s``, which made the hash differ between two runs of one commit), and
+    without the keys in ``ignore`` (fields a newer commit added to the summary)."""
     if isinstance(obj, dict):
-        return {k: _without_wall(v) for k, v in obj.items() if "wall" not in k}
+        return {
+            k: _without_wall(v, ignore)
+            for k, v in obj.items()
+            if "wall" not in k and k not in ignore
+        }
     if isinstance(obj, list):
-        return [_without_wall(v) for v in obj]
+        return [_without_wall(v, ignore) for v in obj]
     return obj
 
 
-def fingerprint(scenario: str, seed: int, max_sim_time_s: float) -> dict:
+def fingerprint(
+    scenario: str, seed: int, max_sim_time_s: float, ignore: frozenset[str] = frozenset()
+) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         run_trial(
             scenario,
@@ -40,7 +48,7 @@ def fingerprint(scenario: str, seed: int, max_sim_time_s: float) -> dict:
             plots=False,
         )
         summary = json.loads((Path(tmp) / "summary.json").read_text())
-    kept = _without_wall(summary)
+    kept = _without_wall(summary, ignore)
     digest = hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
     return {
         "scenario": scenario,
@@ -61,11 +69,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--max-sim-time", type=float, default=3000.0, help="simulated s per trial")
     ap.add_argument("--json", action="store_true", help="one JSON list on stdout")
+    ap.add_argument(
+        "--ignore",
+        action="append",
+        default=[],
+        metavar="KEY",
+        help="leave this summary key out of the hash, at any depth (a field the newer of two "
+        "commits added; repeatable)",
+    )
     args = ap.parse_args(argv)
     names = args.scenario or [s for s in known_scenarios() if s != "fresh"]
     rows = []
     for name in names:
-        row = fingerprint(name, args.seed, args.max_sim_time)
+        row = fingerprint(name, args.seed, args.max_sim_time, frozenset(args.ignore))
         rows.append(row)
         print(
             f"{name:24s} {row['outcome']:8s} {row['total_time_s']:9.3f} s  "

@@ -196,8 +196,9 @@ def test_sampler_streams_force_across_a_board_reset(
     force = listener.force
     assert len(force) == summary["samples_total"], "every FORCE message arrived"
     # QEMU writes the board's debug UART to a file as it likes: on a loaded host the second
-    # boot's line can land a moment after the sampler has seen the reset.
-    deadline = time.monotonic() + 5
+    # boot's line can land a while after the sampler has seen the reset (over 5 s at a load of
+    # 15 on 2 cores).
+    deadline = time.monotonic() + 30
     while node.boots() < 2 and time.monotonic() < deadline:
         time.sleep(0.05)
     assert summary["node"]["resets"] == 1 and node.boots() == 2
