@@ -3,6 +3,7 @@ they cannot, scale with the path radius and draw bone for the skull."""
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 
@@ -198,6 +199,15 @@ def test_detector_config_for_radius():
     s = for_radius(DetectorConfig(), 2.0)
     assert s.path.radius_mm == 2.0 and s.crop.half_size_mm == 3.5
     assert s.segmentation.inner_margin_mm == 0.5 == s.segmentation.outer_margin_mm
+    # the least pixel counts follow the areas: the inner disc (1.5 / 3.2 mm)^2, the outer
+    # area (7^2 - pi 2.5^2) / (11^2 - pi 4.8^2)
+    assert s.classifier.min_inner_px == round(1500 * (1.5 / 3.2) ** 2) == 330
+    assert s.classifier.min_outer_px == round(
+        1500 * (49 - math.pi * 6.25) / (121 - math.pi * 23.04)
+    )
+    custom_px = DetectorConfig()
+    custom_px.classifier.min_inner_px = 2000
+    assert for_radius(custom_px, 2.0).classifier.min_inner_px == 2000
     custom = DetectorConfig()
     custom.crop.half_size_mm = 4.2
     assert for_radius(custom, 2.0).crop.half_size_mm == 4.2  # a file's choice is kept

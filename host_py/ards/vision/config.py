@@ -7,6 +7,7 @@ refuses unknown keys, wrong types and out-of-range values, naming the field and 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -150,16 +151,29 @@ class DetectorConfig:
 # How the crop and the segmentation margins follow the path radius r (the shipped values are
 # r = 4 mm's): the crop's half side is r plus the outer ring's room (1.5 mm, so the outer area
 # keeps its width in mm); the margins keep the groove (0.5 mm wide, set by the burr, not by r)
-# out of the inner and outer areas and scale with r down to MIN_MARGIN_MM.
+# out of the inner and outer areas and scale with r down to MIN_MARGIN_MM. The fewest valid
+# pixels an area needs scale with the area: the inner disc of a 2 mm window is a fifth of the
+# egg's, and the bit and its shadow cover more of it (at 1500 px a press on a skull went
+# without a valid frame for 0.5 s and tripped the vision watchdog).
 DEFAULT_RADIUS_MM = drill_path.RADIUS_MM
 CROP_BEYOND_PATH_MM = 1.5
 MIN_MARGIN_MM = 0.5
 
 
+def _inner_area(radius_mm: float, seg: SegmentationConfig) -> float:
+    return math.pi * max(radius_mm - seg.inner_margin_mm, 0.0) ** 2
+
+
+def _outer_area(radius_mm: float, config: DetectorConfig) -> float:
+    reach = radius_mm + config.segmentation.outer_margin_mm
+    return max((2 * config.crop.half_size_mm) ** 2 - math.pi * reach**2, 1e-9)
+
+
 def for_radius(config: DetectorConfig, radius_mm: float) -> DetectorConfig:
     """``config`` for a drilling circle of ``radius_mm`` (in place; returned): path.radius_mm,
-    crop.half_size_mm and the segmentation margins derived from the radius where they are the
-    shipped defaults, kept where a file set them otherwise. At r = 4 mm nothing changes."""
+    crop.half_size_mm, the segmentation margins and the classifier's least pixel counts derived
+    from the radius where they are the shipped defaults, kept where a file set them otherwise.
+    At r = 4 mm nothing changes."""
     if radius_mm <= 0:
         raise ConfigError(f"path.radius_mm = {radius_mm!r}: must be > 0")
     d = DetectorConfig()
@@ -171,6 +185,13 @@ def for_radius(config: DetectorConfig, radius_mm: float) -> DetectorConfig:
         seg.inner_margin_mm = max(MIN_MARGIN_MM, d.segmentation.inner_margin_mm * scale)
     if seg.outer_margin_mm == d.segmentation.outer_margin_mm:
         seg.outer_margin_mm = max(MIN_MARGIN_MM, d.segmentation.outer_margin_mm * scale)
+    cls, dc = config.classifier, d.classifier
+    if cls.min_inner_px == dc.min_inner_px:
+        ratio = _inner_area(radius_mm, seg) / _inner_area(DEFAULT_RADIUS_MM, d.segmentation)
+        cls.min_inner_px = max(1, round(dc.min_inner_px * min(ratio, 1.0)))
+    if cls.min_outer_px == dc.min_outer_px:
+        ratio = _outer_area(radius_mm, config) / _outer_area(DEFAULT_RADIUS_MM, d)
+        cls.min_outer_px = max(1, round(dc.min_outer_px * min(ratio, 1.0)))
     config.path.radius_mm = float(radius_mm)
     config.validate()
     return config
