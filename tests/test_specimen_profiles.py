@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 import pytest
+from ards.cli.specimen import specimen_names
 from ards.config import ConfigError
 from ards.workflow import load_config, load_profile, profile_names
 
@@ -25,6 +26,7 @@ def test_the_egg_profiles_are_todays_defaults() -> None:
     assert profiles.load("egg") == WorldConfig()
     assert load_profile("egg") == load_config(None)
     assert profiles.names() == profile_names() == ["egg", "mouse-skull"]
+    assert specimen_names() == profile_names()  # the CLI's --specimen choices
 
 
 def test_the_skull_profiles() -> None:

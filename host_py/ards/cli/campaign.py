@@ -13,6 +13,7 @@ from pathlib import Path
 
 from ards.cli import CliError
 from ards.cli.output import JSON_PARENT, emit
+from ards.cli.specimen import add_specimen_arguments
 
 # Arguments that define the plan; a resumed campaign takes its plan from the store instead.
 PLAN_ARGS = (
@@ -222,17 +223,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="workers of the pool or LocalCluster (default 2); with --scheduler, at most this "
         "many trials in flight (default: the cluster's threads)",
     )
-    p.add_argument(
-        "--specimen",
-        choices=("egg", "mouse-skull"),
-        help="specimen profile: the simulated world's and the workflow's (default egg)",
-    )
-    p.add_argument(
-        "--world-config",
-        metavar="TOML",
-        help="simulated-world overrides over the specimen's profile (a WorldConfig table)",
-    )
-    p.add_argument("--config", help="workflow TOML (default: the specimen's workflow profile)")
+    add_specimen_arguments(p, default=None)
     p.add_argument("--out", help="campaign directory (default out/campaign-SEED)")
     p.add_argument(
         "--strategy",

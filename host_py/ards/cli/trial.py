@@ -8,6 +8,7 @@ from typing import Any
 
 from ards.cli import CliError
 from ards.cli.output import JSON_PARENT, emit, progress_bar
+from ards.cli.specimen import add_specimen_arguments
 from ards.config import read_toml
 
 
@@ -90,18 +91,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--scenario", default="fresh", help="scenario name (default fresh)")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
-    p.add_argument(
-        "--specimen",
-        choices=("egg", "mouse-skull"),
-        default="egg",
-        help="specimen profile: the simulated world's and the workflow's (default egg)",
-    )
-    p.add_argument("--config", help="workflow TOML (default: the specimen's workflow profile)")
-    p.add_argument(
-        "--world-config",
-        metavar="TOML",
-        help="simulated-world overrides over the specimen's profile (a WorldConfig table)",
-    )
+    add_specimen_arguments(p, default="egg")
     p.add_argument("--out", help="report directory (default out/trial-SCENARIO-SEED)")
     p.add_argument(
         "--strategy",
