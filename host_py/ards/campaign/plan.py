@@ -236,15 +236,11 @@ def plan_from_sweep(
     (``strategy``: every cell's palpation.strategy). ``specimen``: the parameter sets override
     its workflow profile (unless ``config`` is given), the populations' world its world profile."""
     from ards.campaign.sweep import PopulationSpec, load_sweep
-    from ards.workflow import WorkflowConfig
+    from ards.workflow import WorkflowConfig, load_profile
     from sim_devices.scenarios.catalog import SCENARIOS
 
     sweep = load_sweep(path)
-    from ards.workflow import load_profile
-
-    base = _base_workflow(config) if config or specimen == SPECIMEN else None
-    if base is None:
-        base = to_mapping(load_profile(specimen))
+    base = _base_workflow(config) if config else to_mapping(load_profile(specimen))
     params = sweep.params or {"default": {}}
     pops = sweep.populations or {"eggs": PopulationSpec()}
     cells = []
@@ -262,7 +258,7 @@ def plan_from_sweep(
                     f"{where}.scenario = {spec.scenario!r}: one of {', '.join(SCENARIOS)}"
                 )
             world = (
-                _world(spec.world, f"{where}.world")
+                _world(spec.world, f"{where}.world")  # names a bad field as populations.P.world.F
                 if specimen == SPECIMEN
                 else specimen_world(specimen, spec.world, f"{where}.world")
             )
