@@ -14,8 +14,9 @@ bone around it (a skull's surround, fading out at its reach) - the egg's sinking
 colour = a shell texture whose groove turns from chalky white (cut bone) to grey membrane with
 depth (low saturation, which the detector's HSV segmentation keys on), darker where ligaments
 have fractured. Only the region around the window is recomputed, and the colour only when the
-groove changed visibly; the scene reports the grid region that changed since the last frame (the flap when it moved, the groove cells a cut deepened, everything when the egg
-sank on its clamp), and only the pixels that see it are ray traced anew. Lighting gain: a seeded
+groove changed visibly; the scene reports the grid region that changed since the last frame
+(the flap when it moved, the groove cells a cut deepened, everything when the egg sank on its
+clamp), and only the pixels that see it are ray traced anew. Lighting gain: a seeded
 random walk within +-6 %.
 """
 
