@@ -51,7 +51,7 @@ GROOVE_DEEP_BONE_BGR = np.array([128.0, 112.0, 176.0], np.float32)
 # groove's outer half and its walls.
 ROI_MARGIN_MM = 0.8
 # The square rendered anew per frame: the detector's crop (r + 1.5 mm half side,
-# ards.vision.config.detector_config_for_radius) plus its window padding (0.4 mm), 6.0 mm at
+# ards.vision.config.for_radius) plus its window padding (0.4 mm), 6.0 mm at
 # r = 4 mm; the renderer redraws the pixels seeing 1 mm around it, which covers SGBM's
 # disparity range (+-1 mm) too.
 ANIMATE_MARGIN_MM = CROP_MARGIN_MM + ANIMATE_MARGIN_BEYOND_CROP_MM

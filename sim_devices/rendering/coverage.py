@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from ards.config import ConfigError
+from ards.vision.config import CROP_BEYOND_PATH_MM
 from ards.vision.mscs_calibration import MscsCalibration
 
 from sim_devices.rendering.mscs_rig import pixel_rays, simulated_calibration
@@ -51,9 +52,9 @@ HIT_PAD_MM = 0.5
 # A larger scene would take more memory than a render process should (height, colour and the
 # scene's copies: ~20 bytes a cell).
 MAX_GRID_CELLS = 16_000_000
-# The stereo crop's half side beyond the path radius (ards.vision.config.detector_config_for_radius)
+# The stereo crop's half side beyond the path radius (the detector's, ards.vision.config.for_radius)
 # and the square rendered anew each frame beyond the crop (the detector's window padding).
-CROP_MARGIN_MM = 1.5
+CROP_MARGIN_MM = CROP_BEYOND_PATH_MM
 ANIMATE_MARGIN_MM = 0.5
 
 
